@@ -1,0 +1,131 @@
+"""Small rclpy helpers shared by the workstation's nodes: stamps, parameter descriptors, main()."""
+
+from __future__ import annotations
+
+import signal
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import rclpy
+import yaml
+from builtin_interfaces.msg import Time
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+)
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+
+# Longest time the spin loop waits before it looks at signals again [s].
+SPIN_PERIOD_S = 0.1
+
+__all__ = [
+    'load_params_file',
+    'stamp_to_ns',
+    'ns_to_stamp',
+    'descriptor',
+    'run_node',
+]
+
+
+def stamp_to_ns(stamp: Time) -> int:
+    """builtin_interfaces/Time -> integer nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int) -> Time:
+    """Integer nanoseconds -> builtin_interfaces/Time."""
+    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+
+
+def descriptor(
+    description: str,
+    *,
+    read_only: bool = False,
+    float_range: tuple[float, float] | None = None,
+    int_range: tuple[int, int] | None = None,
+    additional_constraints: str = '',
+) -> ParameterDescriptor:
+    """ParameterDescriptor with a description (state the unit in it) and an optional range."""
+    d = ParameterDescriptor(
+        description=description,
+        read_only=read_only,
+        additional_constraints=additional_constraints,
+    )
+    if float_range is not None:
+        d.floating_point_range = [
+            FloatingPointRange(from_value=float(float_range[0]), to_value=float(float_range[1]))
+        ]
+    if int_range is not None:
+        d.integer_range = [
+            IntegerRange(from_value=int(int_range[0]), to_value=int(int_range[1]), step=1)
+        ]
+    return d
+
+
+def _raise_interrupt(signum, frame):  # noqa: ARG001
+    raise KeyboardInterrupt
+
+
+def run_node(
+    node_factory: Callable[[], Node],
+    args: Sequence[str] | None = None,
+    on_shutdown: Callable[[Node], None] | None = None,
+) -> None:
+    """Jazzy main(): init, spin until SIGINT/SIGTERM, call ``on_shutdown(node)``, clean up.
+
+    rclpy's own signal handlers are not installed: SIGINT and SIGTERM both raise
+    KeyboardInterrupt here, so that ``on_shutdown`` (e.g. the torque guard's zero-torque command)
+    runs while the context is still valid and can still publish.
+    """
+    rclpy.init(
+        args=args if args is not None else sys.argv,
+        signal_handler_options=SignalHandlerOptions.NO,
+    )
+    node = None
+    signal.signal(signal.SIGINT, _raise_interrupt)
+    signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        node = node_factory()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        if node is not None:
+            if on_shutdown is not None:
+                on_shutdown(node)
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def _flatten(prefix: str, tree: dict[str, Any], out: dict[str, Any]) -> None:
+    for key, value in tree.items():
+        name = f'{prefix}.{key}' if prefix else str(key)
+        if isinstance(value, dict):
+            _flatten(name, value, out)
+        else:
+            out[name] = value
+
+
+def load_params_file(path: str | Path, node_name: str) -> list[Parameter]:
+    """Parameters a ROS 2 params file gives ``node_name`` (sections ``/**`` then the node's own).
+
+    The same file works with ``ros2 run ... --ros-args --params-file``; in one process the list
+    is passed as ``parameter_overrides`` to the node's constructor.
+    """
+    data = yaml.safe_load(Path(path).read_text()) or {}
+    merged: dict[str, Any] = {}
+    for section in ('/**', '**', node_name, '/' + node_name):
+        params = (data.get(section) or {}).get('ros__parameters') or {}
+        _flatten('', params, merged)
+    return [Parameter(name, value=value) for name, value in merged.items()]

@@ -1,0 +1,80 @@
+"""Sample clock and exact-time synchronisation of the loop's inputs (ROS-free).
+
+Stamps are integer nanoseconds. Sample k of a loop at ``sample_rate`` Hz is stamped
+``t_k = round(k * 1e9 / sample_rate)`` ns, computed exactly with rationals so that stamps of
+different nodes agree bit for bit whatever k.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from collections.abc import Callable, Hashable
+from fractions import Fraction
+from typing import Any
+
+__all__ = ['ExactTimeSync', 'sample_stamp_ns', 'MIN_SAMPLE_RATE', 'MAX_SAMPLE_RATE']
+
+MIN_SAMPLE_RATE = 50.0
+MAX_SAMPLE_RATE = 10000.0
+
+
+def sample_stamp_ns(k: int, sample_rate: float) -> int:
+    """Stamp of sample ``k`` [ns] for a loop at ``sample_rate`` [Hz]."""
+    period = Fraction(10**9) / Fraction(sample_rate).limit_denominator(10**6)
+    return int(round(k * period))
+
+
+class ExactTimeSync:
+    """Calls back when every named input of one stamp has arrived (message_filters' ExactTime).
+
+    Inputs of a stamp older than the newest completed stamp are dropped and counted, as are
+    stamps evicted when more than ``queue_size`` are pending.
+
+    Args:
+        names: the inputs to synchronise, e.g. ``('joint_states', 'wrench')``.
+        callback: called as ``callback(stamp_ns, {name: message})``.
+        queue_size: pending stamps kept at most.
+    """
+
+    def __init__(
+        self,
+        names: tuple[Hashable, ...],
+        callback: Callable[[int, dict[Hashable, Any]], None],
+        queue_size: int = 50,
+    ) -> None:
+        if not names:
+            raise ValueError('ExactTimeSync needs at least one input name')
+        if queue_size < 1:
+            raise ValueError(f'queue_size must be >= 1, got {queue_size}')
+        self.names = tuple(names)
+        self.callback = callback
+        self.queue_size = queue_size
+        self._pending: OrderedDict[int, dict[Hashable, Any]] = OrderedDict()
+        self.last_stamp: int | None = None
+        self.dropped = 0
+
+    def reset(self) -> None:
+        """Forget the pending inputs (counters are kept)."""
+        self._pending.clear()
+        self.last_stamp = None
+
+    def add(self, name: Hashable, stamp_ns: int, msg: Any) -> None:
+        """Add the input ``name`` of stamp ``stamp_ns``; fires the callback when complete."""
+        if name not in self.names:
+            raise KeyError(f'unknown input {name!r}; known: {self.names}')
+        if self.last_stamp is not None and stamp_ns <= self.last_stamp:
+            self.dropped += 1
+            return
+        slot = self._pending.setdefault(stamp_ns, {})
+        slot[name] = msg
+        if len(slot) == len(self.names):
+            del self._pending[stamp_ns]
+            for old in [s for s in self._pending if s < stamp_ns]:
+                del self._pending[old]
+                self.dropped += 1
+            self.last_stamp = stamp_ns
+            self.callback(stamp_ns, slot)
+            return
+        while len(self._pending) > self.queue_size:
+            self._pending.popitem(last=False)
+            self.dropped += 1

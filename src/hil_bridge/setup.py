@@ -1,0 +1,29 @@
+import os
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'hil_bridge'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        (os.path.join('share', PACKAGE), ['package.xml']),
+        (os.path.join('share', PACKAGE, 'config'), sorted(glob('config/*'))),
+        (os.path.join('share', PACKAGE, 'scenarios'), sorted(glob('scenarios/*'))),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='Haptic workstation maintainers',
+    maintainer_email='haptic-workstation@example.org',
+    description='Signal layer between the haptic control graph and real or simulated hardware',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+        ],
+    },
+)

@@ -1,0 +1,46 @@
+"""Run every test of the workspace in one pytest session and print a summary.
+
+Collects the packages' tests (src/*/test) and the workspace's integration tests (test/). Fails on
+any failure and when no test was collected. Extra arguments are passed to pytest.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+class _Counter:
+    def __init__(self) -> None:
+        self.collected = 0
+
+    def pytest_collection_finish(self, session: pytest.Session) -> None:
+        self.collected = len(session.items)
+
+
+def main(argv: list[str]) -> int:
+    # Keep DDS traffic on this machine and away from other graphs running on it.
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    os.environ.setdefault('ROS_DOMAIN_ID', str(random.Random().randint(1, 100)))
+    paths = sorted(str(p) for p in ROOT.glob('src/*/test') if p.is_dir())
+    paths.append(str(ROOT / 'test'))
+    counter = _Counter()
+    code = pytest.main(
+        ['--import-mode=importlib', '-p', 'no:cacheprovider', '-q', '-rfEs', *paths, *argv],
+        plugins=[counter],
+    )
+    print(f'make test: {counter.collected} tests collected, pytest exit code {int(code)}')
+    if code == pytest.ExitCode.NO_TESTS_COLLECTED or counter.collected == 0:
+        print('make test: FAILED, no test was collected', file=sys.stderr)
+        return 1
+    return int(code)
+
+
+if __name__ == '__main__':
+    sys.exit(main(sys.argv[1:]))
