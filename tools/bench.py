@@ -1,0 +1,29 @@
+"""Run every benchmark script bench/bench_*.py in turn; each prints its own figures."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main() -> int:
+    scripts = sorted((ROOT / 'bench').glob('bench_*.py'))
+    if not scripts:
+        print('make bench: no benchmark found in bench/', file=sys.stderr)
+        return 1
+    failed = []
+    for script in scripts:
+        print(f'=== {script.name}', flush=True)
+        if subprocess.run([sys.executable, str(script)], cwd=ROOT).returncode != 0:
+            failed.append(script.name)
+    if failed:
+        print(f'make bench: failed: {", ".join(failed)}', file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
