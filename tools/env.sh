@@ -15,8 +15,8 @@ if [[ ! -f "${_haptic_ros}/setup.bash" ]]; then
   export CMAKE_PREFIX_PATH="${VIRTUAL_ENV}${CMAKE_PREFIX_PATH:+:${CMAKE_PREFIX_PATH}}"
 fi
 _haptic_install="${HAPTIC_INSTALL_BASE:-${_haptic_root}/install}"
-if [[ -f "${_haptic_install}/local_setup.bash" ]]; then
+if [[ -f "${_haptic_install}/local_setup.sh" ]]; then
   # shellcheck disable=SC1091
-  . "${_haptic_install}/local_setup.bash"
+  COLCON_CURRENT_PREFIX="${_haptic_install}" . "${_haptic_install}/local_setup.sh"
 fi
 unset _haptic_root _haptic_ros _haptic_install
