@@ -1,0 +1,289 @@
+"""force_sensor node: raw strain-gauge voltages -> calibrated, filtered force in base_link.
+
+Per sample t_k, when ``/force_sensor/raw`` and ``/joint_states`` of that stamp have both arrived
+(exact-time synchronisation):
+
+1. ``F_m,i = (v_i - offset_v_i) / gain_v_per_n_i`` per channel (thesis 001 section 5.2), in the
+   tool frame; it is the force the device applies to the hand (the project's sign convention);
+2. Butterworth low-pass of order ``filter_order`` (0 = off) and cut-off ``cutoff_hz`` at
+   ``sample_rate`` (thesis section 4.6, eq 4.12, Tables 4.1 and 5.4), started at steady state on
+   the first sample;
+3. rotation tool -> base_link with ``theta1 + theta2`` (eq 5.7 and eq 5.8 with its erratum):
+   ``F_x = F_mx cos(phi) - F_my sin(phi)``, ``F_y = F_mx sin(phi) + F_my cos(phi)``,
+   ``phi = theta1 + theta2``;
+4. ``/force_sensor/wrench`` (geometry_msgs/WrenchStamped, frame ``base_link``, stamp t_k).
+
+Services: ``~/tare`` (std_srvs/Trigger): offsets = mean voltage of the last ``tare_samples``
+readings, which must have been taken unloaded; ``~/calibrate`` (haptic_msgs/srv/Calibrate):
+least-squares fit of known loads and mean readings, applied, optionally saved as a params file
+that the ``calibration_file`` parameter (or ``--params-file``) loads next time.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+from geometry_msgs.msg import WrenchStamped
+from haptic_msgs.msg import AnalogReading
+from haptic_msgs.srv import Calibrate
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from haptic_device_sim.arm import BASE_FRAME, JOINT_NAMES
+from haptic_device_sim.ros_util import descriptor, ns_to_stamp, run_node, stamp_to_ns
+from haptic_device_sim.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, ExactTimeSync
+from hil_bridge.butterworth import (
+    MAX_FILTER_ORDER,
+    ButterworthLowPass,
+    SignalLayerError,
+    validate_filter_params,
+)
+from hil_bridge.calibration import (
+    THESIS_GAIN_V_PER_N,
+    THESIS_ZERO_LOAD_V,
+    Calibration,
+    fit_calibration,
+    load_calibration,
+    save_calibration,
+)
+
+__all__ = ['ForceSensorNode', 'main']
+
+NODE_NAME = 'force_sensor'
+# Thesis section 5.2: each calibration point is the mean of 500 readings.
+DEFAULT_TARE_SAMPLES = 500
+MAX_TARE_SAMPLES = 100_000
+SYNC_INPUTS = ('raw', 'joint_states')
+
+
+class ForceSensorNode(Node):
+    """Calibration, Butterworth filter and tool->base_link rotation of the force sensor."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        self.declare_parameter(
+            'sample_rate', 1000.0,
+            descriptor('Sample rate of the loop [Hz]; the filter is designed for it',
+                       float_range=(MIN_SAMPLE_RATE, MAX_SAMPLE_RATE)))
+        self.declare_parameter(
+            'cutoff_hz', 20.0,
+            descriptor('Cut-off frequency of the Butterworth low-pass [Hz], below sample_rate/2'))
+        self.declare_parameter(
+            'filter_order', 2,
+            descriptor('Order of the Butterworth low-pass [-], 0 = no filtering',
+                       int_range=(0, MAX_FILTER_ORDER)))
+        self.declare_parameter(
+            'calibration.gain_v_per_n', list(THESIS_GAIN_V_PER_N),
+            descriptor('Sensitivity per channel [V/N], nonzero (thesis 5.2: 0.0165, 0.0183 V/lb)'))
+        self.declare_parameter(
+            'calibration.offset_v', list(THESIS_ZERO_LOAD_V),
+            descriptor('Output at zero load per channel [V] (thesis Table 5.1: 0.0903, 0.0902)'))
+        self.declare_parameter(
+            'calibration_file', '',
+            descriptor('Calibration params file to load at start ("" = use the parameters)',
+                       read_only=True))
+        self.declare_parameter(
+            'tare_samples', DEFAULT_TARE_SAMPLES,
+            descriptor('Number of latest readings averaged by ~/tare [samples]',
+                       int_range=(1, MAX_TARE_SAMPLES)))
+
+        path = self.get_parameter('calibration_file').value
+        if path:
+            loaded = load_calibration(path)
+            self.set_parameters([
+                Parameter('calibration.gain_v_per_n', value=list(loaded.gain_v_per_n)),
+                Parameter('calibration.offset_v', value=list(loaded.offset_v)),
+            ])
+            self.get_logger().info(f'calibration loaded from {path}')
+        values = {p: self.get_parameter(p).value for p in (
+            'sample_rate', 'cutoff_hz', 'filter_order', 'calibration.gain_v_per_n',
+            'calibration.offset_v', 'tare_samples')}
+        reason = self._check(values)
+        if reason:
+            raise SignalLayerError(f'force_sensor: invalid parameters: {reason}')
+        self._params = values
+        self._pending: dict | None = None
+        self._calibration = self._make_calibration(values)
+        self._filter: ButterworthLowPass | None = None
+        self._recent: deque[np.ndarray] = deque(maxlen=int(values['tare_samples']))
+        self._channel_names: tuple[str, ...] = ()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self._pub = self.create_publisher(WrenchStamped, '/force_sensor/wrench', 10)
+        self._sync = ExactTimeSync(SYNC_INPUTS, self._on_sample)
+        self.create_subscription(AnalogReading, '/force_sensor/raw', self._on_raw, 10)
+        self.create_subscription(JointState, '/joint_states', self._on_joint_states, 10)
+        self.create_service(Trigger, '~/tare', self._on_tare)
+        self.create_service(Calibrate, '~/calibrate', self._on_calibrate)
+        self.samples = 0
+        self.dropped = 0
+
+    # -- parameters ----------------------------------------------------------------------------
+
+    @staticmethod
+    def _make_calibration(values: dict) -> Calibration:
+        return Calibration(
+            tuple(float(g) for g in values['calibration.gain_v_per_n']),
+            tuple(float(o) for o in values['calibration.offset_v']),
+        )
+
+    def _check(self, values: dict) -> str:
+        try:
+            validate_filter_params(
+                int(values['filter_order']), float(values['cutoff_hz']),
+                float(values['sample_rate']))
+            self._make_calibration(values)
+        except (SignalLayerError, TypeError) as exc:
+            return str(exc)
+        return ''
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        values = dict(self._pending or self._params)
+        for p in params:
+            if p.name in values:
+                values[p.name] = p.value
+        reason = self._check(values)
+        if reason:
+            return SetParametersResult(successful=False, reason=reason)
+        self._pending = values
+        return SetParametersResult(successful=True)
+
+    def _apply_pending(self) -> None:
+        values, self._pending = self._pending, None
+        old = self._params
+        self._params = values
+        self._calibration = self._make_calibration(values)
+        if self._filter is not None and any(
+            values[k] != old[k] for k in ('filter_order', 'cutoff_hz', 'sample_rate')
+        ):
+            self._filter.set_params(
+                int(values['filter_order']), float(values['cutoff_hz']),
+                float(values['sample_rate']))
+        if values['tare_samples'] != old['tare_samples']:
+            self._recent = deque(self._recent, maxlen=int(values['tare_samples']))
+
+    # -- loop ----------------------------------------------------------------------------------
+
+    def _on_raw(self, msg: AnalogReading) -> None:
+        self._sync.add('raw', stamp_to_ns(msg.header.stamp), msg)
+
+    def _on_joint_states(self, msg: JointState) -> None:
+        self._sync.add('joint_states', stamp_to_ns(msg.header.stamp), msg)
+
+    def _joint_angles(self, msg: JointState) -> np.ndarray | None:
+        if list(msg.name) == list(JOINT_NAMES) and len(msg.position) == len(JOINT_NAMES):
+            return np.asarray(msg.position, dtype=float)
+        try:
+            return np.array([msg.position[list(msg.name).index(n)] for n in JOINT_NAMES])
+        except (ValueError, IndexError):
+            return None
+
+    def _on_sample(self, stamp_ns: int, inputs: dict) -> None:
+        if self._pending is not None:
+            self._apply_pending()
+        raw: AnalogReading = inputs['raw']
+        volts = np.asarray(raw.voltage, dtype=float)
+        q = self._joint_angles(inputs['joint_states'])
+        cal = self._calibration
+        if q is None or volts.size != cal.n_channels or not np.all(np.isfinite(volts)):
+            self.dropped += 1
+            self.get_logger().error(
+                f'sample {stamp_ns} ns dropped: {volts.size} channels for a calibration of '
+                f'{cal.n_channels}, finite={bool(np.all(np.isfinite(volts)))}, joint angles '
+                f'{"missing" if q is None else "ok"}', throttle_duration_sec=1.0)
+            return
+        self._channel_names = tuple(raw.channel_names)
+        self._recent.append(volts)
+        force_tool = cal.force(volts)
+        if self._filter is None or self._filter.n_channels != force_tool.size:
+            self._filter = ButterworthLowPass(
+                int(self._params['filter_order']), float(self._params['cutoff_hz']),
+                float(self._params['sample_rate']), n_channels=force_tool.size)
+            self._filter.reset(force_tool)
+        f = self._filter.update(force_tool)
+        phi = float(q[0] + q[1])
+        c, s = math.cos(phi), math.sin(phi)
+        out = WrenchStamped()
+        out.header.stamp = ns_to_stamp(stamp_ns)
+        out.header.frame_id = BASE_FRAME
+        out.wrench.force.x = c * f[0] - s * f[1]  # eq 5.7
+        out.wrench.force.y = s * f[0] + c * f[1]  # eq 5.8 (erratum: sin with F_mx, cos with F_my)
+        self._pub.publish(out)
+        self.samples += 1
+
+    # -- services ------------------------------------------------------------------------------
+
+    def _on_tare(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        n = int(self._params['tare_samples'])
+        if len(self._recent) < n:
+            response.success = False
+            response.message = (
+                f'tare needs the last {n} readings (tare_samples), only {len(self._recent)} '
+                'received so far')
+            return response
+        tared = self._calibration.tared(np.array(self._recent))
+        result = self.set_parameters(
+            [Parameter('calibration.offset_v', value=list(tared.offset_v))])[0]
+        response.success = result.successful
+        response.message = (
+            f'offsets set to {list(tared.offset_v)} V from the mean of {n} readings'
+            if result.successful else result.reason)
+        return response
+
+    def _on_calibrate(
+        self, request: Calibrate.Request, response: Calibrate.Response
+    ) -> Calibrate.Response:
+        names = list(request.channel_names)
+        n_channels = len(names) or self._calibration.n_channels
+        try:
+            if self._channel_names and names and tuple(names) != self._channel_names:
+                raise SignalLayerError(
+                    f'channel names {names} differ from the sensor\'s {list(self._channel_names)}')
+            if n_channels != self._calibration.n_channels:
+                raise SignalLayerError(
+                    f'{n_channels} channels given, the sensor has {self._calibration.n_channels}')
+            cal = fit_calibration(
+                list(request.known_force_n), list(request.mean_voltage_v),
+                channel_names=names, n_channels=n_channels)
+        except SignalLayerError as exc:
+            response.success = False
+            response.message = str(exc)
+            return response
+        result = self.set_parameters([
+            Parameter('calibration.gain_v_per_n', value=list(cal.gain_v_per_n)),
+            Parameter('calibration.offset_v', value=list(cal.offset_v)),
+        ])
+        refused = [r.reason for r in result if not r.successful]
+        response.gain_v_per_n = list(cal.gain_v_per_n)
+        response.offset_v = list(cal.offset_v)
+        response.r_squared = list(cal.r_squared)
+        if refused:
+            response.success = False
+            response.message = '; '.join(refused)
+            return response
+        response.success = True
+        response.message = 'calibration applied'
+        if request.save_path:
+            try:
+                path = save_calibration(cal, request.save_path, self.get_name())
+            except SignalLayerError as exc:
+                response.success = False
+                response.message = f'calibration applied but not saved: {exc}'
+                return response
+            response.message = f'calibration applied and written to {path}'
+        return response
+
+
+def main(args: list[str] | None = None) -> None:
+    """Run the force_sensor node until SIGINT or SIGTERM."""
+    run_node(ForceSensorNode, args)
+
+
+if __name__ == '__main__':
+    main()
+

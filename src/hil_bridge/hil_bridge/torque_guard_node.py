@@ -1,0 +1,165 @@
+"""torque_guard node: ``/torque_cmd`` -> checks -> ``/device/torque_cmd`` (thesis 001 section 4.7).
+
+The rules are those of :class:`hil_bridge.torque_guard.TorqueGuard`. Every command is answered at
+once with a command of the same stamp on ``/device/torque_cmd`` (the command itself, clipped to
+the limits, or zero torque when it is unusable or the emergency stop is engaged). The loop clock
+is the stamp of ``/joint_states``: before the first valid command, and when more than
+``watchdog_timeout_samples`` samples have passed without one, zero torque is sent stamped with
+the current ``/joint_states`` stamp. On shutdown (SIGINT, SIGTERM) a last zero-torque command is
+sent and acknowledged before the node goes away. Each command sent is followed by a
+``/torque_guard/status`` (haptic_msgs/GuardStatus) with the counters; in lockstep that is every
+sample. ``~/enable`` (std_srvs/SetBool) is the software emergency stop.
+"""
+
+from __future__ import annotations
+
+from haptic_msgs.msg import GuardStatus
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool
+
+from haptic_device_sim.arm import JOINT_NAMES
+from haptic_device_sim.ros_util import descriptor, ns_to_stamp, run_node, stamp_to_ns
+from haptic_device_sim.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE
+from hil_bridge.butterworth import SignalLayerError
+from hil_bridge.torque_guard import (
+    DEFAULT_WATCHDOG_TIMEOUT_SAMPLES,
+    THESIS_TORQUE_LIMITS_NM,
+    GuardOutput,
+    TorqueGuard,
+)
+
+__all__ = ['TorqueGuardNode', 'main', 'SHUTDOWN_ACK_TIMEOUT_S']
+
+NODE_NAME = 'torque_guard'
+# Longest wait for the subscribers to acknowledge the shutdown zero-torque command [s].
+SHUTDOWN_ACK_TIMEOUT_S = 1.0
+MAX_WATCHDOG_SAMPLES = 100_000
+
+
+class TorqueGuardNode(Node):
+    """Torque limits, NaN/Inf and name checks, watchdog, emergency stop, zero on shutdown."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        self.declare_parameter(
+            'sample_rate', 1000.0,
+            descriptor('Sample rate of the loop [Hz] (the watchdog counts /joint_states samples)',
+                       float_range=(MIN_SAMPLE_RATE, MAX_SAMPLE_RATE)))
+        self.declare_parameter(
+            'joint_names', list(JOINT_NAMES),
+            descriptor('Guarded joints, in the order of /device/torque_cmd', read_only=True))
+        self.declare_parameter(
+            'torque_limits', list(THESIS_TORQUE_LIMITS_NM),
+            descriptor('Per-joint torque limit [Nm] (thesis 4.2.2: NSK motors 88.2, 9.8 Nm)',
+                       read_only=True))
+        self.declare_parameter(
+            'watchdog_timeout_samples', DEFAULT_WATCHDOG_TIMEOUT_SAMPLES,
+            descriptor('Samples of the loop clock without a valid command before zero torque '
+                       '[samples]', int_range=(1, MAX_WATCHDOG_SAMPLES)))
+        self.guard = TorqueGuard(
+            tuple(self.get_parameter('joint_names').value),
+            tuple(float(x) for x in self.get_parameter('torque_limits').value),
+            int(self.get_parameter('watchdog_timeout_samples').value),
+        )
+        self._pending_timeout: int | None = None
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._pub = self.create_publisher(JointState, '/device/torque_cmd', 10)
+        self._status_pub = self.create_publisher(GuardStatus, '/torque_guard/status', 10)
+        self.create_subscription(JointState, '/torque_cmd', self._on_command, 10)
+        self.create_subscription(JointState, '/joint_states', self._on_joint_states, 10)
+        self.create_service(SetBool, '~/enable', self._on_enable)
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        for p in params:
+            if p.name == 'watchdog_timeout_samples':
+                value = p.value
+                if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                    return SetParametersResult(
+                        successful=False,
+                        reason=f'watchdog_timeout_samples must be an integer >= 1, got {value!r}')
+                self._pending_timeout = value
+        return SetParametersResult(successful=True)
+
+    def _apply_pending(self) -> None:
+        if self._pending_timeout is not None:
+            self.guard.set_params(watchdog_timeout_samples=self._pending_timeout)
+            self._pending_timeout = None
+
+    def _send(self, out: GuardOutput) -> None:
+        cmd = JointState()
+        cmd.header.stamp = ns_to_stamp(out.stamp_ns)
+        cmd.name = list(self.guard.joint_names)
+        cmd.effort = list(out.effort)
+        self._pub.publish(cmd)
+        c = self.guard.counts
+        status = GuardStatus()
+        status.header.stamp = cmd.header.stamp
+        status.joint_names = cmd.name
+        status.enabled = self.guard.enabled
+        status.intervention = out.intervention
+        status.torque_requested = list(out.requested)
+        status.torque_sent = list(out.effort)
+        status.torque_limit = list(self.guard.torque_limits)
+        status.count_clip = c.clip
+        status.count_nan = c.nan
+        status.count_inf = c.inf
+        status.count_names = c.names
+        status.count_length = c.length
+        status.count_stale = c.stale
+        status.count_disabled = c.disabled
+        status.count_startup = c.startup
+        status.count_valid = c.valid
+        status.samples_since_valid = min(self.guard.samples_since_valid, 2**32 - 1)
+        self._status_pub.publish(status)
+
+    def _on_joint_states(self, msg: JointState) -> None:
+        self._apply_pending()
+        out = self.guard.tick(stamp_to_ns(msg.header.stamp))
+        if out is not None:
+            self._send(out)
+
+    def _on_command(self, msg: JointState) -> None:
+        self._apply_pending()
+        try:
+            out = self.guard.command(msg.name, msg.effort, stamp_to_ns(msg.header.stamp))
+        except (SignalLayerError, TypeError, ValueError) as exc:
+            self.get_logger().error(f'command refused: {exc}', throttle_duration_sec=1.0)
+            return
+        if out.intervention not in ('none', 'clip'):
+            self.get_logger().warning(
+                f'command {out.stamp_ns} ns replaced by zero torque: {out.intervention}',
+                throttle_duration_sec=1.0)
+        self._send(out)
+
+    def _on_enable(self, request: SetBool.Request, response: SetBool.Response):
+        out = self.guard.set_enabled(request.data)
+        if out is not None:
+            self._send(out)
+        response.success = True
+        response.message = 'torque enabled' if request.data else 'emergency stop: zero torque'
+        self.get_logger().warning(response.message)
+        return response
+
+    def send_shutdown_zero(self) -> bool:
+        """Send the final zero-torque command; True when every subscriber acknowledged it."""
+        self._send(self.guard.shutdown())
+        return self._pub.wait_for_all_acked(Duration(seconds=SHUTDOWN_ACK_TIMEOUT_S))
+
+
+def _on_shutdown(node: TorqueGuardNode) -> None:
+    acked = node.send_shutdown_zero()
+    if not acked:
+        node.get_logger().error('shutdown zero-torque command not acknowledged in time')
+
+
+def main(args: list[str] | None = None) -> None:
+    """Run the torque_guard node until SIGINT or SIGTERM, then send zero torque."""
+    run_node(TorqueGuardNode, args, on_shutdown=_on_shutdown)
+
+
+if __name__ == '__main__':
+    main()
