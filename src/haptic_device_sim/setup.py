@@ -24,6 +24,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
+            'device_node = haptic_device_sim.device_node:main',
         ],
     },
 )

@@ -19,6 +19,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from haptic_device_sim.errors import DeviceSimError
+
 __all__ = [
     'ArmModel',
     'ArmModelError',
@@ -36,7 +38,7 @@ URDF_FILE = 'two_link_arm.urdf'
 PACKAGE = 'haptic_device_sim'
 
 
-class ArmModelError(ValueError):
+class ArmModelError(DeviceSimError):
     """The arm model cannot be built or was given arguments of the wrong shape."""
 
 
@@ -124,6 +126,27 @@ class ArmModel:
             float(self.model.frames[self.tool_id].placement.translation[0]),
         )
         self.link_masses = (float(self.model.inertias[1].mass), float(self.model.inertias[2].mass))
+        self._tool_joint = int(self.model.frames[self.tool_id].parentJoint)
+        self._tool_body_inertia = self.model.inertias[self._tool_joint].copy()
+        self.tool_payload = 0.0
+
+    def set_tool_payload(self, mass: float) -> None:
+        """Rigidly attach a point mass at the tool point (e.g. the gripping hand) [kg].
+
+        Changes the dynamics of this instance only (mass matrix, nonlinear effects, ABA); 0
+        removes the payload. Kinematics are unchanged.
+
+        Raises:
+            ArmModelError: for a negative or non-finite mass.
+        """
+        mass = float(mass)
+        if not np.isfinite(mass) or mass < 0.0:
+            raise ArmModelError(f'tool payload must be a finite mass >= 0 kg, got {mass}')
+        point = pin.Inertia(
+            mass, self.model.frames[self.tool_id].placement.translation.copy(), np.zeros((3, 3))
+        )
+        self.model.inertias[self._tool_joint] = self._tool_body_inertia + point
+        self.tool_payload = mass
 
     @staticmethod
     def _vec(v: np.ndarray, name: str) -> np.ndarray:

@@ -1,0 +1,361 @@
+"""The simulated haptic device, one sample at a time: plant, sensors and operator (ROS-free).
+
+One sample of the thesis' rig (001, ch. 4): the DSP reads the resolvers and the force sensor at
+``t_k``, the controller's torque command is held over ``[t_k, t_k+1)`` (after
+``command_delay_steps`` samples of transport delay), the plant (:mod:`haptic_device_sim.plant`)
+integrates the arm with the operator's hand (:mod:`haptic_device_sim.operator`), and the sensors
+(:mod:`haptic_device_sim.sensors`) produce the readings of ``t_k+1``.
+
+Usage::
+
+    sim = DeviceSimulator(DeviceConfig(noise_std_v=0.0))
+    s = sim.reset()                       # the sample at t0
+    for _ in range(1000):
+        s = sim.update(tau_cmd, 1e-3)     # next sample; s.position, s.volts, s.tool_position, ...
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from haptic_device_sim.arm import ArmModel
+from haptic_device_sim.errors import DeviceSimError
+from haptic_device_sim.operator import (
+    PROFILES,
+    FollowProfile,
+    HoldProfile,
+    OperatorHand,
+    SinusoidProfile,
+    WaypointProfile,
+)
+from haptic_device_sim.plant import ArmPlant, JointFriction, MotorModel
+from haptic_device_sim.sensors import (
+    THESIS_GAIN_V_PER_LB,
+    THESIS_RESOLVER_COUNTS,
+    THESIS_ZERO_LOAD_V,
+    JointSensing,
+    StrainGauge,
+)
+
+__all__ = ['DeviceConfig', 'DeviceSample', 'DeviceSimulator']
+
+
+@dataclass
+class DeviceConfig:
+    """Parameters of the simulated device (units in the names' docs; defaults: README).
+
+    Attributes:
+        urdf_path: URDF of the arm; '' = the shipped one.
+        substeps: integration substeps per sample.
+        initial_position: joint angles at reset [rad].
+        initial_velocity: joint velocities at reset [rad/s].
+        torque_limits: motor peak torques [Nm]; empty = the URDF's effort limits (88.2, 9.8).
+        dac_bits: D/A resolution over [-limit, +limit] [bits].
+        motor_bandwidth_hz: torque-loop bandwidth per motor [Hz].
+        viscous_friction: viscous friction per joint [Nm s/rad].
+        coulomb_friction: Coulomb friction per joint [Nm].
+        resolver_counts_per_rev: resolver resolution per joint [counts/rev].
+        gain_v_per_lb: force-sensor sensitivity per channel [V/lbf].
+        zero_load_v: force-sensor output at zero load [V].
+        noise_std_v: force-sensor voltage noise, standard deviation [V].
+        adc_bits: A/D resolution [bits].
+        adc_full_scale_v: A/D range +- [V].
+        seed: seed of the sensor noise.
+        m_h: hand mass [kg].
+        b_h: hand damping [N s/m].
+        k_h: hand stiffness [N/m].
+        grip: the hand holds the handle.
+        profile: voluntary motion: 'hold', 'waypoints', 'sinusoid' or 'follow'.
+        hold_points: flat x, y list of hold points in base_link [m].
+        hold_durations: time at each hold point [s].
+        waypoints: flat x, y list of waypoints in base_link [m].
+        waypoint_speed: speed along the waypoints [m/s].
+        sinusoid_amplitude: [m].
+        sinusoid_frequency: [Hz].
+        sinusoid_direction: direction in base_link.
+        command_delay_steps: samples between a command's stamp and its application.
+    """
+
+    urdf_path: str = ''
+    substeps: int = 1
+    initial_position: Sequence[float] = (0.0, 1.5707963267948966)
+    initial_velocity: Sequence[float] = (0.0, 0.0)
+    torque_limits: Sequence[float] = ()
+    dac_bits: int = 12
+    motor_bandwidth_hz: Sequence[float] = (200.0, 200.0)
+    viscous_friction: Sequence[float] = (0.05, 0.005)
+    coulomb_friction: Sequence[float] = (0.2, 0.03)
+    resolver_counts_per_rev: Sequence[int] = THESIS_RESOLVER_COUNTS
+    gain_v_per_lb: Sequence[float] = THESIS_GAIN_V_PER_LB
+    zero_load_v: Sequence[float] = THESIS_ZERO_LOAD_V
+    noise_std_v: float = 0.001
+    adc_bits: int = 16
+    adc_full_scale_v: float = 5.0
+    seed: int = 0
+    m_h: float = 1.0
+    b_h: float = 10.0
+    k_h: float = 300.0
+    grip: bool = True
+    profile: str = 'hold'
+    hold_points: Sequence[float] = ()
+    hold_durations: Sequence[float] = ()
+    waypoints: Sequence[float] = ()
+    waypoint_speed: float = 0.05
+    sinusoid_amplitude: float = 0.02
+    sinusoid_frequency: float = 0.5
+    sinusoid_direction: Sequence[float] = (1.0, 0.0)
+    command_delay_steps: int = 0
+
+
+@dataclass
+class DeviceSample:
+    """Everything the device shows at one sample (measurements) and its ground truth.
+
+    Attributes:
+        time: plant time [s].
+        position: joint angles as the resolvers give them [rad].
+        velocity: backward difference of ``position`` [rad/s].
+        effort: torque the motors apply [Nm].
+        counts: A/D codes of the force-sensor channels [counts].
+        volts: quantized force-sensor voltages [V].
+        true_position, true_velocity, true_acceleration: joint state [rad, rad/s, rad/s^2].
+        friction_torque: friction torque acting on the joints [Nm].
+        tool_position, tool_velocity, tool_acceleration: tool point in base_link [m, m/s, m/s^2].
+        interaction_force: force the device applies to the hand, base_link [N].
+        interaction_force_tool: the same in the tool frame [N].
+        hand_target: voluntary hand position, base_link [m].
+        grip: the hand holds the handle.
+        applied_command_age: samples between the applied command's stamp and this sample's
+            predecessor (-1: no command applied yet).
+    """
+
+    time: float
+    position: np.ndarray
+    velocity: np.ndarray
+    effort: np.ndarray
+    counts: np.ndarray
+    volts: np.ndarray
+    true_position: np.ndarray
+    true_velocity: np.ndarray
+    true_acceleration: np.ndarray
+    friction_torque: np.ndarray
+    tool_position: np.ndarray
+    tool_velocity: np.ndarray
+    tool_acceleration: np.ndarray
+    interaction_force: np.ndarray
+    interaction_force_tool: np.ndarray
+    hand_target: np.ndarray
+    grip: bool
+    applied_command_age: int = -1
+    extra: dict = field(default_factory=dict)
+
+
+def make_profile(config: DeviceConfig):
+    """The voluntary-motion profile that ``config`` describes."""
+    if config.profile == 'hold':
+        return HoldProfile(config.hold_points, config.hold_durations)
+    if config.profile == 'waypoints':
+        return WaypointProfile(config.waypoints, config.waypoint_speed)
+    if config.profile == 'sinusoid':
+        return SinusoidProfile(
+            config.sinusoid_amplitude, config.sinusoid_frequency, config.sinusoid_direction
+        )
+    if config.profile == 'follow':
+        return FollowProfile()
+    raise DeviceSimError(f'profile must be one of {PROFILES}, got {config.profile!r}')
+
+
+class DeviceSimulator:
+    """The device's plant, sensors and operator, stepped one sample at a time.
+
+    Args:
+        config: parameters; see :class:`DeviceConfig`.
+    """
+
+    def __init__(self, config: DeviceConfig | None = None) -> None:
+        self.config = dataclasses.replace(config) if config is not None else DeviceConfig()
+        c = self.config
+        self.arm = ArmModel(c.urdf_path or None)
+        limits = c.torque_limits if len(c.torque_limits) else self.arm.torque_limits
+        self.motor = MotorModel(limits, c.dac_bits, c.motor_bandwidth_hz)
+        self.friction = JointFriction(c.viscous_friction, c.coulomb_friction)
+        self.plant = ArmPlant(self.arm, self.motor, self.friction, c.substeps)
+        self.joints = JointSensing(c.resolver_counts_per_rev)
+        self.gauge = StrainGauge(
+            c.gain_v_per_lb, c.zero_load_v, c.noise_std_v, c.adc_bits, c.adc_full_scale_v, c.seed
+        )
+        self.hand = OperatorHand(c.m_h, c.b_h, c.k_h, c.grip)
+        self.hand.profile = make_profile(c)
+        self._tool = self.arm.tool_id
+        self._data = self.arm.model.createData()
+        self.reset()
+
+    # --- parameters ------------------------------------------------------------------------------
+    def set_params(self, **changes) -> None:
+        """Change parameters by :class:`DeviceConfig` field name; effective at the next sample.
+
+        Structural fields (urdf_path, torque_limits, dac_bits, resolver_counts_per_rev, adc_bits,
+        adc_full_scale_v, seed, initial_position, initial_velocity) need a new simulator.
+
+        Raises:
+            DeviceSimError: for an unknown or structural field, or a bad value (then nothing
+                is changed).
+        """
+        structural = {
+            'urdf_path', 'torque_limits', 'dac_bits', 'resolver_counts_per_rev', 'adc_bits',
+            'adc_full_scale_v', 'seed', 'initial_position', 'initial_velocity',
+        }
+        names = {f.name for f in dataclasses.fields(DeviceConfig)}
+        for name in changes:
+            if name not in names:
+                raise DeviceSimError(f'unknown device parameter {name!r}')
+            if name in structural:
+                raise DeviceSimError(f'{name} is structural: build a new DeviceSimulator')
+        new = dataclasses.replace(self.config, **changes)
+        # Validate everything first by building the parts, then commit.
+        friction = JointFriction(new.viscous_friction, new.coulomb_friction)
+        probe = MotorModel(self.motor.torque_limits, self.motor.dac_bits, new.motor_bandwidth_hz)
+        hand = OperatorHand(new.m_h, new.b_h, new.k_h, new.grip)
+        profile_changed = any(
+            k in changes
+            for k in (
+                'profile', 'hold_points', 'hold_durations', 'waypoints', 'waypoint_speed',
+                'sinusoid_amplitude', 'sinusoid_frequency', 'sinusoid_direction',
+            )
+        )
+        profile = make_profile(new) if profile_changed else None
+        gauge_probe = StrainGauge(
+            new.gain_v_per_lb, new.zero_load_v, new.noise_std_v, new.adc_bits,
+            new.adc_full_scale_v, new.seed,
+        )
+        del gauge_probe
+        if int(new.command_delay_steps) != new.command_delay_steps or new.command_delay_steps < 0:
+            raise DeviceSimError(
+                f'command_delay_steps must be an integer >= 0, got {new.command_delay_steps!r}'
+            )
+        self.plant.set_substeps(new.substeps)
+        self.friction.viscous, self.friction.coulomb = friction.viscous, friction.coulomb
+        self.motor.set_bandwidth(probe.bandwidth_hz)
+        self.gauge.set_calibration(new.gain_v_per_lb, new.zero_load_v)
+        self.gauge.set_noise(new.noise_std_v)
+        self.hand.set_impedance(hand.m_h, hand.b_h, hand.k_h)
+        self.hand.grip = hand.grip
+        self.plant.set_payload(self.hand.payload)
+        if profile is not None:
+            self.hand.set_profile(profile, x_start=self._last.tool_position, t0=self.plant.time)
+        if new.command_delay_steps != self.config.command_delay_steps:
+            self._resize_delay(int(new.command_delay_steps))
+        self.config = new
+
+    def _resize_delay(self, steps: int) -> None:
+        old = list(self._queue)
+        self._queue = collections.deque(maxlen=steps + 1)
+        pad = steps + 1 - len(old)
+        for _ in range(max(0, pad)):
+            self._queue.append((np.zeros(2), -1))
+        for item in old[-(steps + 1):]:
+            self._queue.append(item)
+
+    # --- stepping --------------------------------------------------------------------------------
+    def reset(self, t0: float = 0.0) -> DeviceSample:
+        """Back to the initial state at plant time ``t0`` [s]; returns the first sample."""
+        c = self.config
+        self.plant.set_payload(self.hand.payload)
+        self.plant.reset(c.initial_position, c.initial_velocity, t0)
+        self.joints.reset()
+        self.gauge.reset()
+        x0 = self.arm.forward_kinematics(self.plant.q)
+        self.hand.reset(x0, t0)
+        self._queue: collections.deque = collections.deque(maxlen=int(c.command_delay_steps) + 1)
+        self._resize_delay(int(c.command_delay_steps))
+        self._k = 0
+        self._last = self._measure(1.0, -1)
+        return self._last
+
+    @property
+    def sample(self) -> DeviceSample:
+        """The newest sample."""
+        return self._last
+
+    def set_operator_target(self, x: Sequence[float]) -> None:
+        """Target of the 'follow' profile, base_link [m] (ignored by the other profiles)."""
+        if isinstance(self.hand.profile, FollowProfile):
+            self.hand.profile.set_target(x)
+
+    def set_operator_force(self, f: Sequence[float]) -> None:
+        """Extra force of the operator on the handle, base_link [N]."""
+        f = np.asarray(f, dtype=float).reshape(-1)[:2]
+        if f.shape != (2,) or not np.all(np.isfinite(f)):
+            raise DeviceSimError(f'operator force must be a finite [x, y] in N, got {f!r}')
+        self.hand.external_force = f
+
+    def update(
+        self, tau_cmd: np.ndarray | None, dt: float, command_sample: int | None = None
+    ) -> DeviceSample:
+        """Apply a command over ``[t_k, t_k + dt)`` and return the sample at ``t_k + dt``.
+
+        The command is applied ``command_delay_steps`` samples later (zero torque until then).
+
+        Args:
+            tau_cmd: torque command [Nm]; None = no command (zero torque).
+            dt: sample period [s].
+            command_sample: index of the sample the command was computed from (0 = the sample
+                of :meth:`reset`); default: the current sample k.
+        """
+        k = self._k
+        if tau_cmd is None:
+            self._queue.append((np.zeros(2), -1))
+        else:
+            origin = k if command_sample is None else int(command_sample)
+            self._queue.append((np.asarray(tau_cmd, dtype=float), origin))
+        tau, k_cmd = self._queue[0]
+        hand = self.hand
+        needs_hand = hand.grip or bool(hand.external_force[0] or hand.external_force[1])
+        self.plant.update(tau, dt, hand.force if needs_hand else None)
+        self._k = k + 1
+        self._last = self._measure(dt, k - k_cmd if k_cmd >= 0 else -1)
+        return self._last
+
+    def _measure(self, dt: float, age: int) -> DeviceSample:
+        plant = self.plant
+        model, data, tool = self.arm.model, self._data, self._tool
+        q, v, a = plant.q, plant.v, plant.a
+        pin.forwardKinematics(model, data, q, v, a)
+        pin.updateFramePlacement(model, data, tool)
+        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        x = data.oMf[tool].translation[:2].copy()
+        xd = pin.getFrameVelocity(model, data, tool, lwa).linear[:2].copy()
+        xdd = pin.getFrameClassicalAcceleration(model, data, tool, lwa).linear[:2].copy()
+        t = plant.time
+        f = self.hand.interaction_force(t, x, xd, xdd)
+        th = q[0] + q[1]
+        c, s = np.cos(th), np.sin(th)
+        f_tool = np.array([c * f[0] + s * f[1], -s * f[0] + c * f[1]])
+        counts, volts = self.gauge.read(f_tool)
+        q_meas, v_est = self.joints.update(q, dt)
+        return DeviceSample(
+            time=t,
+            position=q_meas,
+            velocity=v_est,
+            effort=plant.motor.torque.copy(),
+            counts=counts,
+            volts=volts,
+            true_position=q.copy(),
+            true_velocity=v.copy(),
+            true_acceleration=a.copy(),
+            friction_torque=plant.friction_torque.copy(),
+            tool_position=x,
+            tool_velocity=xd,
+            tool_acceleration=xdd,
+            interaction_force=np.asarray(f, dtype=float).copy(),
+            interaction_force_tool=f_tool,
+            hand_target=np.array(self.hand.target(t)[0], dtype=float),
+            grip=self.hand.grip,
+            applied_command_age=age,
+        )

@@ -1,0 +1,567 @@
+"""ROS 2 node ``haptic_device``: the simulated NSK arm, its sensors, the operator, the loop clock.
+
+A thin adapter around :class:`haptic_device_sim.device.DeviceSimulator` (ARCHITECTURE.md, "Time"):
+
+- ``clock_mode: lockstep``: after ``~/start`` (or with ``autostart``) the node publishes
+  ``/clock``, ``joint_states``, ``force_sensor/raw``, ``device/ground_truth`` and ``device/timing``
+  for sample k (stamp ``t_k``; the first sample is k = 1 at ``t_1 = 1 / sample_rate``), then waits
+  for ``device/torque_cmd`` stamped ``t_k``. On it, it integrates ``[t_k, t_k+1)`` and publishes
+  sample k+1 from inside that callback. A command with another stamp, wrong joint names or a wrong
+  length is refused and counted. A command that does not arrive within ``command_timeout`` wall-
+  clock seconds is a counted fault: the step is taken with zero torque and the loop goes on.
+- ``clock_mode: realtime``: the node steps on the wall clock at ``sample_rate`` and applies the
+  newest valid command; it publishes the lateness of every step, its deadline misses and the age
+  of the command it applied. No ``/clock``.
+
+Stamps are integer nanoseconds, ``t_k+1 = t_k + round(1e9 / sample_rate)`` (exact for 1000, 800,
+500 and 200 Hz).
+"""
+
+from __future__ import annotations
+
+import array
+import math
+import time
+
+import numpy as np
+from geometry_msgs.msg import PointStamped, WrenchStamped
+from haptic_msgs.msg import AnalogReading, DeviceGroundTruth, LoopTiming
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterUninitializedException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from haptic_device_sim.arm import JOINT_NAMES, TOOL_FRAME, ArmModel
+from haptic_device_sim.device import DeviceConfig, DeviceSimulator
+from haptic_device_sim.errors import DeviceSimError
+from haptic_device_sim.operator import PROFILES
+from haptic_device_sim.ros_util import descriptor, ns_to_stamp, run_node, stamp_to_ns
+from haptic_device_sim.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE
+
+__all__ = ['DeviceNode', 'main', 'period_ns']
+
+NODE_NAME = 'haptic_device'
+CLOCK_MODES = ('lockstep', 'realtime')
+CHANNEL_NAMES = ('fx', 'fy')
+# Realtime: most samples taken in one timer callback to catch up after a stall.
+MAX_CATCH_UP = 50
+# Realtime: recent stamps remembered to compute the age of a command [samples].
+STAMP_MEMORY = 1000
+# Lockstep: the missing-command watchdog looks this many times per timeout.
+WATCHDOG_CHECKS_PER_TIMEOUT = 4
+_D = float
+
+
+def period_ns(sample_rate: float) -> int:
+    """Sample period [ns] at ``sample_rate`` [Hz], rounded to the nanosecond."""
+    return int(round(1e9 / sample_rate))
+
+
+def _darray(values) -> array.array:
+    return array.array('d', values)
+
+
+# ROS parameter -> (DeviceConfig field, descriptor text, read_only, float_range / int_range)
+_PARAMS = {
+    'substeps': ('substeps', 'integration substeps per sample [-]', False, (1, 1000)),
+    'command_delay_steps': (
+        'command_delay_steps',
+        'samples between the stamp of a torque command and the sample it is applied at '
+        '[samples]',
+        False,
+        (0, 10000),
+    ),
+    'urdf_path': ('urdf_path', "URDF of the arm; '' = share/haptic_device_sim/urdf", True, None),
+    'initial_position': ('initial_position', 'joint angles at start [rad] (joint1, joint2)', True,
+                         None),
+    'initial_velocity': ('initial_velocity', 'joint velocities at start [rad/s]', True, None),
+    'motor.torque_limits': (
+        'torque_limits', 'peak torque of the NSK motors, physical saturation [Nm] (thesis 4.2.1)',
+        True, None),
+    'motor.dac_bits': ('dac_bits', 'D/A resolution over [-limit, +limit] [bits] (DS2101: 12)',
+                       True, (0, 32)),
+    'motor.bandwidth_hz': ('motor_bandwidth_hz',
+                           'bandwidth of the first-order torque loop per motor [Hz]', False, None),
+    'friction.viscous': ('viscous_friction', 'viscous friction per joint [Nm s/rad]', False, None),
+    'friction.coulomb': ('coulomb_friction', 'Coulomb friction per joint [Nm]', False, None),
+    'resolver.counts_per_rev': (
+        'resolver_counts_per_rev', 'resolver resolution per joint [counts/rev] (thesis 4.2.3)',
+        True, None),
+    'force_sensor.gain_v_per_lb': (
+        'gain_v_per_lb', 'strain-gauge sensitivity per channel (tool x, y) [V/lbf] (thesis 5.2)',
+        False, None),
+    'force_sensor.zero_load_v': ('zero_load_v', 'output at zero load per channel [V]', False,
+                                 None),
+    'force_sensor.noise_std_v': ('noise_std_v', 'Gaussian voltage noise, standard deviation [V]',
+                                 False, (0.0, 5.0)),
+    'force_sensor.adc_bits': ('adc_bits', 'A/D resolution [bits] (DS2002: 16)', True, (2, 32)),
+    'force_sensor.adc_full_scale_v': ('adc_full_scale_v', 'A/D input range +- [V]', True,
+                                      (0.001, 100.0)),
+    'seed': ('seed', 'seed of the sensor noise [-]', True, (0, 2**31 - 1)),
+    'operator.m_h': ('m_h', 'mass of the operator hand and arm at the handle [kg]', False,
+                     (0.0, 100.0)),
+    'operator.b_h': ('b_h', 'damping of the operator hand [N s/m]', False, (0.0, 10000.0)),
+    'operator.k_h': ('k_h', 'stiffness of the operator hand [N/m]', False, (0.0, 1e6)),
+    'operator.grip': ('grip', 'true while the hand grips the handle', False, None),
+    'operator.profile': ('profile', f'voluntary motion, one of {PROFILES}', False, None),
+    'operator.hold_points': ('hold_points', 'hold points x1, y1, x2, y2, ... base_link [m]',
+                             False, None),
+    'operator.hold_durations': ('hold_durations', 'time at each hold point [s]', False, None),
+    'operator.waypoints': ('waypoints', 'waypoints x1, y1, ... base_link [m]', False, None),
+    'operator.speed': ('waypoint_speed', 'speed along the waypoints [m/s]', False, (1e-6, 10.0)),
+    'operator.sinusoid_amplitude': ('sinusoid_amplitude', 'sinusoid amplitude [m]', False,
+                                    (0.0, 1.0)),
+    'operator.sinusoid_frequency': ('sinusoid_frequency', 'sinusoid frequency [Hz]', False,
+                                    (0.0, 100.0)),
+    'operator.sinusoid_direction': ('sinusoid_direction', 'sinusoid direction [x, y] base_link',
+                                    False, None),
+}
+_LENGTH_2 = {
+    'initial_position', 'initial_velocity', 'motor.torque_limits', 'motor.bandwidth_hz',
+    'friction.viscous', 'friction.coulomb', 'resolver.counts_per_rev',
+    'force_sensor.gain_v_per_lb', 'force_sensor.zero_load_v', 'operator.sinusoid_direction',
+}
+_NONNEGATIVE = {'friction.viscous', 'friction.coulomb'}
+_POSITIVE = {'motor.torque_limits', 'motor.bandwidth_hz', 'resolver.counts_per_rev'}
+_OPTIONAL_ARRAYS = {'operator.hold_points', 'operator.hold_durations', 'operator.waypoints'}
+
+
+class DeviceNode(Node):
+    """The ``haptic_device`` node (module docstring); keyword arguments go to ``Node``."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        arm = ArmModel(None)
+        base = DeviceConfig(torque_limits=tuple(arm.torque_limits.tolist()))
+        self._declare_node_params()
+        self._declare_device_params(base, arm)
+        config = self._config_from_params(base)
+        self._check_arm(config)
+        try:
+            self.sim = DeviceSimulator(config)
+        except DeviceSimError as err:
+            raise DeviceSimError(f'{NODE_NAME}: bad parameters: {err}') from err
+        self.clock_mode = self.get_parameter('clock_mode').value
+        self.sample_rate = float(self.get_parameter('sample_rate').value)
+        self.command_timeout = float(self.get_parameter('command_timeout').value)
+        self._period_ns = period_ns(self.sample_rate)
+
+        self._pub_clock = self.create_publisher(ClockMsg, '/clock', 10)
+        self._pub_joints = self.create_publisher(JointState, 'joint_states', 10)
+        self._pub_raw = self.create_publisher(AnalogReading, 'force_sensor/raw', 10)
+        self._pub_truth = self.create_publisher(DeviceGroundTruth, 'device/ground_truth', 10)
+        self._pub_timing = self.create_publisher(LoopTiming, 'device/timing', 10)
+        self._sub_cmd = self.create_subscription(
+            JointState, 'device/torque_cmd', self._on_command, 10
+        )
+        self._sub_target = self.create_subscription(
+            PointStamped, 'operator/target', self._on_target, 10
+        )
+        self._sub_wrench = self.create_subscription(
+            WrenchStamped, 'operator/wrench', self._on_wrench, 10
+        )
+        self._srv_start = self.create_service(Trigger, '~/start', self._on_start)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.started = False
+        self.k = 0
+        self.stamp_ns = 0
+        self.missed_commands = 0
+        self.refused_commands = 0
+        self.deadline_misses = 0
+        self._waiting = False
+        self._wait_since = 0.0
+        self._lateness = 0.0
+        self._age = -1
+        self._timer = None
+        self._latest_cmd: tuple[int, np.ndarray] | None = None
+        self._stamp_to_k: dict[int, int] = {}
+        self.pause_at: int | None = None
+        self._pending: JointState | None = None
+        self._make_messages()
+        if self.get_parameter('autostart').value:
+            self.start()
+
+    # --- parameters ------------------------------------------------------------------------------
+    def _declare_node_params(self) -> None:
+        self.declare_parameter(
+            'sample_rate', 1000.0,
+            descriptor('loop sample rate [Hz]', float_range=(MIN_SAMPLE_RATE, MAX_SAMPLE_RATE)),
+        )
+        self.declare_parameter(
+            'clock_mode', 'lockstep',
+            descriptor(f'time base, one of {CLOCK_MODES}', read_only=True,
+                       additional_constraints=' | '.join(CLOCK_MODES)),
+        )
+        self.declare_parameter(
+            'autostart', False,
+            descriptor('start stepping at construction (else on ~/start)', read_only=True),
+        )
+        self.declare_parameter(
+            'command_timeout', 1.0,
+            descriptor('lockstep: wall-clock time to wait for the torque command of a sample '
+                       'before it is counted missing [s]', float_range=(1e-3, 3600.0)),
+        )
+
+    def _declare_device_params(self, base: DeviceConfig, arm: ArmModel) -> None:
+        for name, (field, text, read_only, rng) in _PARAMS.items():
+            default = getattr(base, field)
+            if isinstance(default, tuple | list):
+                if name in _OPTIONAL_ARRAYS:
+                    value = Parameter.Type.DOUBLE_ARRAY
+                elif name == 'resolver.counts_per_rev':
+                    value = [int(v) for v in default]
+                else:
+                    value = [float(v) for v in default]
+            else:
+                value = default
+            float_range = int_range = None
+            if rng is not None:
+                if isinstance(value, int) and not isinstance(value, bool):
+                    int_range = rng
+                else:
+                    float_range = rng
+            desc = descriptor(text, read_only=read_only, float_range=float_range,
+                              int_range=int_range)
+            self.declare_parameter(name, value, desc)
+        self.declare_parameter(
+            'arm.link_lengths', list(arm.link_lengths),
+            descriptor('L1, L2 of the URDF [m] (thesis Appendix A: 0.2207, 0.1603)',
+                       read_only=True),
+        )
+        self.declare_parameter(
+            'arm.link_masses', list(arm.link_masses),
+            descriptor('m1, m2 of the URDF [kg] (thesis Appendix A: 12.88, 2.5)', read_only=True),
+        )
+
+    def _config_from_params(self, base: DeviceConfig) -> DeviceConfig:
+        values = {}
+        for name, (field, *_rest) in _PARAMS.items():
+            try:
+                value = self.get_parameter(name).value
+            except ParameterUninitializedException:
+                value = None
+            error = self._check_value(name, value)
+            if error:
+                raise DeviceSimError(f'{NODE_NAME}: {error}')
+            values[field] = self._to_field(name, value)
+        return DeviceConfig(**{**base.__dict__, **values})
+
+    def _check_arm(self, config: DeviceConfig) -> None:
+        arm = ArmModel(config.urdf_path or None)
+        for name, actual in (('arm.link_lengths', arm.link_lengths),
+                             ('arm.link_masses', arm.link_masses)):
+            given = self.get_parameter(name).value
+            if len(given) != 2 or not np.allclose(given, actual, rtol=0, atol=1e-9):
+                raise DeviceSimError(
+                    f'{NODE_NAME}: {name} = {list(given)} differs from the URDF '
+                    f'{arm.urdf_path} ({list(actual)}); change the URDF instead'
+                )
+
+    @staticmethod
+    def _to_field(name: str, value):
+        if name in _OPTIONAL_ARRAYS:
+            return tuple(value) if value is not None else ()
+        if isinstance(value, list | tuple | array.array):
+            return tuple(value)
+        return value
+
+    @staticmethod
+    def _check_value(name: str, value) -> str:
+        if name in _LENGTH_2:
+            if value is None or len(value) != 2:
+                return f'{name} must have 2 values (joint1/x, joint2/y), got {value!r}'
+            if not all(math.isfinite(v) for v in value):
+                return f'{name} must be finite, got {list(value)}'
+            if name in _NONNEGATIVE and min(value) < 0:
+                return f'{name} must be >= 0, got {list(value)}'
+            if name in _POSITIVE and min(value) <= 0:
+                return f'{name} must be > 0, got {list(value)}'
+        if name == 'operator.profile' and value not in PROFILES:
+            return f'operator.profile must be one of {PROFILES}, got {value!r}'
+        if name in ('operator.hold_points', 'operator.waypoints') and value is not None:
+            if len(value) % 2:
+                return f'{name} must be a flat list x1, y1, x2, y2, ... [m], got {list(value)}'
+        return ''
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        changes = {}
+        for p in params:
+            if p.name == 'sample_rate':
+                continue
+            if p.name == 'command_timeout':
+                continue
+            if p.name in ('clock_mode', 'autostart', 'arm.link_lengths', 'arm.link_masses'):
+                return SetParametersResult(successful=False, reason=f'{p.name} is read-only')
+            if p.name not in _PARAMS:
+                return SetParametersResult(successful=False, reason=f'unknown {p.name}')
+            error = self._check_value(p.name, p.value)
+            if error:
+                return SetParametersResult(successful=False, reason=error)
+            changes[_PARAMS[p.name][0]] = self._to_field(p.name, p.value)
+        if 'hold_points' in changes or 'hold_durations' in changes:
+            changes.setdefault('hold_points', self.sim.config.hold_points)
+            changes.setdefault('hold_durations', self.sim.config.hold_durations)
+        if changes:
+            try:
+                self.sim.set_params(**changes)
+            except DeviceSimError as err:
+                return SetParametersResult(successful=False, reason=str(err))
+        for p in params:
+            if p.name == 'sample_rate':
+                self.sample_rate = float(p.value)
+                self._period_ns = period_ns(self.sample_rate)
+                if self._timer is not None and self.clock_mode == 'realtime':
+                    self._restart_realtime_timer()
+            elif p.name == 'command_timeout':
+                self.command_timeout = float(p.value)
+                if self._timer is not None and self.clock_mode == 'lockstep':
+                    self._restart_watchdog()
+        return SetParametersResult(successful=True)
+
+    # --- messages --------------------------------------------------------------------------------
+    def _make_messages(self) -> None:
+        self._msg_js = JointState()
+        self._msg_js.name = list(JOINT_NAMES)
+        self._msg_raw = AnalogReading()
+        self._msg_raw.header.frame_id = TOOL_FRAME
+        self._msg_raw.channel_names = list(CHANNEL_NAMES)
+        self._msg_raw.full_scale_v = float(self.sim.gauge.full_scale_v)
+        self._msg_raw.resolution_bits = int(self.sim.gauge.adc_bits)
+        self._msg_truth = DeviceGroundTruth()
+        self._msg_truth.header.frame_id = 'base_link'
+        self._msg_truth.joint_names = list(JOINT_NAMES)
+        self._msg_timing = LoopTiming()
+        self._msg_timing.clock_mode = self.clock_mode
+        self._msg_clock = ClockMsg()
+
+    def _publish(self) -> None:
+        s = self.sim.sample
+        stamp = ns_to_stamp(self.stamp_ns)
+        if self.clock_mode == 'lockstep':
+            self._msg_clock.clock = stamp
+            self._pub_clock.publish(self._msg_clock)
+        js = self._msg_js
+        js.header.stamp = stamp
+        js.position = _darray(s.position.tolist())
+        js.velocity = _darray(s.velocity.tolist())
+        js.effort = _darray(s.effort.tolist())
+        self._pub_joints.publish(js)
+        raw = self._msg_raw
+        raw.header.stamp = stamp
+        raw.voltage = _darray(s.volts.tolist())
+        raw.counts = array.array('i', s.counts.tolist())
+        self._pub_raw.publish(raw)
+        if self._pub_truth.get_subscription_count():
+            self._publish_truth(s, stamp)
+        tm = self._msg_timing
+        tm.header.stamp = stamp
+        tm.sample = self.k
+        tm.missed_commands = self.missed_commands
+        tm.deadline_misses = self.deadline_misses
+        tm.lateness = self._lateness
+        tm.command_age_samples = self._age
+        tm.refused_commands = self.refused_commands
+        self._pub_timing.publish(tm)
+
+    def _publish_truth(self, s, stamp) -> None:
+        gt = self._msg_truth
+        gt.header.stamp = stamp
+        gt.position = _darray(s.true_position.tolist())
+        gt.velocity = _darray(s.true_velocity.tolist())
+        gt.acceleration = _darray(s.true_acceleration.tolist())
+        gt.motor_torque = _darray(s.effort.tolist())
+        gt.friction_torque = _darray(s.friction_torque.tolist())
+        gt.tool_position.x, gt.tool_position.y = s.tool_position.tolist()
+        gt.tool_velocity.x, gt.tool_velocity.y = s.tool_velocity.tolist()
+        gt.tool_acceleration.x, gt.tool_acceleration.y = s.tool_acceleration.tolist()
+        f = s.interaction_force.tolist()
+        gt.interaction_force.x, gt.interaction_force.y = f
+        ht = s.hand_target.tolist()
+        gt.hand_target.x, gt.hand_target.y = ht
+        gt.grip = bool(s.grip)
+        self._pub_truth.publish(gt)
+
+    # --- loop ------------------------------------------------------------------------------------
+    def start(self) -> bool:
+        """Publish sample 1 and begin stepping; False if already started."""
+        if self.started:
+            return False
+        self.started = True
+        self.k = 1
+        self.stamp_ns = self._period_ns
+        if self.clock_mode == 'realtime':
+            self.stamp_ns = self.get_clock().now().nanoseconds
+        self.sim.reset(t0=self.stamp_ns * 1e-9)
+        self._remember_stamp()
+        self._age = -1
+        if self.clock_mode == 'lockstep':
+            self._waiting = True
+            self._wait_since = time.monotonic()
+            self._publish()
+            self._restart_watchdog()
+        else:
+            self._next_deadline = time.monotonic_ns() + self._period_ns
+            self._publish()
+            self._restart_realtime_timer()
+        return True
+
+    def _on_start(self, request: Trigger.Request, response: Trigger.Response):  # noqa: ARG002
+        response.success = self.start()
+        response.message = (
+            f'{self.clock_mode} loop started at {self.sample_rate:g} Hz'
+            if response.success else 'already started'
+        )
+        return response
+
+    def _restart_watchdog(self) -> None:
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+        self._timer = self.create_timer(
+            self.command_timeout / WATCHDOG_CHECKS_PER_TIMEOUT, self._on_watchdog,
+            clock=self._steady,
+        )
+
+    def _restart_realtime_timer(self) -> None:
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+        self._timer = self.create_timer(
+            self._period_ns * 1e-9, self._on_realtime_tick, clock=self._steady
+        )
+
+    def _remember_stamp(self) -> None:
+        self._stamp_to_k[self.stamp_ns] = self.k
+        if len(self._stamp_to_k) > STAMP_MEMORY:
+            self._stamp_to_k.pop(next(iter(self._stamp_to_k)))
+
+    def _step(self, tau: np.ndarray | None, command_sample: int | None = None) -> None:
+        # Sample k of the node is sample k - 1 of the simulator (whose reset() is sample 0).
+        s = self.sim.update(tau, self._period_ns * 1e-9, command_sample)
+        self.k += 1
+        self.stamp_ns += self._period_ns
+        self._age = s.applied_command_age
+        self._publish()
+
+    def _valid_command(self, msg: JointState) -> np.ndarray | None:
+        names = tuple(msg.name)
+        effort = msg.effort
+        if len(effort) != 2 or (names and len(names) != 2):
+            self.refused_commands += 1
+            return None
+        if names == JOINT_NAMES:
+            return np.array(effort, dtype=float)
+        if names and set(names) == set(JOINT_NAMES):
+            return np.array([effort[names.index(n)] for n in JOINT_NAMES], dtype=float)
+        self.refused_commands += 1
+        return None
+
+    def _on_command(self, msg: JointState) -> None:
+        stamp = stamp_to_ns(msg.header.stamp)
+        if self.clock_mode == 'lockstep':
+            if not self._waiting or stamp != self.stamp_ns:
+                self.refused_commands += 1
+                return
+            if self.paused:
+                self._pending = msg
+                return
+            tau = self._valid_command(msg)
+            if tau is None:
+                return
+            self._waiting = False
+            self._step(tau)
+            self._waiting = True
+            self._wait_since = time.monotonic()
+        else:
+            k_cmd = self._stamp_to_k.get(stamp)
+            if k_cmd is None:
+                self.refused_commands += 1
+                return
+            tau = self._valid_command(msg)
+            if tau is not None and (self._latest_cmd is None or k_cmd > self._latest_cmd[0]):
+                self._latest_cmd = (k_cmd, tau)
+
+    @property
+    def paused(self) -> bool:
+        """Lockstep: True while the loop holds at sample ``pause_at`` (see :meth:`resume`)."""
+        return self.pause_at is not None and self.k >= self.pause_at
+
+    @property
+    def pending_command(self) -> bool:
+        """Lockstep: True when the command of the held sample arrived during a pause."""
+        return self._pending is not None
+
+    def resume(self, pause_at: int | None = None) -> None:
+        """Lockstep: go on stepping, up to sample ``pause_at`` (None: without end).
+
+        While paused, the command of the held sample is kept and applied here, so a run that is
+        paused and resumed gives the same samples as one that is not.
+        """
+        self.pause_at = pause_at
+        if self._pending is not None and not self.paused:
+            msg, self._pending = self._pending, None
+            self._wait_since = time.monotonic()
+            self._on_command(msg)
+
+    def _on_watchdog(self) -> None:
+        if self.paused:
+            self._wait_since = time.monotonic()
+            return
+        if self._waiting and time.monotonic() - self._wait_since > self.command_timeout:
+            self.missed_commands += 1
+            self.get_logger().warning(
+                f'no torque command for t = {self.stamp_ns} ns within {self.command_timeout} s '
+                f'(missed: {self.missed_commands}); stepping with zero torque',
+                throttle_duration_sec=5.0,
+            )
+            self._waiting = False
+            self._step(None)
+            self._waiting = True
+            self._wait_since = time.monotonic()
+
+    def _on_realtime_tick(self) -> None:
+        now = time.monotonic_ns()
+        steps = 0
+        while now >= self._next_deadline and steps < MAX_CATCH_UP:
+            lateness_ns = now - self._next_deadline
+            self._lateness = lateness_ns * 1e-9
+            if lateness_ns > self._period_ns:
+                self.deadline_misses += 1
+            if self._latest_cmd is None:
+                self._step(None)
+            else:
+                k_cmd, tau = self._latest_cmd
+                self._step(tau, command_sample=k_cmd - 1)
+            self._remember_stamp()
+            self._next_deadline += self._period_ns
+            steps += 1
+            now = time.monotonic_ns()
+        if now >= self._next_deadline + self._period_ns * MAX_CATCH_UP:
+            skipped = (now - self._next_deadline) // self._period_ns
+            self.deadline_misses += int(skipped)
+            self._next_deadline += int(skipped) * self._period_ns
+
+    def _on_target(self, msg: PointStamped) -> None:
+        try:
+            self.sim.set_operator_target((msg.point.x, msg.point.y))
+        except DeviceSimError as err:
+            self.get_logger().warning(f'operator/target refused: {err}')
+
+    def _on_wrench(self, msg: WrenchStamped) -> None:
+        try:
+            self.sim.set_operator_force((msg.wrench.force.x, msg.wrench.force.y))
+        except DeviceSimError as err:
+            self.get_logger().warning(f'operator/wrench refused: {err}')
+
+
+def main(args=None) -> None:
+    """Entry point of ``device_node``."""
+    run_node(lambda: DeviceNode(), args)
+
+
+if __name__ == '__main__':
+    main()

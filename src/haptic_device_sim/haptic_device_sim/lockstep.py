@@ -1,0 +1,264 @@
+"""In-process lockstep graphs for tests and experiments.
+
+A :class:`LockstepGraph` holds nodes that share one private rclpy context, spins them with
+``rclpy.experimental.EventsExecutor`` (``SingleThreadedExecutor`` where that is not available),
+waits until every subscription of the graph is matched with the graph's publishers of its topic and
+vice versa, starts the device, and spins until the device has published a given number of samples.
+The device (``haptic_device``) holds at that sample, so that every node has processed it when
+:meth:`LockstepGraph.run` returns and a later :meth:`LockstepGraph.run` goes on exactly where it
+stopped (the results do not depend on how a run is cut into pieces). Messages of any topic can be
+recorded with :meth:`LockstepGraph.probe`.
+
+Usage::
+
+    import rclpy
+    from haptic_device_sim.device_node import DeviceNode
+    from haptic_device_sim.lockstep import LockstepGraph
+    from haptic_device_sim.ros_util import load_params_file
+    from sensor_msgs.msg import JointState
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        params = load_params_file(device_yaml, 'haptic_device')
+        device = DeviceNode(context=ctx, parameter_overrides=params)
+        controller = MyControllerNode(context=ctx, parameter_overrides=[...use_sim_time...])
+        with LockstepGraph([device, controller], context=ctx) as graph:
+            states = graph.probe('/joint_states', JointState)    # list of (stamp_ns, msg)
+            graph.wait_for_matched(timeout=10.0)                 # raises LockstepError on timeout
+            graph.run(2000, timeout=60.0)                        # starts the device, 2000 samples
+            graph.run(1000)                                      # 1000 more, same as one run(3000)
+    finally:
+        device.destroy_node(); controller.destroy_node()
+        rclpy.shutdown(context=ctx)
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from collections.abc import Iterable
+from typing import Any
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+from haptic_device_sim.errors import DeviceSimError
+from haptic_device_sim.ros_util import stamp_to_ns
+
+__all__ = ['LockstepError', 'LockstepGraph', 'message_stamp_ns']
+
+# Topics every node has, which no node of the loop needs matched.
+IGNORED_TOPICS = frozenset({'/rosout', '/parameter_events'})
+# After the device holds, wait at most this long for the command of the held sample [s].
+DRAIN_TIMEOUT_S = 0.5
+# Then keep spinning this long so that recorders get the last messages [s].
+SETTLE_S = 0.02
+SPIN_TIMEOUT_S = 0.01
+
+try:
+    from rclpy.experimental import EventsExecutor
+except ImportError:  # pragma: no cover - older rclpy
+    EventsExecutor = None
+
+
+class LockstepError(DeviceSimError):
+    """The graph could not be matched or did not advance in time."""
+
+
+def message_stamp_ns(msg: Any) -> int:
+    """Stamp [ns] of a message with a ``header`` (or of a rosgraph_msgs/Clock); -1 otherwise."""
+    header = getattr(msg, 'header', None)
+    if header is not None:
+        return stamp_to_ns(header.stamp)
+    clock = getattr(msg, 'clock', None)
+    if clock is not None:
+        return stamp_to_ns(clock)
+    return -1
+
+
+class LockstepGraph:
+    """Nodes of one in-process graph, spun together (module docstring).
+
+    Args:
+        nodes: the nodes; one of them must be the device
+            (:class:`haptic_device_sim.device_node.DeviceNode`) unless only spinning is needed.
+        context: the rclpy context the nodes were created in (default: the first node's).
+        events_executor: use the EventsExecutor when available (else SingleThreadedExecutor).
+    """
+
+    def __init__(
+        self,
+        nodes: Iterable[Node] = (),
+        context: Context | None = None,
+        events_executor: bool = True,
+    ) -> None:
+        self.nodes: list[Node] = []
+        nodes = list(nodes)
+        self.context = context if context is not None else (
+            nodes[0].context if nodes else rclpy.get_default_context()
+        )
+        if events_executor and EventsExecutor is not None:
+            self.executor = EventsExecutor(context=self.context)
+        else:
+            self.executor = SingleThreadedExecutor(context=self.context)
+        self._probe_node: Node | None = None
+        self._probes: dict[tuple[str, type], list[tuple[int, Any]]] = {}
+        for node in nodes:
+            self.add(node)
+
+    # --- composition -----------------------------------------------------------------------------
+    def add(self, node: Node) -> Node:
+        """Add a node (created in this graph's context) and return it."""
+        if node.context is not self.context:
+            raise LockstepError(f'node {node.get_name()} is not in the graph context')
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    @property
+    def device(self) -> Node:
+        """The device node of the graph."""
+        for node in self.nodes:
+            if hasattr(node, 'start') and hasattr(node, 'resume') and hasattr(node, 'k'):
+                return node
+        raise LockstepError('the graph has no device node (haptic_device_sim DeviceNode)')
+
+    def probe(self, topic: str, msg_type: type) -> list[tuple[int, Any]]:
+        """Record every message of ``topic``: returns the list ``[(stamp_ns, msg), ...]`` it fills.
+
+        Call before :meth:`wait_for_matched`. The same (topic, type) gives the same list.
+        """
+        key = (topic, msg_type)
+        if key in self._probes:
+            return self._probes[key]
+        if self._probe_node is None:
+            self._probe_node = rclpy.create_node('lockstep_probe', context=self.context)
+            self.executor.add_node(self._probe_node)
+        records: list[tuple[int, Any]] = []
+
+        def record(msg: Any) -> None:
+            records.append((message_stamp_ns(msg), msg))
+
+        self._probe_node.create_subscription(msg_type, topic, record, 100)
+        self._probes[key] = records
+        return records
+
+    def _all_nodes(self) -> list[Node]:
+        return self.nodes + ([self._probe_node] if self._probe_node is not None else [])
+
+    # --- matching --------------------------------------------------------------------------------
+    def unmatched(self) -> list[str]:
+        """Descriptions of the endpoints that do not yet see all their peers in the graph."""
+        pubs, subs = Counter(), Counter()
+        nodes = self._all_nodes()
+        for node in nodes:
+            for p in node.publishers:
+                pubs[p.topic_name] += 1
+            for s in node.subscriptions:
+                subs[s.topic_name] += 1
+        missing = []
+        for node in nodes:
+            for p in node.publishers:
+                topic = p.topic_name
+                if topic in IGNORED_TOPICS:
+                    continue
+                if p.get_subscription_count() < subs[topic]:
+                    missing.append(
+                        f'{node.get_name()} publisher {topic}: {p.get_subscription_count()}'
+                        f'/{subs[topic]} subscriptions'
+                    )
+            for s in node.subscriptions:
+                topic = s.topic_name
+                if topic in IGNORED_TOPICS:
+                    continue
+                if s.get_publisher_count() < pubs[topic]:
+                    missing.append(
+                        f'{node.get_name()} subscription {topic}: {s.get_publisher_count()}'
+                        f'/{pubs[topic]} publishers'
+                    )
+        return missing
+
+    def wait_for_matched(self, timeout: float = 10.0) -> None:
+        """Spin until every endpoint sees all its peers of the graph.
+
+        Raises:
+            LockstepError: after ``timeout`` [s], naming what is still unmatched.
+        """
+        deadline = time.monotonic() + timeout
+        while True:
+            missing = self.unmatched()
+            if not missing:
+                return
+            if time.monotonic() > deadline:
+                raise LockstepError(f'not matched after {timeout} s: ' + '; '.join(missing))
+            self.executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+
+    # --- running ---------------------------------------------------------------------------------
+    def start(self) -> None:
+        """Start the device (publishes sample 1); nothing if it has started already."""
+        self.device.start()
+
+    def spin_for(self, seconds: float) -> None:
+        """Spin the graph for ``seconds`` of wall-clock time."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+
+    def run(self, n_samples: int, timeout: float = 60.0) -> int:
+        """Spin until the device has published ``n_samples`` more samples, then hold there.
+
+        Starts the device if needed (sample 1 counts as one of the ``n_samples``). On return the
+        device holds at its last sample and every node has processed it.
+
+        Returns:
+            The index of the device's last published sample.
+
+        Raises:
+            LockstepError: when the samples are not reached within ``timeout`` wall seconds.
+        """
+        device = self.device
+        if n_samples < 1:
+            raise LockstepError(f'n_samples must be >= 1, got {n_samples}')
+        start_k = device.k if device.started else 0
+        target = start_k + n_samples
+        device.pause_at = target
+        if not device.started:
+            device.start()
+        else:
+            device.resume(pause_at=target)
+        deadline = time.monotonic() + timeout
+        spin = self.executor.spin_once
+        while device.k < target:
+            if time.monotonic() > deadline:
+                raise LockstepError(
+                    f'device at sample {device.k} after {timeout} s, expected {target}'
+                )
+            spin(timeout_sec=SPIN_TIMEOUT_S)
+        drain_end = time.monotonic() + DRAIN_TIMEOUT_S
+        while not device.pending_command and time.monotonic() < drain_end:
+            spin(timeout_sec=SPIN_TIMEOUT_S)
+        self.spin_for(SETTLE_S)
+        return device.k
+
+    # --- teardown --------------------------------------------------------------------------------
+    def close(self, destroy_nodes: bool = False) -> None:
+        """Shut the executor down and destroy the probe node (and the graph's nodes if asked)."""
+        for node in self._all_nodes():
+            self.executor.remove_node(node)
+        if self._probe_node is not None:
+            self._probe_node.destroy_node()
+            self._probe_node = None
+        if destroy_nodes:
+            for node in self.nodes:
+                node.destroy_node()
+            self.nodes = []
+        self.executor.shutdown()
+
+    def __enter__(self) -> LockstepGraph:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

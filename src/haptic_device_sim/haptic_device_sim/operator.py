@@ -1,0 +1,251 @@
+"""The operator's hand: an impedance coupling the tool point to a voluntary motion (ROS-free).
+
+Second-order hand model (seed 004 section II.A, seed 003 Fig. 5: ``Z_h = m_h s^2 + b_h s + k_h``).
+While the hand grips the handle its mass ``m_h`` moves with the tool (the plant carries it as a
+point mass at the tool) and its muscles pull the tool towards the voluntary hand position
+``x_v(t)``::
+
+    F_hand = k_h (x_v - x) + b_h (xd_v - xd) + F_ext               force of the hand on the tool
+    F_int  = m_h xdd - F_hand                                       force of the device on the hand
+
+``F_int`` is what the force sensor measures (the project's sign convention). ``F_ext`` is an
+extra force the operator applies to the handle (``/operator/wrench``); it acts even when the hand
+does not grip (a push), while the impedance and the mass act only while ``grip`` is true. All
+vectors are in base_link [m, m/s, m/s^2, N].
+
+Profiles of the voluntary motion: :class:`HoldProfile`, :class:`WaypointProfile`,
+:class:`SinusoidProfile`, :class:`FollowProfile`.
+
+Usage::
+
+    hand = OperatorHand(m_h=1.0, b_h=10.0, k_h=300.0)
+    hand.set_profile(SinusoidProfile(amplitude=0.02, frequency_hz=0.5, direction=(1, 0)))
+    hand.reset(x_tool, t0=0.0)
+    f = hand.force(t, x, xd)               # integrated by the plant at the substep rate
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from haptic_device_sim.errors import DeviceSimError
+
+__all__ = [
+    'FollowProfile',
+    'HoldProfile',
+    'OperatorError',
+    'OperatorHand',
+    'PROFILES',
+    'SinusoidProfile',
+    'WaypointProfile',
+]
+
+PROFILES = ('hold', 'waypoints', 'sinusoid', 'follow')
+
+
+class OperatorError(DeviceSimError):
+    """An operator parameter or profile is invalid."""
+
+
+def _points(values: Sequence[float], name: str) -> np.ndarray:
+    a = np.asarray(values, dtype=float).reshape(-1)
+    if a.size % 2 or not np.all(np.isfinite(a)):
+        raise OperatorError(
+            f'{name} must be a flat list x1, y1, x2, y2, ... of finite values [m], got {values!r}'
+        )
+    return a.reshape(-1, 2)
+
+
+class _Profile:
+    """Voluntary hand motion ``x_v(t), xd_v(t)``, ``t`` since the profile started [s]."""
+
+    def start(self, x0: np.ndarray) -> None:
+        """Begin at the hand position ``x0`` [m]."""
+        self.x0 = np.array(x0, dtype=float)
+
+    def target(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Voluntary position [m] and velocity [m/s] at ``t`` [s] since the start."""
+        raise NotImplementedError
+
+
+class HoldProfile(_Profile):
+    """Hold each point for its duration, then stay at the last; no points: hold the start.
+
+    Args:
+        points: flat list ``x1, y1, x2, y2, ...`` in base_link [m].
+        durations: time at each point [s] (one per point).
+    """
+
+    def __init__(self, points: Sequence[float] = (), durations: Sequence[float] = ()) -> None:
+        self.points = _points(points, 'hold points')
+        d = np.asarray(durations, dtype=float).reshape(-1)
+        if d.size != len(self.points) or np.any(~np.isfinite(d)) or np.any(d < 0):
+            raise OperatorError(
+                f'hold durations must be one time >= 0 s per point ({len(self.points)}), '
+                f'got {list(durations)!r}'
+            )
+        self.ends = np.cumsum(d)
+        self.x0 = np.zeros(2)
+
+    def target(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """See :meth:`_Profile.target`."""
+        if not len(self.points):
+            return self.x0, np.zeros(2)
+        i = min(int(np.searchsorted(self.ends, t, side='right')), len(self.points) - 1)
+        return self.points[i], np.zeros(2)
+
+
+class WaypointProfile(_Profile):
+    """Straight segments from the start through the waypoints at a constant speed, then hold.
+
+    Args:
+        waypoints: flat list ``x1, y1, x2, y2, ...`` in base_link [m].
+        speed: speed along the path [m/s] (> 0).
+    """
+
+    def __init__(self, waypoints: Sequence[float], speed: float) -> None:
+        self.waypoints = _points(waypoints, 'waypoints')
+        if not (math.isfinite(speed) and speed > 0.0):
+            raise OperatorError(f'waypoint speed must be > 0 m/s, got {speed!r}')
+        self.speed = float(speed)
+        self.start(np.zeros(2))
+
+    def start(self, x0: np.ndarray) -> None:
+        """See :meth:`_Profile.start`."""
+        super().start(x0)
+        self.path = np.vstack([self.x0[None, :], self.waypoints])
+        seg = np.diff(self.path, axis=0)
+        self.lengths = np.linalg.norm(seg, axis=1)
+        self.arc = np.concatenate([[0.0], np.cumsum(self.lengths)])
+        with np.errstate(invalid='ignore', divide='ignore'):
+            self.units = np.where(self.lengths[:, None] > 0, seg / self.lengths[:, None], 0.0)
+
+    def target(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """See :meth:`_Profile.target`."""
+        s = self.speed * t
+        if len(self.lengths) == 0 or s >= self.arc[-1]:
+            return self.path[-1], np.zeros(2)
+        i = int(np.searchsorted(self.arc, s, side='right')) - 1
+        u = self.units[i]
+        return self.path[i] + (s - self.arc[i]) * u, self.speed * u
+
+
+class SinusoidProfile(_Profile):
+    """``x_v = c + A sin(2 pi f t) u``, centred on the start position.
+
+    Args:
+        amplitude: amplitude [m].
+        frequency_hz: frequency [Hz].
+        direction: direction ``u`` in base_link (normalised here).
+    """
+
+    def __init__(
+        self, amplitude: float, frequency_hz: float, direction: Sequence[float] = (1.0, 0.0)
+    ) -> None:
+        u = np.asarray(direction, dtype=float).reshape(-1)
+        if u.shape != (2,) or not np.all(np.isfinite(u)) or np.linalg.norm(u) == 0.0:
+            raise OperatorError(f'sinusoid direction must be a non-zero [x, y], got {direction!r}')
+        if not (math.isfinite(amplitude) and amplitude >= 0.0):
+            raise OperatorError(f'sinusoid amplitude must be >= 0 m, got {amplitude!r}')
+        if not (math.isfinite(frequency_hz) and frequency_hz >= 0.0):
+            raise OperatorError(f'sinusoid frequency must be >= 0 Hz, got {frequency_hz!r}')
+        self.u = u / np.linalg.norm(u)
+        self.amplitude = float(amplitude)
+        self.omega = 2.0 * math.pi * float(frequency_hz)
+        self.x0 = np.zeros(2)
+
+    def target(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """See :meth:`_Profile.target`."""
+        w = self.omega
+        return (
+            self.x0 + (self.amplitude * math.sin(w * t)) * self.u,
+            (self.amplitude * w * math.cos(w * t)) * self.u,
+        )
+
+
+class FollowProfile(_Profile):
+    """Follow an externally given target (``/operator/target``), velocity 0; start: hold."""
+
+    def start(self, x0: np.ndarray) -> None:
+        """See :meth:`_Profile.start`."""
+        super().start(x0)
+        self.point = self.x0.copy()
+
+    def set_target(self, x: Sequence[float]) -> None:
+        """New voluntary position in base_link [m]."""
+        p = np.asarray(x, dtype=float).reshape(-1)[:2]
+        if p.shape != (2,) or not np.all(np.isfinite(p)):
+            raise OperatorError(f'operator target must be a finite [x, y] in m, got {x!r}')
+        self.point = p
+
+    def target(self, t: float) -> tuple[np.ndarray, np.ndarray]:  # noqa: ARG002
+        """See :meth:`_Profile.target`."""
+        return self.point, np.zeros(2)
+
+
+class OperatorHand:
+    """Impedance model of the operator's hand and arm gripping the handle (module docstring).
+
+    Args:
+        m_h: effective mass of the hand and arm at the handle [kg].
+        b_h: damping [N s/m].
+        k_h: stiffness [N/m].
+        grip: True while the hand holds the handle.
+    """
+
+    def __init__(self, m_h: float, b_h: float, k_h: float, grip: bool = True) -> None:
+        self.set_impedance(m_h, b_h, k_h)
+        self.grip = bool(grip)
+        self.profile: _Profile = HoldProfile()
+        self.external_force = np.zeros(2)
+        self.t0 = 0.0
+        self.profile.start(np.zeros(2))
+
+    def set_impedance(self, m_h: float, b_h: float, k_h: float) -> None:
+        """Set the hand's mass [kg], damping [N s/m] and stiffness [N/m] (all >= 0, finite)."""
+        for name, value in (('m_h', m_h), ('b_h', b_h), ('k_h', k_h)):
+            if not (math.isfinite(value) and value >= 0.0):
+                raise OperatorError(f'{name} must be finite and >= 0, got {value!r}')
+        self.m_h, self.b_h, self.k_h = float(m_h), float(b_h), float(k_h)
+
+    @property
+    def payload(self) -> float:
+        """Mass the hand adds at the tool [kg]: ``m_h`` while gripping, else 0."""
+        return self.m_h if self.grip else 0.0
+
+    def set_profile(
+        self, profile: _Profile, x_start: np.ndarray | None = None, t0: float = 0.0
+    ) -> None:
+        """Switch to ``profile`` from ``x_start`` (default: the current target) at time ``t0``."""
+        if x_start is None:
+            x_start = self.profile.target(t0 - self.t0)[0]
+        self.profile = profile
+        self.t0 = float(t0)
+        profile.start(np.asarray(x_start, dtype=float))
+
+    def reset(self, x_start: np.ndarray, t0: float = 0.0) -> None:
+        """Restart the profile at the hand position ``x_start`` [m] at time ``t0`` [s]."""
+        self.t0 = float(t0)
+        self.profile.start(np.asarray(x_start, dtype=float))
+
+    def target(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Voluntary position [m] and velocity [m/s] at plant time ``t`` [s]."""
+        return self.profile.target(t - self.t0)
+
+    def force(self, t: float, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
+        """Force of the hand on the tool without its inertial term, base_link [N]."""
+        if not self.grip:
+            return self.external_force
+        xv, xdv = self.profile.target(t - self.t0)
+        return self.k_h * (xv - x) + self.b_h * (xdv - xd) + self.external_force
+
+    def interaction_force(
+        self, t: float, x: np.ndarray, xd: np.ndarray, xdd: np.ndarray
+    ) -> np.ndarray:
+        """Force the device applies to the hand, base_link [N] (what the force sensor measures)."""
+        if not self.grip:
+            return -self.external_force
+        return self.m_h * np.asarray(xdd) - self.force(t, x, xd)

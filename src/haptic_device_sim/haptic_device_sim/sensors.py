@@ -1,0 +1,182 @@
+"""Sensors of the NSK arm: resolvers, DSP velocity estimate, strain-gauge force sensor (ROS-free).
+
+Thesis 001: resolvers of 614400 and 409600 counts per revolution (section 4.2.3), the 2-D
+strain-gauge force sensor at the tool with its calibration (section 5.2, Table 5.1: 0.0165 V/lb and
+0.0183 V/lb, zero-load 0.0903 V and 0.0902 V), read by the 16-bit DS2002 A/D converter over
+[-5 V, +5 V] (section 4.4.1).
+
+Usage::
+
+    joints = JointSensing([614400, 409600])
+    q_meas, v_est = joints.update(q_true, dt)        # quantized angles, backward difference
+    gauge = StrainGauge(noise_std_v=1e-3, seed=0)
+    counts, volts = gauge.read(force_tool)    # force the device applies to the hand, tool frame
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from haptic_device_sim.errors import DeviceSimError
+
+__all__ = [
+    'LBF_N',
+    'JointSensing',
+    'SensorError',
+    'StrainGauge',
+    'THESIS_GAIN_V_PER_LB',
+    'THESIS_RESOLVER_COUNTS',
+    'THESIS_ZERO_LOAD_V',
+]
+
+# One pound-force [N] (exact by definition: 0.45359237 kg x 9.80665 m/s^2).
+LBF_N = 4.4482216152605
+# Thesis section 4.2.3: resolver resolution of the joint1 and joint2 motors [counts/rev].
+THESIS_RESOLVER_COUNTS = (614400, 409600)
+# Thesis section 5.2: sensitivity [V/lb] and zero-load output [V] of channels 1 (tool x) and 2 (y).
+THESIS_GAIN_V_PER_LB = (0.0165, 0.0183)
+THESIS_ZERO_LOAD_V = (0.0903, 0.0902)
+TWO_PI = 2.0 * math.pi
+
+
+class SensorError(DeviceSimError):
+    """A sensor parameter is invalid."""
+
+
+class JointSensing:
+    """Resolver quantization and the DSP's backward-difference velocity.
+
+    ``counts = round(q N / 2 pi)``, ``q_meas = counts 2 pi / N``,
+    ``v_k = (q_meas_k - q_meas_{k-1}) / dt`` (0 at the first sample).
+
+    Args:
+        counts_per_rev: resolver resolution per joint [counts/rev]; 0 = no quantization.
+    """
+
+    def __init__(self, counts_per_rev: Sequence[int] = THESIS_RESOLVER_COUNTS) -> None:
+        counts = np.asarray(counts_per_rev)
+        if counts.shape != (2,) or np.any(counts < 0) or np.any(counts != np.round(counts)):
+            raise SensorError(
+                f'counts_per_rev must be 2 integers >= 0 counts/rev, got {counts_per_rev!r}'
+            )
+        self.counts_per_rev = counts.astype(np.int64)
+        self._quantized = self.counts_per_rev > 0
+        self.resolution = np.where(
+            self._quantized, TWO_PI / np.where(self._quantized, self.counts_per_rev, 1), 0.0
+        )
+        self._previous: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget the previous reading (the next velocity is 0)."""
+        self._previous = None
+
+    def quantize(self, q: np.ndarray) -> np.ndarray:
+        """Angles the resolvers report for the true angles ``q`` [rad]."""
+        q = np.asarray(q, dtype=float)
+        if not self._quantized.any():
+            return q.copy()
+        res = np.where(self._quantized, self.resolution, 1.0)
+        return np.where(self._quantized, np.rint(q / res) * res, q)
+
+    def update(self, q: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Quantized angles [rad] and backward-difference velocity [rad/s] at a new sample.
+
+        Args:
+            q: true joint angles [rad].
+            dt: time since the previous sample [s].
+        """
+        q_meas = self.quantize(q)
+        if self._previous is None:
+            v = np.zeros(2)
+        else:
+            v = (q_meas - self._previous) / dt
+        self._previous = q_meas
+        return q_meas, v
+
+
+class StrainGauge:
+    """2-D strain-gauge force sensor with its conditioning circuit and A/D converter.
+
+    ``V_i = V0_i + K_i F_i / lbf + n_i``, ``n_i ~ N(0, sigma^2)`` (thesis section 5.2), then
+    ``counts = clip(round(V / lsb), -2^(b-1), 2^(b-1) - 1)``, ``lsb = 2 V_fs / 2^b`` (16 bits over
+    +-5 V, DS2002). ``F`` is the force that the device applies to the hand in the tool frame
+    (x along link 2) [N].
+
+    Args:
+        gain_v_per_lb: sensitivity per channel [V/lbf].
+        zero_load_v: output at zero load per channel [V].
+        noise_std_v: standard deviation of the Gaussian voltage noise [V].
+        adc_bits: A/D resolution [bits].
+        full_scale_v: A/D input range is [-full_scale_v, +full_scale_v] [V].
+        seed: seed of the noise generator.
+    """
+
+    def __init__(
+        self,
+        gain_v_per_lb: Sequence[float] = THESIS_GAIN_V_PER_LB,
+        zero_load_v: Sequence[float] = THESIS_ZERO_LOAD_V,
+        noise_std_v: float = 0.0,
+        adc_bits: int = 16,
+        full_scale_v: float = 5.0,
+        seed: int = 0,
+    ) -> None:
+        if int(adc_bits) != adc_bits or not 2 <= int(adc_bits) <= 32:
+            raise SensorError(f'adc_bits must be an integer in [2, 32], got {adc_bits!r}')
+        if not full_scale_v > 0.0:
+            raise SensorError(f'full_scale_v must be > 0 V, got {full_scale_v!r}')
+        self.adc_bits = int(adc_bits)
+        self.full_scale_v = float(full_scale_v)
+        self.lsb = 2.0 * self.full_scale_v / 2**self.adc_bits
+        self._code_min = -(2 ** (self.adc_bits - 1))
+        self._code_max = 2 ** (self.adc_bits - 1) - 1
+        self.seed = int(seed)
+        self.set_calibration(gain_v_per_lb, zero_load_v)
+        self.set_noise(noise_std_v)
+        self.reset()
+
+    def set_calibration(
+        self, gain_v_per_lb: Sequence[float], zero_load_v: Sequence[float]
+    ) -> None:
+        """Set the sensitivity [V/lbf] and the zero-load output [V] per channel."""
+        gain = np.asarray(gain_v_per_lb, dtype=float)
+        zero = np.asarray(zero_load_v, dtype=float)
+        if gain.shape != (2,) or not np.all(np.isfinite(gain)) or np.any(gain == 0.0):
+            raise SensorError(
+                f'gain_v_per_lb must be 2 finite non-zero V/lb, got {gain_v_per_lb!r}'
+            )
+        if zero.shape != (2,) or np.any(np.abs(zero) > self.full_scale_v):
+            raise SensorError(
+                f'zero_load_v must be 2 values within +-{self.full_scale_v} V, got {zero_load_v!r}'
+            )
+        self.gain_v_per_lb = gain
+        self.gain_v_per_n = gain / LBF_N
+        self.zero_load_v = zero
+
+    def set_noise(self, noise_std_v: float) -> None:
+        """Set the standard deviation of the voltage noise [V] (>= 0)."""
+        if not (np.isfinite(noise_std_v) and noise_std_v >= 0.0):
+            raise SensorError(f'noise_std_v must be >= 0 V, got {noise_std_v!r}')
+        self.noise_std_v = float(noise_std_v)
+
+    def reset(self) -> None:
+        """Restart the noise sequence from the seed."""
+        self._rng = np.random.default_rng(self.seed)
+
+    def voltage(self, force_tool: np.ndarray) -> np.ndarray:
+        """Noise-free analog output [V] for the force in the tool frame [N]."""
+        return self.zero_load_v + self.gain_v_per_n * np.asarray(force_tool, dtype=float)
+
+    def quantize(self, volts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """A/D conversion: codes [counts] and the voltages they stand for [V]."""
+        codes = np.clip(np.rint(volts / self.lsb), self._code_min, self._code_max)
+        return codes.astype(np.int64), codes * self.lsb
+
+    def read(self, force_tool: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One reading: A/D codes [counts] and quantized voltages [V] for a tool-frame force."""
+        volts = self.voltage(force_tool)
+        if self.noise_std_v > 0.0:
+            volts = volts + self._rng.normal(0.0, self.noise_std_v, 2)
+        return self.quantize(volts)
