@@ -23,6 +23,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
+            'impedance_node = haptic_controllers.impedance_node:main',
         ],
     },
 )

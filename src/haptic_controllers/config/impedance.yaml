@@ -1,0 +1,25 @@
+# Parameters of the impedance controller (node impedance_controller, executable impedance_node).
+#   ros2 run haptic_controllers impedance_node --ros-args --params-file impedance.yaml
+# Every parameter can be changed at runtime; a refused value keeps the previous one.
+/**:
+  ros__parameters:
+    sample_rate: 1000.0              # loop rate [Hz]
+impedance_controller:
+  ros__parameters:
+    variant: open_loop               # open_loop | model_feedforward | force_feedback | model_based | positive_feedback
+    K_F: 0.0                         # force-feedback gain (>= 0)
+    force_feedback_feedforward: false  # force_feedback plus the model feed-forward
+    inertia_compensation: 1.0        # fraction of I(q) qdd_hat fed forward (0..1)
+    viscous_friction: [0.0, 0.0]     # viscous friction estimate [N m s/rad]
+    coulomb_friction: [0.0, 0.0]     # Coulomb friction estimate [N m]
+    coulomb_velocity: 0.01           # smoothing of sign(qd) [rad/s]
+    acceleration_cutoff_hz: 20.0     # Butterworth cut-off of the acceleration estimate [Hz] (thesis 4.6)
+    acceleration_filter_order: 2
+    desired_acceleration_cutoff_hz: 0.0  # model_based: low-pass of the VE desired acceleration [Hz], 0 = off
+    inertia_reduction: feedback      # positive_feedback: feedback (Z_c = m_c s^2) | feedforward (K_f)
+    m_c: 0.0                         # compensated mass [kg], refused at or above m_m + m_h
+    m_h: 0.0                         # hand mass assumed in the stability limit [kg]
+    K_f: 0.0                         # feed-forward inertia reduction gain (seed 004)
+    scale_environment: true          # environment scaled by 1 + K_f (seed 004, Fig 7)
+    singularity_sigma_min: 0.01      # [m]
+    singularity_damping: 0.01        # [m]

@@ -1,0 +1,214 @@
+"""impedance_controller node in one process, driven by small test publishers."""
+
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from geometry_msgs.msg import WrenchStamped
+from haptic_msgs.msg import ControllerState, VirtualEnvState
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
+from haptic_controllers.impedance_node import ImpedanceNode
+from haptic_device_sim.arm import ArmModel
+from haptic_device_sim.ros_util import load_params_file, ns_to_stamp, stamp_to_ns
+
+CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'impedance.yaml'
+MS = 1_000_000
+Q = [0.3, 1.2]
+DQ = [0.1, -0.2]
+
+
+class Harness:
+    """Plays the device, the VE and the force sensor; records /torque_cmd and ~/state."""
+
+    def __init__(self, overrides=()):
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        params = load_params_file(CONFIG, 'impedance_controller') + list(overrides)
+        self.node = ImpedanceNode(context=self.ctx, parameter_overrides=params)
+        self.io = rclpy.create_node('harness', context=self.ctx)
+        self.js = self.io.create_publisher(JointState, '/joint_states', 10)
+        self.ve = self.io.create_publisher(WrenchStamped, '/virtual_env/wrench', 10)
+        self.fs = self.io.create_publisher(WrenchStamped, '/force_sensor/wrench', 10)
+        self.vs = self.io.create_publisher(VirtualEnvState, '/virtual_env/state', 10)
+        self.torque, self.state = [], []
+        self.io.create_subscription(JointState, '/torque_cmd', self.torque.append, 10)
+        self.io.create_subscription(
+            ControllerState, '/impedance_controller/state', self.state.append, 10)
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        self.ex.add_node(self.io)
+        self.spin_until(lambda: all(p.get_subscription_count() for p in
+                                    (self.js, self.ve, self.fs, self.vs))
+                        and self.node.pub_torque.get_subscription_count()
+                        and self.node.pub_state.get_subscription_count())
+
+    def spin_until(self, cond, timeout=5.0):
+        end = time.monotonic() + timeout
+        while not cond():
+            assert time.monotonic() < end, 'timeout'
+            self.ex.spin_once(timeout_sec=0.01)
+
+    def spin_for(self, seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.ex.spin_once(timeout_sec=0.005)
+
+    def publish(self, k, ve=None, sensor=None, xdd=None, q=Q, dq=DQ):
+        stamp = ns_to_stamp(k * MS)
+        js = JointState(name=['joint1', 'joint2'], position=list(q), velocity=list(dq))
+        js.header.stamp = stamp
+        self.js.publish(js)
+        for pub, f in ((self.ve, ve), (self.fs, sensor)):
+            if f is not None:
+                w = WrenchStamped()
+                w.header.stamp = stamp
+                w.header.frame_id = 'base_link'
+                w.wrench.force.x, w.wrench.force.y = float(f[0]), float(f[1])
+                pub.publish(w)
+        if xdd is not None:
+            s = VirtualEnvState()
+            s.header.stamp = stamp
+            s.desired_acceleration.x, s.desired_acceleration.y = float(xdd[0]), float(xdd[1])
+            self.vs.publish(s)
+
+    def sample(self, k, expect=True, **kw):
+        n = len(self.torque)
+        self.publish(k, **kw)
+        if expect:
+            self.spin_until(lambda: len(self.torque) > n and len(self.state) > n)
+            return self.torque[n], self.state[n]
+        self.spin_for(0.05)
+        assert len(self.torque) == n
+        return None, None
+
+    def set(self, **values):
+        return self.node.set_parameters_atomically(
+            [Parameter(k, value=v) for k, v in values.items()])
+
+    def close(self):
+        self.ex.shutdown()
+        self.node.destroy_node()
+        self.io.destroy_node()
+        rclpy.shutdown(context=self.ctx)
+
+
+@pytest.fixture
+def h():
+    harness = Harness()
+    yield harness
+    harness.close()
+
+
+@pytest.fixture(scope='module')
+def arm():
+    return ArmModel()
+
+
+def test_open_loop_publishes_jt_fe_with_the_input_stamp(h, arm):
+    f_e = np.array([2.0, -3.0])
+    cmd, st = h.sample(7, ve=f_e)
+    assert stamp_to_ns(cmd.header.stamp) == 7 * MS
+    assert list(cmd.name) == ['joint1', 'joint2']
+    np.testing.assert_allclose(cmd.effort, arm.jacobian(np.array(Q)).T @ f_e, atol=1e-12)
+    assert st.variant == 'open_loop' and list(st.term_names) == ['environment']
+    np.testing.assert_allclose(st.terms, cmd.effort)
+    np.testing.assert_allclose(st.torque_sent, cmd.effort)
+    assert stamp_to_ns(st.header.stamp) == 7 * MS
+    assert 0.0 < st.loop_latency < 1.0
+    assert st.saturation_predicted == [False, False]
+
+
+def test_force_feedback_waits_for_the_sensor_of_the_same_stamp(h, arm):
+    assert h.set(variant='force_feedback', K_F=2.0).successful
+    f_e, f_m = np.array([1.0, 1.0]), np.array([0.5, 1.5])
+    h.sample(1, ve=f_e, expect=False)  # applies the change; no sensor -> no output
+    # Sensor of another stamp does not complete the set either.
+    h.publish(2, ve=f_e)
+    w = WrenchStamped()
+    w.header.stamp = ns_to_stamp(3 * MS)
+    h.fs.publish(w)
+    h.spin_for(0.05)
+    assert not h.torque
+    cmd, st = h.sample(4, ve=f_e, sensor=f_m)
+    assert stamp_to_ns(cmd.header.stamp) == 4 * MS
+    jac = arm.jacobian(np.array(Q))
+    np.testing.assert_allclose(cmd.effort, jac.T @ (f_e + 2.0 * (f_e - f_m)), atol=1e-12)
+    assert list(st.term_names) == ['environment', 'force_feedback']
+    np.testing.assert_allclose(st.terms[2:], jac.T @ (2.0 * (f_e - f_m)), atol=1e-12)
+
+
+def test_model_based_uses_ve_state_and_sensor(h, arm):
+    assert h.set(variant='model_based').successful
+    xdd, f_m = np.array([0.5, -0.4]), np.array([1.0, 2.0])
+    cmd, st = h.sample(1, xdd=xdd, sensor=f_m)
+    q, dq = np.array(Q), np.array(DQ)
+    ddq = np.linalg.solve(arm.jacobian(q), xdd - arm.jacobian_dot_times_qdot(q, dq))
+    ref = arm.mass_matrix(q) @ ddq + arm.nonlinear_effects(q, dq) + arm.jacobian(q).T @ f_m
+    np.testing.assert_allclose(cmd.effort, ref, atol=1e-10)
+    assert st.variant == 'model_based' and not st.singularity_guard_active
+
+
+def test_singularity_is_guarded_and_reported(h):
+    assert h.set(variant='model_based').successful
+    cmd, st = h.sample(1, xdd=[1.0, 0.0], sensor=[0.0, 0.0], q=[0.2, 0.0])
+    assert st.singularity_guard_active and st.jacobian_sigma_min < 0.01
+    assert np.all(np.isfinite(cmd.effort))
+
+
+@pytest.mark.parametrize(
+    ('values', 'reason'),
+    [({'K_F': -0.5}, 'K_F must be a finite number >= 0'),
+     ({'variant': 'pid'}, 'allowed: open_loop, model_feedforward'),
+     ({'m_c': 5.0}, 'stability limit m_m + m_h'),
+     ({'acceleration_cutoff_hz': 700.0}, 'Nyquist'),
+     ({'viscous_friction': [0.1]}, '2 elements'),
+     ({'torque_limits': [1.0, 1.0]}, 'read-only')],
+)
+def test_bad_changes_are_refused_with_a_reason_and_nothing_changes(h, arm, values, reason):
+    result = h.set(**values)
+    assert not result.successful
+    assert reason in result.reason
+    cmd, st = h.sample(1, ve=[1.0, 0.0])
+    assert st.variant == 'open_loop'
+    np.testing.assert_allclose(cmd.effort, arm.jacobian(np.array(Q)).T @ [1.0, 0.0])
+
+
+def test_positive_feedback_reports_its_stability_condition(h):
+    limit = h.node.core.stability_limit(0.2)
+    assert not h.set(m_h=0.2, m_c=limit).successful
+    assert h.set(m_h=0.2, m_c=0.9 * limit, variant='positive_feedback').successful
+    _, st = h.sample(1, ve=[0.0, 0.0])
+    assert st.variant == 'positive_feedback'
+    assert all(st.condition_holds) and len(st.condition_names) == 2
+    assert 'inertia_reduction' in st.term_names
+
+
+def test_variant_change_resets_the_acceleration_estimate(h, arm):
+    assert h.set(variant='model_feedforward').successful
+    for k in range(1, 60):  # velocity ramp: acceleration 1 rad/s^2 on both joints
+        _, st = h.sample(k, ve=[0.0, 0.0], dq=[k * 1e-3, k * 1e-3])
+    inertia = np.array(st.terms[2:4])
+    assert np.linalg.norm(inertia) > 0.01
+    assert h.set(variant='positive_feedback', m_c=0.3).successful
+    _, st = h.sample(60, ve=[0.0, 0.0], dq=[0.06, 0.06])
+    # First sample after the reset: no previous velocity, zero joint acceleration estimate, so
+    # the fed-back tool acceleration is Jdot qd alone (eq 3.14).
+    q, dq = np.array(Q), np.array([0.06, 0.06])
+    ref = arm.jacobian(q).T @ (0.3 * arm.jacobian_dot_times_qdot(q, dq))
+    np.testing.assert_allclose(st.terms[2:4], ref, atol=1e-12)
+
+
+def test_shipped_config_loads_and_declares_every_parameter():
+    names = {p.name for p in load_params_file(CONFIG, 'impedance_controller')}
+    harness = Harness()
+    try:
+        declared = set(harness.node._parameters)
+        assert names <= declared, names - declared
+        assert harness.node.get_parameter('variant').value == 'open_loop'
+    finally:
+        harness.close()
