@@ -1,0 +1,250 @@
+"""Force laws of the virtual environments (ROS-free, numpy/scipy only).
+
+Every model gives the environment force ``F_e``: the force that the VE exerts on the body in
+contact with it (the virtual object, or the tool), which is also the force the device must apply
+to the operator's hand in impedance causality (the project's sign convention). The virtual
+object obeys ``M x_dd = F_hand + F_e`` with ``F_hand`` the force of the hand on the tool.
+
+- :class:`MBK`: ``F_e = -B x_d - K (x - x0)`` per axis, thesis 001 eq 3.10
+  (``-F_h - B X_d - K (X - X0) = M X_dd``, ``F_h = -F_hand``). At rest ``F_e = K (x0 - x)``.
+- :class:`TwoSpring`: the mass block on two identical springs of thesis 001 section 5.3.1
+  (fig 5.4, eqs 5.1-5.6), exact non-linear geometry, plus the block's viscous damping ``-B x_d``.
+- :class:`Wall`: unilateral spring-damper along a normal with Colgate's discrete damper,
+  ``H(z) = K + B (z - 1) / (T z)`` (lecture slides, seed 000; Colgate & Brown 1994), engaged only
+  in penetration.
+
+All positions and forces are (x, y) in base_link, [m] and [N].
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.linalg import expm
+
+__all__ = [
+    'MBK',
+    'TwoSpring',
+    'Wall',
+    'colgate_passivity_damping',
+    'zoh_second_order',
+]
+
+# Below this spring length [m] the direction of a spring is undefined; its force is taken as 0.
+MIN_SPRING_LENGTH = 1e-12
+
+
+def zoh_second_order(m: float, b: float, k: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretisation of ``m x_dd + b x_d + k x = u``.
+
+    With the state ``s = [x, x_d]``, ``s_dot = A s + g u``, ``A = [[0, 1], [-k/m, -b/m]]``,
+    ``g = [0, 1/m]``: ``s_{k+1} = Phi s_k + Gamma u_k``, ``Phi = e^{A dt}``,
+    ``Gamma = int_0^dt e^{A t} dt g``, both read from the exponential of the augmented matrix
+    ``[[A, g], [0, 0]] dt`` (Van Loan 1978).
+
+    Args:
+        m: mass [kg], > 0.
+        b: damping [N s/m].
+        k: stiffness [N/m].
+        dt: sample period [s], > 0.
+
+    Returns:
+        ``Phi`` (2x2) and ``Gamma`` (2,).
+    """
+    aug = np.zeros((3, 3))
+    aug[0, 1] = 1.0
+    aug[1, 0] = -k / m
+    aug[1, 1] = -b / m
+    aug[1, 2] = 1.0 / m
+    e = expm(aug * dt)
+    return e[:2, :2].copy(), e[:2, 2].copy()
+
+
+class MBK:
+    """Mass-spring-damper environment per axis, thesis 001 eq 3.10.
+
+    ``M x_dd + B x_d + K (x - x0) = F_hand``; environment force ``F_e = -B x_d - K (x - x0)``;
+    desired acceleration (eq 3.19 with the errata) ``x_dd_d = M^-1 (F_hand - B x_d - K (x - x0))``.
+
+    Args:
+        M: mass per axis [kg], > 0.
+        B: damping per axis [N s/m].
+        K: stiffness per axis [N/m].
+        x0: rest position, base_link [m].
+    """
+
+    def __init__(self, M: np.ndarray, B: np.ndarray, K: np.ndarray, x0: np.ndarray) -> None:
+        self.M = np.asarray(M, dtype=float)
+        self.B = np.asarray(B, dtype=float)
+        self.K = np.asarray(K, dtype=float)
+        self.x0 = np.asarray(x0, dtype=float)
+        self._zoh_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+
+    def force(self, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
+        """Environment force ``-B x_d - K (x - x0)`` [N].
+
+        Args:
+            x: position, base_link [m].
+            xd: velocity, base_link [m/s].
+        """
+        x, xd = np.asarray(x, dtype=float), np.asarray(xd, dtype=float)
+        return -self.B * xd - self.K * (x - self.x0)
+
+    def potential_energy(self, x: np.ndarray) -> float:
+        """Energy stored in the springs ``sum K (x - x0)^2 / 2`` [J]."""
+        d = np.asarray(x, dtype=float) - self.x0
+        return float(0.5 * np.sum(self.K * d * d))
+
+    def desired_acceleration(
+        self, x: np.ndarray, xd: np.ndarray, f_hand: np.ndarray
+    ) -> np.ndarray:
+        """``M^-1 (F_hand - B x_d - K (x - x0))`` [m/s^2] (errata form of thesis eq 3.18/3.19)."""
+        return (np.asarray(f_hand, dtype=float) + self.force(x, xd)) / self.M
+
+    def step(self, x: np.ndarray, xd: np.ndarray, f_hand: np.ndarray,
+             dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """State after ``dt`` [s] with ``f_hand`` [N] held constant (exact ZOH, per axis)."""
+        if dt not in self._zoh_cache:
+            self._zoh_cache[dt] = tuple(
+                np.stack(a) for a in zip(
+                    *(zoh_second_order(self.M[i], self.B[i], self.K[i], dt) for i in range(2)),
+                    strict=True,
+                )
+            )
+        phi, gamma = self._zoh_cache[dt]
+        e = np.asarray(x, dtype=float) - self.x0
+        v = np.asarray(xd, dtype=float)
+        f = np.asarray(f_hand, dtype=float)
+        e_next = phi[:, 0, 0] * e + phi[:, 0, 1] * v + gamma[:, 0] * f
+        v_next = phi[:, 1, 0] * e + phi[:, 1, 1] * v + gamma[:, 1] * f
+        return self.x0 + e_next, v_next
+
+
+class TwoSpring:
+    """Mass block on two identical springs, thesis 001 section 5.3.1 (fig 5.4), exact geometry.
+
+    The springs (stiffness ``k``, rest length ``L``) are anchored at
+    ``A_1 = s + L (cos a, sin a)`` and ``A_2 = s + L (cos a, -sin a)``, with ``s`` the start point
+    and ``a`` the spring angle to the x axis of base_link: at the start point both springs have
+    their rest length and the force is zero. With ``r_i = x - A_i`` the force of spring i on the
+    block is ``-k (|r_i| - L) r_i / |r_i|`` (Hooke's law along the spring's current axis, no
+    linearisation), the total force ``F = f_1 + f_2`` (eqs 5.5, 5.6), plus the block's viscous
+    damping ``-B x_d``. Potential energy ``k sum (|r_i| - L)^2 / 2``.
+
+    Near the start point the stiffness is ``k sum u_i u_i^T = diag(2 k cos^2 a, 2 k sin^2 a)``
+    (``u_i`` the unit spring axes): 229 N/m in x and 687 N/m in y for the thesis' 60 deg.
+
+    Args:
+        k: stiffness of each spring [N/m].
+        rest_length: rest length ``L`` of each spring [m], > 0.
+        angle_deg: angle ``a`` of each spring to the x axis [deg].
+        start: start point ``s`` of the block, base_link [m].
+        B: viscous damping of the block per axis [N s/m].
+    """
+
+    def __init__(self, k: float, rest_length: float, angle_deg: float, start: np.ndarray,
+                 B: np.ndarray | None = None) -> None:
+        self.k = float(k)
+        self.rest_length = float(rest_length)
+        self.angle = math.radians(angle_deg)
+        self.start = np.asarray(start, dtype=float)
+        self.B = np.zeros(2) if B is None else np.asarray(B, dtype=float)
+        c, s = math.cos(self.angle), math.sin(self.angle)
+        self.anchors = np.array([
+            self.start + self.rest_length * np.array([c, s]),
+            self.start + self.rest_length * np.array([c, -s]),
+        ])
+
+    def spring_forces(self, x: np.ndarray) -> np.ndarray:
+        """Force of each spring on the block at ``x`` [m], shape (2, 2) [N] (eqs 5.1-5.4)."""
+        r = np.asarray(x, dtype=float)[None, :] - self.anchors
+        length = np.linalg.norm(r, axis=1)
+        out = np.zeros((2, 2))
+        ok = length > MIN_SPRING_LENGTH
+        out[ok] = (-self.k * (length[ok] - self.rest_length) / length[ok])[:, None] * r[ok]
+        return out
+
+    def elongations(self, x: np.ndarray) -> np.ndarray:
+        """Length change ``|r_i| - L`` of each spring [m] (the thesis' ``Delta L_i``)."""
+        r = np.asarray(x, dtype=float)[None, :] - self.anchors
+        return np.linalg.norm(r, axis=1) - self.rest_length
+
+    def force(self, x: np.ndarray, xd: np.ndarray | None = None) -> np.ndarray:
+        """Environment force ``f_1 + f_2 - B x_d`` [N] (eqs 5.5, 5.6 plus damping)."""
+        f = self.spring_forces(x).sum(axis=0)
+        if xd is not None:
+            f = f - self.B * np.asarray(xd, dtype=float)
+        return f
+
+    def potential_energy(self, x: np.ndarray) -> float:
+        """Energy stored in the two springs [J]."""
+        dl = self.elongations(x)
+        return float(0.5 * self.k * np.sum(dl * dl))
+
+
+class Wall:
+    """Unilateral virtual wall with Colgate's discrete damper (seed 000; Colgate & Brown 1994).
+
+    Penetration ``d = max(0, (p_w - x) . n)`` with ``p_w`` a point of the surface and ``n`` the
+    outward unit normal. In penetration (``d_k > 0``) the wall pushes along ``n`` with
+    ``F_k = n (K d_k + B (d_k - d_{k-1}) / T)``, i.e. ``H(z) = K + B (z - 1) / (T z)`` applied
+    to the penetration (the damper is the backward difference of the penetration, which is zero
+    outside); outside (``d_k = 0``) the force is zero. The sampled force acts as a zero-order hold.
+
+    Args:
+        position: point of the wall surface, base_link [m].
+        normal: outward normal (from the wall into free space); normalised here.
+        K: stiffness [N/m].
+        B: virtual damping [N s/m].
+    """
+
+    def __init__(self, position: np.ndarray, normal: np.ndarray, K: float, B: float) -> None:
+        self.position = np.asarray(position, dtype=float)
+        n = np.asarray(normal, dtype=float)
+        self.normal = n / np.linalg.norm(n)
+        self.K = float(K)
+        self.B = float(B)
+
+    def penetration(self, x: np.ndarray) -> float:
+        """Penetration depth along the normal [m]; 0 outside the wall."""
+        return max(0.0, float((self.position - np.asarray(x, dtype=float)) @ self.normal))
+
+    def force(self, x: np.ndarray, previous_penetration: float | None,
+              dt: float) -> tuple[np.ndarray, float]:
+        """Wall force at ``x`` [m] and the penetration, for the next call.
+
+        Args:
+            x: position of the body, base_link [m].
+            previous_penetration: penetration at the previous sample [m]; None: no history (the
+                damper term is zero this sample).
+            dt: sample period ``T`` [s], > 0.
+
+        Returns:
+            Force on the body [N] and the penetration at ``x`` [m].
+        """
+        d = self.penetration(x)
+        if d <= 0.0:
+            return np.zeros(2), 0.0
+        d_prev = d if previous_penetration is None else previous_penetration
+        magnitude = self.K * d + self.B * (d - d_prev) / dt
+        return magnitude * self.normal, d
+
+    def potential_energy(self, x: np.ndarray) -> float:
+        """Energy stored in the wall spring ``K d^2 / 2`` [J]."""
+        d = self.penetration(x)
+        return 0.5 * self.K * d * d
+
+
+def colgate_passivity_damping(K: float, B: float, dt: float) -> float:
+    """Physical damping a device needs to render the wall passively: ``K T / 2 + |B|`` [N s/m].
+
+    Colgate & Schenkel 1995 (slides, seed 000): the sampled wall ``H(z) = K + B (z - 1)/(T z)`` is
+    passive iff the device's own damping ``b > K T / 2 + |B|``.
+
+    Args:
+        K: wall stiffness [N/m].
+        B: wall virtual damping [N s/m].
+        dt: sample period ``T`` [s].
+    """
+    return K * dt / 2.0 + abs(B)

@@ -1,0 +1,212 @@
+"""Parameters of the virtual environment (VE) and their validation (ROS-free).
+
+One frozen dataclass holds every parameter of :class:`~virtual_env.environment.VirtualEnvironment`;
+:meth:`VirtualEnvParams.from_values` builds and validates it from loose values (scalars or
+``[x, y]`` lists, as ROS parameters give them) and raises :class:`VirtualEnvParameterError`
+with a message that says what is allowed.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    'MODELS',
+    'VirtualEnvError',
+    'VirtualEnvParameterError',
+    'VirtualEnvParams',
+    'as_axis_pair',
+]
+
+# Names of the VE models (parameter ``model``).
+MODELS = ('mbk', 'two_spring', 'wall')
+
+# Number of Cartesian axes the VE acts on (x, y of base_link; the arm is planar).
+N_AXES = 2
+
+# Open-closed range of the two-spring angle [deg]: at 0 deg both springs lie on the x axis.
+SPRING_ANGLE_RANGE_DEG = (0.0, 90.0)
+
+# Smallest accepted norm of the wall normal (it is normalised) [-].
+MIN_NORMAL_NORM = 1e-9
+
+
+class VirtualEnvError(ValueError):
+    """Base class of the virtual environment's errors."""
+
+
+class VirtualEnvParameterError(VirtualEnvError):
+    """A VE parameter was given a value outside what is allowed; the message says what is."""
+
+    def __init__(self, name: str, value: Any, allowed: str) -> None:
+        self.name = name
+        self.value = value
+        self.allowed = allowed
+        super().__init__(f'{name} = {value!r} refused: {allowed}')
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+
+
+def as_axis_pair(name: str, value: Any, *, minimum: float | None = None,
+                 strict: bool = False, unit: str = '') -> tuple[float, float]:
+    """A scalar or an ``[x, y]`` sequence as a per-axis pair of finite floats.
+
+    Args:
+        name: parameter name, for the error message.
+        value: a number (same value on both axes) or a sequence of two numbers.
+        minimum: smallest allowed value, if any.
+        strict: True when the value must be strictly greater than ``minimum``.
+        unit: unit shown in the error message.
+
+    Raises:
+        VirtualEnvParameterError: wrong type, length, non-finite or out of range.
+    """
+    bound = ''
+    if minimum is not None:
+        bound = f' {">" if strict else ">="} {minimum:g}'
+    allowed = f'a finite number{bound} {unit}or a list of 2 such numbers [x, y]'.replace('  ', ' ')
+    if _is_number(value):
+        pair = (float(value), float(value))
+    elif isinstance(value, Sequence | np.ndarray) and not isinstance(value, str | bytes):
+        if len(value) != N_AXES or not all(_is_number(v) for v in value):
+            raise VirtualEnvParameterError(name, value, allowed)
+        pair = (float(value[0]), float(value[1]))
+    else:
+        raise VirtualEnvParameterError(name, value, allowed)
+    if not all(math.isfinite(v) for v in pair):
+        raise VirtualEnvParameterError(name, value, allowed)
+    if minimum is not None and any((v <= minimum) if strict else (v < minimum) for v in pair):
+        raise VirtualEnvParameterError(name, value, allowed)
+    return pair
+
+
+def _point(name: str, value: Any, unit: str) -> tuple[float, float]:
+    allowed = f'a list of 2 finite numbers [x, y] {unit}'
+    if (
+        not isinstance(value, Sequence | np.ndarray)
+        or isinstance(value, str | bytes)
+        or len(value) != N_AXES
+        or not all(_is_number(v) and math.isfinite(float(v)) for v in value)
+    ):
+        raise VirtualEnvParameterError(name, value, allowed)
+    return (float(value[0]), float(value[1]))
+
+
+def _scalar(name: str, value: Any, *, minimum: float, strict: bool, unit: str,
+            maximum: float | None = None) -> float:
+    rng = f'{">" if strict else ">="} {minimum:g}'
+    if maximum is not None:
+        rng += f' and <= {maximum:g}'
+    allowed = f'a finite number {rng} {unit}'
+    if not _is_number(value) or not math.isfinite(float(value)):
+        raise VirtualEnvParameterError(name, value, allowed)
+    v = float(value)
+    if (v <= minimum if strict else v < minimum) or (maximum is not None and v > maximum):
+        raise VirtualEnvParameterError(name, value, allowed)
+    return v
+
+
+@dataclass(frozen=True)
+class VirtualEnvParams:
+    """Validated parameters of the VE (units in brackets; per-axis pairs are (x, y) of base_link).
+
+    Attributes:
+        model: ``'mbk'``, ``'two_spring'`` or ``'wall'``.
+        M: mass of the virtual object per axis [kg], > 0 (it is divided by).
+        B: viscous damping per axis [N s/m], >= 0 (mbk, and the two-spring block's damping).
+        K: stiffness per axis [N/m], >= 0 (mbk).
+        x0: rest position of the mbk spring and start point of the two springs, base_link [m];
+            None: the tool position at the first sample.
+        spring_K: stiffness of each of the two springs [N/m] (thesis 5.3.1: 458).
+        spring_rest_length: rest length of each spring [m] (thesis: 0.10).
+        spring_angle_deg: angle of each spring to the x axis of base_link [deg] (thesis: 60).
+        wall_position: a point of the wall surface, base_link [m].
+        wall_normal: outward normal of the wall (from the wall into free space), normalised.
+        wall_K: wall stiffness [N/m], >= 0.
+        wall_B: wall damping of Colgate's discrete damper [N s/m], >= 0.
+    """
+
+    model: str = 'mbk'
+    M: tuple[float, float] = (1.0, 1.0)
+    B: tuple[float, float] = (0.0, 0.0)
+    K: tuple[float, float] = (0.0, 0.0)
+    x0: tuple[float, float] | None = None
+    spring_K: float = 458.0
+    spring_rest_length: float = 0.10
+    spring_angle_deg: float = 60.0
+    wall_position: tuple[float, float] = (0.30, 0.0)
+    wall_normal: tuple[float, float] = (-1.0, 0.0)
+    wall_K: float = 2000.0
+    wall_B: float = 0.0
+
+    def __post_init__(self) -> None:
+        """Validate every field (the dataclass cannot hold an invalid set)."""
+        if not isinstance(self.model, str) or self.model not in MODELS:
+            raise VirtualEnvParameterError('model', self.model, f'one of {", ".join(MODELS)}')
+        set_ = object.__setattr__
+        set_(self, 'M', as_axis_pair('M', self.M, minimum=0.0, strict=True, unit='[kg]'))
+        set_(self, 'B', as_axis_pair('B', self.B, minimum=0.0, unit='[N s/m]'))
+        set_(self, 'K', as_axis_pair('K', self.K, minimum=0.0, unit='[N/m]'))
+        x0 = self.x0
+        if x0 is not None and not (
+            isinstance(x0, Sequence | np.ndarray) and not isinstance(x0, str) and len(x0) == 0
+        ):
+            set_(self, 'x0', _point('x0', x0, '[m], or an empty list for the tool position at '
+                                    'the first sample'))
+        else:
+            set_(self, 'x0', None)
+        set_(self, 'spring_K', _scalar('spring_K', self.spring_K, minimum=0.0, strict=False,
+                                       unit='[N/m]'))
+        set_(self, 'spring_rest_length', _scalar('spring_rest_length', self.spring_rest_length,
+                                                 minimum=0.0, strict=True, unit='[m]'))
+        lo, hi = SPRING_ANGLE_RANGE_DEG
+        set_(self, 'spring_angle_deg', _scalar('spring_angle_deg', self.spring_angle_deg,
+                                               minimum=lo, strict=True, maximum=hi, unit='[deg]'))
+        set_(self, 'wall_position', _point('wall_position', self.wall_position, '[m]'))
+        normal = _point('wall_normal', self.wall_normal, '(any length > 0; it is normalised)')
+        norm = math.hypot(*normal)
+        if norm < MIN_NORMAL_NORM:
+            raise VirtualEnvParameterError(
+                'wall_normal', self.wall_normal, 'a list of 2 finite numbers [x, y] of non-zero '
+                'length (it is normalised)')
+        set_(self, 'wall_normal', (normal[0] / norm, normal[1] / norm))
+        set_(self, 'wall_K', _scalar('wall_K', self.wall_K, minimum=0.0, strict=False,
+                                     unit='[N/m]'))
+        set_(self, 'wall_B', _scalar('wall_B', self.wall_B, minimum=0.0, strict=False,
+                                     unit='[N s/m]'))
+
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        """Names of the parameters, in declaration order."""
+        return tuple(f.name for f in fields(cls))
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, Any]) -> VirtualEnvParams:
+        """Validated parameters from a mapping of name to loose value (missing: default).
+
+        Raises:
+            VirtualEnvParameterError: for the first value that is not allowed, or an unknown name.
+        """
+        known = set(cls.names())
+        for name in values:
+            if name not in known:
+                raise VirtualEnvParameterError(name, values[name],
+                                               f'not a VE parameter; known: {sorted(known)}')
+        return cls(**dict(values))
+
+    def replace(self, **changes: Any) -> VirtualEnvParams:
+        """A validated copy with some values changed."""
+        current = {f.name: getattr(self, f.name) for f in fields(self)}
+        current.update(changes)
+        return self.from_values(current)
+
+    def as_arrays(self) -> dict[str, np.ndarray]:
+        """The per-axis values as numpy arrays (M, B, K)."""
+        return {'M': np.array(self.M), 'B': np.array(self.B), 'K': np.array(self.K)}
