@@ -24,6 +24,10 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
+            'force_sensor_node = hil_bridge.force_sensor_node:main',
+            'torque_guard_node = hil_bridge.torque_guard_node:main',
+            'udp_rig_node = hil_bridge.udp_rig_node:main',
+            'udp_sim_target = hil_bridge.udp_sim_target:main',
         ],
     },
 )

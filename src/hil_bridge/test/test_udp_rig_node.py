@@ -1,0 +1,243 @@
+"""udp_rig node against small in-test targets on loopback: conversion, losses, silence."""
+
+import math
+import socket
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from haptic_msgs.msg import AnalogReading, LoopTiming
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from haptic_device_sim.ros_util import ns_to_stamp, stamp_to_ns
+from hil_bridge.udp_protocol import (
+    NO_SEQUENCE,
+    RigConversion,
+    StateFrame,
+    decode_command,
+    encode_state,
+)
+from hil_bridge.udp_rig_node import UdpRigNode
+from hil_bridge.udp_sim_target import LinkFaults, SimTarget, TargetSample
+
+MS = 1_000_000
+BITS = 16  # a narrow counter, so that the test crosses its wrap-around
+EFFORT = (10.0, -1.0)
+
+
+class CountingModel:
+    """A fake rig: each step moves joint1 by its D/A code and joint2 by minus it (counts)."""
+
+    def __init__(self):
+        self.start = (2**BITS - 40, 7)  # joint1 just below the counter's wrap
+
+    def reset(self):
+        self.t = MS
+        self.enc = list(self.start)
+        self.adc = [1000, -2000]
+        return TargetSample(self.t, tuple(self.enc), tuple(self.adc))
+
+    def step(self, codes):
+        c = (0, 0) if codes is None else codes
+        self.t += MS
+        self.enc = [self.enc[0] + c[0] // 50, self.enc[1] - c[1] // 50]
+        self.adc = [self.adc[0] + 1, self.adc[1] - 1]
+        return TargetSample(self.t, tuple(self.enc), tuple(self.adc))
+
+
+class Harness:
+    """The rig node plus a controller that answers each sample with EFFORT."""
+
+    def __init__(self, target_port, **params):
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        overrides = [Parameter('target_port', value=target_port),
+                     Parameter('local_port', value=0),
+                     Parameter('resolver.counter_bits', value=BITS),
+                     Parameter('status_period_samples', value=50)]
+        overrides += [Parameter(k, value=v) for k, v in params.items()]
+        self.node = UdpRigNode(context=self.ctx, parameter_overrides=overrides)
+        self.io = rclpy.create_node('controller', context=self.ctx)
+        self.cmd = self.io.create_publisher(JointState, '/device/torque_cmd', 10)
+        self.js, self.raw, self.clock, self.timing, self.status = [], [], [], [], []
+        self.answer = True
+        self.io.create_subscription(JointState, '/joint_states', self._on_js, 10)
+        self.io.create_subscription(AnalogReading, '/force_sensor/raw', self.raw.append, 10)
+        self.io.create_subscription(Clock, '/clock', self.clock.append, 10)
+        self.io.create_subscription(LoopTiming, '/device/timing', self.timing.append, 10)
+        self.io.create_subscription(DiagnosticArray, '/udp_rig/status', self.status.append, 10)
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        self.ex.add_node(self.io)
+        self.spin_until(lambda: self.cmd.get_subscription_count()
+                        and self.node._pub_joints.get_subscription_count()
+                        and self.node._pub_status.get_subscription_count()
+                        and self.node._pub_raw.get_subscription_count())
+
+    def _on_js(self, msg):
+        self.js.append(msg)
+        if self.answer:
+            cmd = JointState(name=['joint1', 'joint2'], effort=list(EFFORT))
+            cmd.header.stamp = msg.header.stamp
+            self.cmd.publish(cmd)
+
+    def spin_until(self, cond, timeout=10.0):
+        end = time.monotonic() + timeout
+        while not cond():
+            assert time.monotonic() < end, 'timeout'
+            self.ex.spin_once(timeout_sec=0.005)
+
+    def recv(self, sock, timeout=2.0):
+        """A datagram from the fake target's socket, spinning the graph meanwhile."""
+        sock.settimeout(0.002)
+        end = time.monotonic() + timeout
+        while True:
+            try:
+                return sock.recvfrom(2048)
+            except TimeoutError:
+                assert time.monotonic() < end, 'no datagram'
+                self.ex.spin_once(timeout_sec=0.002)
+
+    def close(self):
+        self.ex.shutdown()
+        self.node.destroy_node()
+        self.io.destroy_node()
+        rclpy.shutdown(context=self.ctx)
+
+
+def test_conversion_and_lockstep_exchange():
+    model = CountingModel()
+    target = SimTarget(model, port=0, counter_bits=BITS).start()
+    h = Harness(target.port)
+    try:
+        assert h.node.start()
+        h.spin_until(lambda: len(h.js) >= 30)
+        conv = RigConversion()
+        code1, code2 = conv.dac_codes(EFFORT)
+        assert (code1, code2) == (round(10.0 / conv.dac_lsb[0]), round(-1.0 / conv.dac_lsb[1]))
+        for k, msg in enumerate(h.js[:30]):
+            # target time: sample 1 at 1 ms
+            assert stamp_to_ns(msg.header.stamp) == (k + 1) * MS
+            # unwrapped through the 16-bit wrap (joint1 starts 40 counts below it)
+            counts = np.array([model.start[0] - 2**BITS + k * (code1 // 50),
+                               model.start[1] - k * (code2 // 50)])
+            np.testing.assert_allclose(msg.position, counts * 2 * math.pi
+                                       / np.array([614400, 409600]), rtol=0, atol=1e-15)
+            if k:
+                np.testing.assert_allclose(
+                    msg.velocity, (np.array(msg.position) - h.js[k - 1].position) / 1e-3,
+                    rtol=1e-12)
+                # effort: the D/A torque the target applied over the previous period
+                np.testing.assert_allclose(msg.effort, conv.torque((code1, code2)))
+            else:
+                assert list(msg.effort) == [0.0, 0.0]
+        # the raw counter wrapped from 2^16 - 1 to 0 at sample 10: the position goes on
+        assert h.js[20].position[0] > 0 > h.js[0].position[0]
+        raw = h.raw[5]
+        assert list(raw.counts) == [1005, -2005]
+        np.testing.assert_allclose(raw.voltage, np.array([1005, -2005]) * 10.0 / 2**16)
+        assert raw.header.frame_id == 'tool' and list(raw.channel_names) == ['fx', 'fy']
+        assert stamp_to_ns(h.clock[3].clock) == 4 * MS
+        assert h.timing[5].command_age_samples == 0 and h.timing[5].clock_mode == 'lockstep'
+        counts = h.node.link_counts()
+        assert counts['frames_lost'] == counts['frames_duplicated'] == 0
+        assert counts['commands_sent'] >= 29
+    finally:
+        h.close()
+        target.stop()
+
+
+def test_drops_and_duplicates_keep_running_and_are_counted():
+    model = CountingModel()
+    target = SimTarget(model, port=0, counter_bits=BITS, command_timeout=0.01,
+                       faults=LinkFaults(drop_rate=0.05, duplicate_rate=0.01, seed=4)).start()
+    h = Harness(target.port)
+    try:
+        h.node.start()
+        h.spin_until(lambda: len(h.js) >= 600, timeout=60.0)
+        counts = h.node.link_counts()
+        assert counts['frames_lost'] > 0
+        assert counts['frames_duplicated'] > 0
+        assert counts['target_missed_commands'] > 0
+        # duplicates are the target's duplicated frames that arrived; losses its dropped states
+        assert counts['frames_duplicated'] <= target.frames_duplicated
+        assert counts['frames_lost'] <= target.frames_dropped
+        stamps = [stamp_to_ns(m.header.stamp) for m in h.js]
+        assert stamps == sorted(set(stamps))  # never twice, never backwards
+        h.spin_until(lambda: h.status and int(dict(
+            (kv.key, kv.value) for kv in h.status[-1].status[0].values)['frames_lost']) > 0)
+        last = h.status[-1].status[0]
+        assert last.level == DiagnosticStatus.WARN
+        assert {'frames_lost', 'frames_duplicated', 'frames_reordered'} <= {
+            kv.key for kv in last.values}
+    finally:
+        h.close()
+        target.stop()
+
+
+def test_target_silence_stops_the_loop_safely():
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(('127.0.0.1', 0))
+    sock.settimeout(2.0)
+    h = Harness(sock.getsockname()[1], target_timeout=0.2)
+    try:
+        h.node.start()
+        hello, host = h.recv(sock)
+        assert decode_command(hello).state_sequence == NO_SEQUENCE
+        for seq in range(3):
+            sock.sendto(encode_state(StateFrame(seq, (seq + 1) * MS, (0, 0), (0, 0))), host)
+            cmd = decode_command(h.recv(sock)[0])
+            assert cmd.state_sequence == seq and cmd.enable
+        h.spin_until(lambda: len(h.js) == 3)
+        # the target goes silent: within target_timeout (+ the poll period) the loop stops
+        t0 = time.monotonic()
+        disable = decode_command(h.recv(sock)[0])
+        assert time.monotonic() - t0 < 0.2 + 0.2
+        assert not disable.enable and disable.dac_counts == (0, 0)
+        h.spin_until(lambda: h.status and h.status[-1].status[0].level == DiagnosticStatus.ERROR)
+        assert h.node.silent and h.node.link_counts()['silences'] == 1
+        # frames after the silence are not published until ~/start
+        sock.sendto(encode_state(StateFrame(3, 4 * MS, (0, 0), (0, 0))), host)
+        end = time.monotonic() + 0.2
+        while time.monotonic() < end:
+            h.ex.spin_once(timeout_sec=0.01)
+        assert len(h.js) == 3
+        # a command for an unknown stamp is refused
+        bad = JointState(name=['joint1', 'joint2'], effort=[1.0, 1.0])
+        bad.header.stamp = ns_to_stamp(123)
+        n = h.node.refused_commands
+        h.cmd.publish(bad)
+        h.spin_until(lambda: h.node.refused_commands > n)
+    finally:
+        h.close()
+        sock.close()
+
+
+@pytest.mark.parametrize('effort', [[math.nan, 0.0], [1.0], [1e9, 0.0]])
+def test_commands_checked_and_clipped_to_the_dac(effort):
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(('127.0.0.1', 0))
+    sock.settimeout(2.0)
+    h = Harness(sock.getsockname()[1])
+    h.answer = False
+    try:
+        h.node.start()
+        _, host = h.recv(sock)
+        sock.sendto(encode_state(StateFrame(0, MS, (0, 0), (0, 0))), host)
+        h.spin_until(lambda: len(h.js) == 1)
+        cmd = JointState(name=['joint1', 'joint2'][:len(effort)], effort=effort)
+        cmd.header.stamp = h.js[0].header.stamp
+        h.cmd.publish(cmd)
+        if math.isfinite(effort[0]) and len(effort) == 2:
+            frame = decode_command(h.recv(sock)[0])
+            assert frame.dac_counts == (2047, 0)  # clipped to the D/A range
+        else:
+            h.spin_until(lambda: h.node.refused_commands == 1)
+    finally:
+        h.close()
+        sock.close()
