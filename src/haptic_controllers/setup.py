@@ -24,6 +24,7 @@ setup(
     entry_points={
         'console_scripts': [
             'impedance_node = haptic_controllers.impedance_node:main',
+            'admittance_node = haptic_controllers.admittance_node:main',
         ],
     },
 )

@@ -1,0 +1,324 @@
+"""ROS 2 node ``admittance_controller``: the law of :mod:`haptic_controllers.admittance`.
+
+Input: the force of the hand on the device, i.e. the negative of ``/force_sensor/wrench`` (which
+carries the force the device applies to the hand), synchronised by exact stamp with
+``/joint_states`` (and with ``/virtual_env/state`` when ``virtual_dynamics_source`` is
+``virtual_env``: then the virtual object's position and velocity replace the node's own virtual
+dynamics). When all inputs of one stamp have arrived the torque is published on ``/torque_cmd``
+(sensor_msgs/JointState, effort, same stamp) and the controller's state on ``~/state``
+(haptic_msgs/ControllerState) with the passivity conditions of Keemink et al. 2018 (seed 003,
+eqs 7-12, Table 2) for each Cartesian axis at the current configuration. Purely event-driven.
+
+Parameter changes are validated in the on-set callback (``m_v > 0``, gains ``>= 0``, cutoff below
+Nyquist, ...) and applied at the next sample without resetting the state. A change that breaks a
+passivity condition is accepted and logged with the condition that fails.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from geometry_msgs.msg import Vector3, WrenchStamped
+from haptic_msgs.msg import ControllerState, VirtualEnvState
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
+from haptic_controllers.admittance import (
+    TERM_NAMES,
+    AdmittanceController,
+    AdmittanceError,
+    AdmittanceParams,
+)
+from haptic_controllers.passivity import arm_axis_models, seed_conditions
+from haptic_device_sim.arm import JOINT_NAMES, ArmModel
+from haptic_device_sim.ros_util import descriptor, ns_to_stamp, run_node, stamp_to_ns
+from haptic_device_sim.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, ExactTimeSync
+
+__all__ = ['AdmittanceNode', 'main', 'NODE_NAME']
+
+NODE_NAME = 'admittance_controller'
+QOS_DEPTH = 10
+SOURCES = ('internal', 'virtual_env')
+AXES = ('x', 'y')
+JOINT_STATES, WRENCH, VE_STATE = 'joint_states', 'wrench', 've_state'
+# Smallest interval between two warnings of the same kind [s].
+WARN_PERIOD_S = 1.0
+
+# ROS parameter -> (default, description, descriptor keywords). Per-axis values are [x, y].
+_LAW = {
+    'm_v': ([2.0, 2.0], 'virtual inertia per axis [kg] (> 0), seed eq 4', {}),
+    'b_v': ([0.0, 0.0], 'virtual damping per axis [Ns/m] (>= 0), guideline 4', {}),
+    'k_v': ([0.0, 0.0], 'virtual stiffness per axis [N/m] (>= 0), section 5.4', {}),
+    'k_p': (100.0, 'proportional velocity gain [Ns/m] (>= 0), eq 6', {}),
+    'k_i': (2000.0, 'integral velocity gain [N/m] (>= 0), eq 6', {}),
+    'k_d': (0.0, 'derivative velocity gain [kg] (>= 0), guideline 6', {}),
+    'tau_d': (0.0, 'time constant of the band-limited derivative [s] (>= 0)', {}),
+    'G_f': (0.0, 'force gain on the measured force [-] (>= 0), guideline 1', {}),
+    'mu_ff': ([0.0, 0.0], 'inertia feed-forward per axis [kg] (>= 0), guideline 1', {}),
+    'beta_ff': ([0.0, 0.0], 'damping feed-forward per axis [Ns/m] (>= 0), guideline 1', {}),
+    'filter_order': (0, 'Butterworth force filter order, 0 = off, guideline 2',
+                     {'int_range': (0, 8)}),
+    'cutoff_hz': (100.0, 'force filter cutoff [Hz] (< sample_rate / 2)', {}),
+    'mu_c': ([0.0, 0.0], 'post-sensor inertia compensation per axis [kg] (>= 0), guideline 3',
+             {}),
+    'tau_c': (0.0, 'low-pass time constant of the compensation [s] (>= 0)', {}),
+    'k_a': (0.0, 'phase lead on the velocity reference [s] (>= 0), guideline 5', {}),
+}
+_OTHER = {
+    'sample_rate': (1000.0, 'loop rate [Hz]; discretises the law',
+                    {'float_range': (MIN_SAMPLE_RATE, MAX_SAMPLE_RATE)}),
+    'virtual_dynamics_source': (
+        'internal', 'internal: this node integrates m_v, b_v, k_v; virtual_env: the virtual '
+        'object of /virtual_env/state gives the velocity reference', {}),
+    'rest_at_start': (True, 'virtual spring rest position = tool position at the first sample',
+                      {}),
+    'rest_position': ([0.0, 0.0], 'virtual spring rest position in base_link [m] (used when '
+                      'rest_at_start is false)', {}),
+    'model.m_ps': ([0.0, 0.0], 'post-sensor inertia per axis for the passivity conditions [kg]',
+                   {}),
+    'model.joint_damping': ([0.05, 0.005], 'joint viscous friction for the passivity conditions '
+                            '[Nms/rad]', {}),
+    'passivity_period': (0.1, 'interval between evaluations of the passivity conditions at the '
+                         'current configuration [s] (> 0)', {}),
+    'singularity_sigma_min': (0.02, 'smallest singular value of J below which J^-1 is damped [m]',
+                              {}),
+    'singularity_damping': (0.02, 'damping of the pseudo-inverse at the singularity [m]', {}),
+}
+_READ_ONLY = {
+    'torque_limits': ([88.2, 9.8], 'motor torque limits per joint for the anti-windup [Nm]'),
+    'sync_queue_size': (50, 'pending stamps kept by the exact-time synchronisation [-]'),
+}
+_ARRAYS2 = {name for name, (default, _t, _k) in {**_LAW, **_OTHER}.items()
+            if isinstance(default, list)}
+
+
+def _vec2(v) -> np.ndarray:
+    return np.array([v.x, v.y], dtype=float)
+
+
+class AdmittanceNode(Node):
+    """Admittance controller node (see the module docstring)."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        for name, (default, text, extra) in {**_LAW, **_OTHER}.items():
+            self.declare_parameter(name, default, descriptor(text, **extra))
+        for name, (default, text) in _READ_ONLY.items():
+            self.declare_parameter(name, default, descriptor(text, read_only=True))
+        self.arm = ArmModel()
+        values = {n: self.get_parameter(n).value for n in {**_LAW, **_OTHER}}
+        error = self._check(values)
+        if error:
+            raise AdmittanceError(f'{NODE_NAME}: invalid parameters at start: {error}')
+        self.values = values
+        self.core = AdmittanceController(
+            self._law(values), self.arm,
+            sigma_min=values['singularity_sigma_min'], damping=values['singularity_damping'])
+        self._pending: dict | None = None
+        self._newest_arrival = 0.0
+        self._last_warning: dict[str, float] = {}
+        self._q: np.ndarray | None = None
+        self._conditions: tuple[list[str], list[bool]] = ([], [])
+        self._samples_since_check = 0
+        self._make_sync()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self.pub_torque = self.create_publisher(JointState, '/torque_cmd', QOS_DEPTH)
+        self.pub_state = self.create_publisher(ControllerState, '~/state', QOS_DEPTH)
+        self.create_subscription(
+            JointState, '/joint_states', lambda m: self._on_input(JOINT_STATES, m), QOS_DEPTH)
+        self.create_subscription(
+            WrenchStamped, '/force_sensor/wrench', lambda m: self._on_input(WRENCH, m),
+            QOS_DEPTH)
+        self.create_subscription(
+            VirtualEnvState, '/virtual_env/state', lambda m: self._on_input(VE_STATE, m),
+            QOS_DEPTH)
+        self.get_logger().info(
+            f'virtual dynamics {values["virtual_dynamics_source"]}, m_v {values["m_v"]} kg, '
+            f'b_v {values["b_v"]} Ns/m, k_v {values["k_v"]} N/m, k_p {values["k_p"]} Ns/m, '
+            f'k_i {values["k_i"]} N/m')
+
+    # Parameters ---------------------------------------------------------------------------
+
+    def _law(self, values: dict) -> AdmittanceParams:
+        fields = {name: values[name] for name in _LAW}
+        for name in fields:
+            if name in _ARRAYS2:
+                fields[name] = [float(v) for v in fields[name]]
+        return AdmittanceParams(
+            **fields,
+            x0=None if values['rest_at_start'] else [float(v) for v in values['rest_position']],
+            torque_limits=[float(v) for v in self.get_parameter('torque_limits').value],
+        )
+
+    def _check(self, values: dict) -> str:
+        """Empty string when ``values`` are valid, else what is allowed."""
+        for name in _ARRAYS2:
+            if len(values[name]) != 2:
+                return f'{name} must have 2 elements [x, y], got {list(values[name])}'
+        if values['virtual_dynamics_source'] not in SOURCES:
+            return (f'virtual_dynamics_source must be one of {SOURCES}, got '
+                    f'{values["virtual_dynamics_source"]!r}')
+        for name in ('passivity_period', 'singularity_sigma_min', 'singularity_damping'):
+            if not values[name] > 0.0:
+                return f'{name} must be > 0, got {values[name]}'
+        for name in ('model.m_ps', 'model.joint_damping'):
+            if any(v < 0.0 for v in values[name]):
+                return f'{name} must be >= 0, got {list(values[name])}'
+        try:
+            self._law(values).validate(2, float(values['sample_rate']))
+        except (AdmittanceError, TypeError, ValueError) as exc:
+            return str(exc)
+        return ''
+
+    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        changes = {}
+        for p in parameters:
+            if p.name in _READ_ONLY:
+                return SetParametersResult(successful=False, reason=f'{p.name} is read-only')
+            if p.name in _LAW or p.name in _OTHER:
+                changes[p.name] = p.value
+        if not changes:
+            return SetParametersResult(successful=True)
+        candidate = {**(self._pending or self.values), **changes}
+        error = self._check(candidate)
+        if error:
+            self.get_logger().warning(f'parameter change refused: {error}')
+            return SetParametersResult(successful=False, reason=error)
+        failing = [name for name, ok in zip(*self._evaluate(candidate), strict=True) if not ok]
+        if failing:
+            self.get_logger().warning(
+                f'parameter change accepted; passivity conditions that fail at the current '
+                f'configuration: {", ".join(failing)}')
+        self._pending = candidate
+        return SetParametersResult(successful=True)
+
+    def _apply_pending(self) -> None:
+        pending, self._pending = self._pending, None
+        source_changed = (pending['virtual_dynamics_source']
+                          != self.values['virtual_dynamics_source'])
+        self.values = pending
+        self.core.sigma_min = pending['singularity_sigma_min']
+        self.core.damping = pending['singularity_damping']
+        self.core.set_params(self._law(pending))
+        if source_changed:
+            self._make_sync()
+        self._samples_since_check = 0
+        self._conditions = self._evaluate(self.values)
+
+    def _evaluate(self, values: dict) -> tuple[list[str], list[bool]]:
+        """Seed 003 passivity conditions of each axis at the current configuration."""
+        q = self._q if self._q is not None else np.array([0.0, np.pi / 2])
+        try:
+            models = arm_axis_models(
+                self.arm, q, self._law(values), values['model.m_ps'],
+                values['model.joint_damping'], values['singularity_sigma_min'],
+                values['singularity_damping'])
+        except (AdmittanceError, ValueError, np.linalg.LinAlgError) as exc:
+            self.get_logger().warning(f'passivity conditions not evaluated: {exc}')
+            return [], []
+        names, holds = [], []
+        for axis, model in zip(AXES, models, strict=True):
+            for cond in seed_conditions(model):
+                names.append(f'{axis}.{cond.name}')
+                holds.append(cond.holds)
+        return names, holds
+
+    def _make_sync(self) -> None:
+        names = (JOINT_STATES, WRENCH)
+        if self.values['virtual_dynamics_source'] == 'virtual_env':
+            names += (VE_STATE,)
+        self._sync = ExactTimeSync(
+            names, self._on_synced, queue_size=int(self.get_parameter('sync_queue_size').value))
+
+    # Loop ---------------------------------------------------------------------------------
+
+    def _on_input(self, name: str, msg) -> None:
+        arrival = time.perf_counter()
+        if self._pending is not None:
+            self._apply_pending()
+        if name not in self._sync.names:
+            return
+        self._newest_arrival = arrival
+        self._sync.add(name, stamp_to_ns(msg.header.stamp), msg)
+
+    def _warn(self, kind: str, text: str) -> None:
+        now = time.monotonic()
+        if now - self._last_warning.get(kind, -np.inf) >= WARN_PERIOD_S:
+            self._last_warning[kind] = now
+            self.get_logger().warning(text)
+
+    @staticmethod
+    def _joint_state(msg: JointState) -> tuple[np.ndarray, np.ndarray]:
+        names = list(msg.name)
+        idx = [names.index(n) for n in JOINT_NAMES] if names != list(JOINT_NAMES) else [0, 1]
+        return (np.array([msg.position[i] for i in idx], float),
+                np.array([msg.velocity[i] for i in idx], float))
+
+    def _on_synced(self, stamp_ns: int, msgs: dict) -> None:
+        try:
+            q, dq = self._joint_state(msgs[JOINT_STATES])
+            # The wrench topic carries the force on the hand; the hand's force on the device is
+            # its negative (the project's sign convention).
+            f_hand = -_vec2(msgs[WRENCH].wrench.force)
+            external = None
+            if VE_STATE in msgs:
+                ve = msgs[VE_STATE]
+                external = (np.array([ve.position.x, ve.position.y]), _vec2(ve.velocity))
+            out = self.core.update(q, dq, f_hand, 1.0 / self.values['sample_rate'], external)
+        except (AdmittanceError, ValueError, IndexError) as exc:
+            self.get_logger().error(f'sample {stamp_ns} ns: {exc}; zero torque sent')
+            self._publish_torque(stamp_ns, np.zeros(2))
+            return
+        self._publish_torque(stamp_ns, out.torque)
+        latency = time.perf_counter() - self._newest_arrival
+        first = self._q is None
+        self._q = q
+        self._samples_since_check += 1
+        period = self.values['passivity_period'] * self.values['sample_rate']
+        if first or self._samples_since_check >= period:
+            self._samples_since_check = 0
+            self._conditions = self._evaluate(self.values)
+        if out.guard_active:
+            self._warn('singularity', f'near a singularity (theta2 = {q[1]:.4f} rad, sigma_min '
+                       f'= {out.sigma_min:.2e} m): damped least-squares inverse of J active')
+        if np.any(out.saturated):
+            self._warn('saturation', f'torque {out.torque_computed.round(2).tolist()} Nm beyond '
+                       'the limits: clipped, integral frozen on the saturated joints')
+        st = ControllerState()
+        st.header.stamp = ns_to_stamp(stamp_ns)
+        st.header.frame_id = 'base_link'
+        st.variant = 'admittance'
+        st.joint_names = list(JOINT_NAMES)
+        st.torque_computed = out.torque_computed.tolist()
+        st.torque_sent = out.torque.tolist()
+        st.term_names = list(TERM_NAMES)
+        st.terms = out.terms.reshape(-1).tolist()
+        st.force_command = Vector3(x=float(out.force_command[0]), y=float(out.force_command[1]))
+        st.saturation_predicted = [bool(s) for s in out.saturated]
+        st.loop_latency = latency
+        now_ns = self.get_clock().now().nanoseconds
+        st.input_age_samples = int(round((now_ns - stamp_ns) * 1e-9 * self.values['sample_rate']))
+        st.jacobian_sigma_min = out.sigma_min
+        st.singularity_guard_active = bool(out.guard_active)
+        st.condition_names, st.condition_holds = self._conditions
+        self.pub_state.publish(st)
+
+    def _publish_torque(self, stamp_ns: int, torque: np.ndarray) -> None:
+        msg = JointState()
+        msg.header.stamp = ns_to_stamp(stamp_ns)
+        msg.name = list(JOINT_NAMES)
+        msg.effort = [float(t) for t in torque]
+        self.pub_torque.publish(msg)
+
+
+def main(args=None) -> None:
+    """Run the node (``ros2 run haptic_controllers admittance_node``)."""
+    run_node(AdmittanceNode, args)
+
+
+if __name__ == '__main__':
+    main()
