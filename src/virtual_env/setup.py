@@ -23,6 +23,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
+            've_node = virtual_env.ve_node:main',
         ],
     },
 )
