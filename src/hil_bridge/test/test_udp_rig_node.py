@@ -241,3 +241,45 @@ def test_commands_checked_and_clipped_to_the_dac(effort):
     finally:
         h.close()
         sock.close()
+
+
+def test_reordered_duplicated_and_corrupt_frames_discarded_and_counted():
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(('127.0.0.1', 0))
+    h = Harness(sock.getsockname()[1])
+    h.answer = False
+    try:
+        h.node.start()
+        _, host = h.recv(sock)
+        for seq in (0, 1, 3, 2, 3, 5):  # 2 arrives after 3 (reordered), 3 twice, 4 lost
+            sock.sendto(encode_state(StateFrame(seq, (seq + 1) * MS, (seq, 0), (0, 0))), host)
+        good = encode_state(StateFrame(6, 7 * MS, (6, 0), (0, 0)))
+        sock.sendto(good[:-1] + bytes([good[-1] ^ 0xFF]), host)  # bad CRC
+        h.spin_until(lambda: len(h.js) == 4 and h.node.link_counts()['frames_corrupt'] == 1)
+        assert [stamp_to_ns(m.header.stamp) // MS for m in h.js] == [1, 2, 4, 6]
+        c = h.node.link_counts()
+        assert (c['frames_lost'], c['frames_duplicated'], c['frames_reordered']) == (2, 1, 1)
+        # velocity over the real time step when a frame is missing (4 -> 6 ms)
+        res = 2 * math.pi / 614400
+        assert h.js[3].velocity[0] == pytest.approx((5 - 3) * res / 2e-3, rel=1e-12)
+    finally:
+        h.close()
+        sock.close()
+
+
+def test_realtime_target_streams_and_applies_newest_command():
+    model = CountingModel()
+    target = SimTarget(model, port=0, mode='realtime', sample_rate=200.0,
+                       counter_bits=BITS).start()
+    h = Harness(target.port)
+    try:
+        h.node.start()
+        h.spin_until(lambda: len(h.js) >= 60, timeout=20.0)
+        assert h.timing[-1].clock_mode == 'realtime'
+        assert not h.clock  # no /clock from a realtime target
+        # the commands reached the target: joint1 moves by code // 50 per applied step
+        assert h.js[-1].position[0] > h.js[0].position[0]
+        assert h.node.link_counts()['commands_sent'] >= 50
+    finally:
+        h.close()
+        target.stop()
