@@ -18,10 +18,11 @@ Jacobian ``qd_d = J^+ v_ref``. The joint velocity loop is
 
 i.e. eq 6 (PI, with the band-limited D term of guideline 6) and the feed-forward of guideline 1,
 with Cartesian gains (the seed's units, Ns/m and N/m) so that the joint gain matrices are
-``J^T k J``. The integral term is accumulated as a joint torque and frozen per joint while that
-joint's torque is at its limit (anti-windup, conditional integration). Every option defaults to
-the seed's baseline (Table 1: ``m_v = 2 kg``, ``k_p = 100 Ns/m``, ``k_i = 2000 N/m``, no
-feed-forward, no filter, no compensation, no lead, no D term). The arm is direct drive:
+``J^T k J``. The integral term is accumulated as a joint torque and frozen while a joint's torque
+is at its limit and the increment would push it further (anti-windup, conditional
+integration). Every option defaults to the seed's baseline (Table 1: ``m_v = 2 kg``,
+``k_p = 100 Ns/m``, ``k_i = 2000 N/m``, no feed-forward, no filter, no compensation, no lead,
+no D term). The arm is direct drive:
 transmission ratio ``k_r = 1``.
 
 Discretisation (sample period ``T``), shared with :mod:`haptic_controllers.admittance_model`:
@@ -574,9 +575,10 @@ class AdmittanceController:
         tau_i_inc = jt @ f_i_inc
         candidate = self.tau_i + tau_i_inc
         total = candidate + rest
-        # Conditional integration: a joint at its limit does not integrate further into it.
+        # Conditional integration: while a joint is at its limit and the increment pushes it
+        # further, the whole increment is dropped (so the integral keeps its Cartesian direction).
         frozen = (np.abs(total) > lim) & (np.sign(tau_i_inc) == np.sign(total))
-        self.tau_i = np.clip(np.where(frozen, self.tau_i, candidate), -lim, lim)
+        self.tau_i = np.clip(self.tau_i if np.any(frozen) else candidate, -lim, lim)
         computed = self.tau_i + rest
         sent = np.clip(computed, -lim, lim)
         terms = np.vstack([tau_p, self.tau_i, tau_d, tau_ff, tau_gf])

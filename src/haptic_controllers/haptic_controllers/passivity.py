@@ -22,8 +22,9 @@ Re-derivations that differ from the extracted text (the tests check the forms us
 * Guideline 4, ``omega^0`` coefficient: ``u_3 = b_v K_i^2`` (as ``d_2`` of section 5.4), not
   ``K_i b_v``; the condition ``b_v >= 0`` is the same.
 * The positive-real polynomial does not depend on ``m_ps`` in any of these cases.
-* Guideline 1 (eq 9): with the force gain acting on the measured force (as in Appendix 2 and in
-  the seed's ``m_app``), eqs 9 and 10 hold unchanged.
+* Guideline 1: with the force gain acting on the measured force (as in Appendix 2 and in the
+  seed's ``m_app``), eqs 9 and 10 hold unchanged; Appendix 3's ``g_2`` is
+  ``(beta_ff - b_r) K_i m_v`` (eq 10 is ``g_2 / m_v``).
 """
 
 from __future__ import annotations
