@@ -18,8 +18,9 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
@@ -44,6 +45,8 @@ from haptic_device_sim.sensors import (
 )
 
 __all__ = ['DeviceConfig', 'DeviceSample', 'DeviceSimulator']
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
 @dataclass
@@ -153,7 +156,6 @@ class DeviceSample:
     hand_target: np.ndarray
     grip: bool
     applied_command_age: int = -1
-    extra: dict = field(default_factory=dict)
 
 
 def make_profile(config: DeviceConfig):
@@ -316,8 +318,7 @@ class DeviceSimulator:
             self._queue.append((np.asarray(tau_cmd, dtype=float), origin))
         tau, k_cmd = self._queue[0]
         hand = self.hand
-        needs_hand = hand.grip or bool(hand.external_force[0] or hand.external_force[1])
-        self.plant.update(tau, dt, hand.force if needs_hand else None)
+        self.plant.update(tau, dt, hand.force if hand.acts else None)
         self._k = k + 1
         self._last = self._measure(dt, k - k_cmd if k_cmd >= 0 else -1)
         return self._last
@@ -327,35 +328,34 @@ class DeviceSimulator:
         model, data, tool = self.arm.model, self._data, self._tool
         q, v, a = plant.q, plant.v, plant.a
         pin.forwardKinematics(model, data, q, v, a)
-        pin.updateFramePlacement(model, data, tool)
-        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        x = data.oMf[tool].translation[:2].copy()
-        xd = pin.getFrameVelocity(model, data, tool, lwa).linear[:2].copy()
-        xdd = pin.getFrameClassicalAcceleration(model, data, tool, lwa).linear[:2].copy()
+        x = pin.updateFramePlacement(model, data, tool).translation[:2].copy()
+        xd = pin.getFrameVelocity(model, data, tool, _LWA).linear[:2].copy()
+        xdd = pin.getFrameClassicalAcceleration(model, data, tool, _LWA).linear[:2].copy()
         t = plant.time
         f = self.hand.interaction_force(t, x, xd, xdd)
-        th = q[0] + q[1]
-        c, s = np.cos(th), np.sin(th)
-        f_tool = np.array([c * f[0] + s * f[1], -s * f[0] + c * f[1]])
+        f0, f1 = f.tolist()
+        q0, q1 = q.tolist()
+        c, s = math.cos(q0 + q1), math.sin(q0 + q1)
+        f_tool = np.array((c * f0 + s * f1, c * f1 - s * f0))
         counts, volts = self.gauge.read(f_tool)
         q_meas, v_est = self.joints.update(q, dt)
         return DeviceSample(
             time=t,
             position=q_meas,
             velocity=v_est,
-            effort=plant.motor.torque.copy(),
+            effort=plant.motor.torque,
             counts=counts,
             volts=volts,
-            true_position=q.copy(),
-            true_velocity=v.copy(),
-            true_acceleration=a.copy(),
-            friction_torque=plant.friction_torque.copy(),
+            true_position=q,
+            true_velocity=v,
+            true_acceleration=a,
+            friction_torque=plant.friction_torque,
             tool_position=x,
             tool_velocity=xd,
             tool_acceleration=xdd,
-            interaction_force=np.asarray(f, dtype=float).copy(),
+            interaction_force=f,
             interaction_force_tool=f_tool,
-            hand_target=np.array(self.hand.target(t)[0], dtype=float),
+            hand_target=self.hand.target(t)[0],
             grip=self.hand.grip,
             applied_command_age=age,
         )

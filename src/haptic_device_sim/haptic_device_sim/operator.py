@@ -26,6 +26,7 @@ Usage::
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Sequence
 
@@ -70,6 +71,11 @@ class _Profile:
         """Voluntary position [m] and velocity [m/s] at ``t`` [s] since the start."""
         raise NotImplementedError
 
+    def state(self, t: float) -> tuple[float, float, float, float]:
+        """``(x, y, xd, yd)`` of :meth:`target` as floats [m, m/s]."""
+        x, xd = self.target(t)
+        return float(x[0]), float(x[1]), float(xd[0]), float(xd[1])
+
 
 class HoldProfile(_Profile):
     """Hold each point for its duration, then stay at the last; no points: hold the start.
@@ -90,12 +96,22 @@ class HoldProfile(_Profile):
         self.ends = np.cumsum(d)
         self.x0 = np.zeros(2)
 
+    def start(self, x0: np.ndarray) -> None:
+        """See :meth:`_Profile.start`."""
+        super().start(x0)
+        points = self.points if len(self.points) else self.x0[None, :]
+        self._states = [(float(p[0]), float(p[1]), 0.0, 0.0) for p in points]
+        self._ends = self.ends.tolist()
+
+    def state(self, t: float) -> tuple[float, float, float, float]:
+        """See :meth:`_Profile.state`."""
+        i = bisect.bisect_right(self._ends, t)
+        return self._states[min(i, len(self._states) - 1)]
+
     def target(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """See :meth:`_Profile.target`."""
-        if not len(self.points):
-            return self.x0, np.zeros(2)
-        i = min(int(np.searchsorted(self.ends, t, side='right')), len(self.points) - 1)
-        return self.points[i], np.zeros(2)
+        x, y, _, _ = self.state(t)
+        return np.array((x, y)), np.zeros(2)
 
 
 class WaypointProfile(_Profile):
@@ -153,9 +169,23 @@ class SinusoidProfile(_Profile):
         if not (math.isfinite(frequency_hz) and frequency_hz >= 0.0):
             raise OperatorError(f'sinusoid frequency must be >= 0 Hz, got {frequency_hz!r}')
         self.u = u / np.linalg.norm(u)
+        self._u = tuple(self.u.tolist())
         self.amplitude = float(amplitude)
         self.omega = 2.0 * math.pi * float(frequency_hz)
         self.x0 = np.zeros(2)
+
+    def state(self, t: float) -> tuple[float, float, float, float]:
+        """See :meth:`_Profile.state`."""
+        w = self.omega
+        s = self.amplitude * math.sin(w * t)
+        c = self.amplitude * w * math.cos(w * t)
+        u0, u1 = self._u
+        return self._c0 + s * u0, self._c1 + s * u1, c * u0, c * u1
+
+    def start(self, x0: np.ndarray) -> None:
+        """See :meth:`_Profile.start`."""
+        super().start(x0)
+        self._c0, self._c1 = self.x0.tolist()
 
     def target(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """See :meth:`_Profile.target`."""
@@ -172,7 +202,7 @@ class FollowProfile(_Profile):
     def start(self, x0: np.ndarray) -> None:
         """See :meth:`_Profile.start`."""
         super().start(x0)
-        self.point = self.x0.copy()
+        self.set_target(self.x0)
 
     def set_target(self, x: Sequence[float]) -> None:
         """New voluntary position in base_link [m]."""
@@ -180,6 +210,11 @@ class FollowProfile(_Profile):
         if p.shape != (2,) or not np.all(np.isfinite(p)):
             raise OperatorError(f'operator target must be a finite [x, y] in m, got {x!r}')
         self.point = p
+        self._state = (float(p[0]), float(p[1]), 0.0, 0.0)
+
+    def state(self, t: float) -> tuple[float, float, float, float]:  # noqa: ARG002
+        """See :meth:`_Profile.state`."""
+        return self._state
 
     def target(self, t: float) -> tuple[np.ndarray, np.ndarray]:  # noqa: ARG002
         """See :meth:`_Profile.target`."""
@@ -200,8 +235,8 @@ class OperatorHand:
         self.set_impedance(m_h, b_h, k_h)
         self.grip = bool(grip)
         self.profile: _Profile = HoldProfile()
-        self.external_force = np.zeros(2)
         self.t0 = 0.0
+        self.external_force = np.zeros(2)
         self.profile.start(np.zeros(2))
 
     def set_impedance(self, m_h: float, b_h: float, k_h: float) -> None:
@@ -210,6 +245,20 @@ class OperatorHand:
             if not (math.isfinite(value) and value >= 0.0):
                 raise OperatorError(f'{name} must be finite and >= 0, got {value!r}')
         self.m_h, self.b_h, self.k_h = float(m_h), float(b_h), float(k_h)
+
+    @property
+    def external_force(self) -> np.ndarray:
+        """Extra force of the operator on the handle, base_link [N]."""
+        return np.array(self._external)
+
+    @external_force.setter
+    def external_force(self, f: Sequence[float]) -> None:
+        self._external = (float(f[0]), float(f[1]))
+
+    @property
+    def acts(self) -> bool:
+        """True when the hand exerts a force on the tool (it grips, or pushes with F_ext)."""
+        return self.grip or self._external != (0.0, 0.0)
 
     @property
     def payload(self) -> float:
@@ -235,12 +284,22 @@ class OperatorHand:
         """Voluntary position [m] and velocity [m/s] at plant time ``t`` [s]."""
         return self.profile.target(t - self.t0)
 
-    def force(self, t: float, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
-        """Force of the hand on the tool without its inertial term, base_link [N]."""
+    def force(self, t: float, x: float, y: float, xd: float, yd: float) -> tuple[float, float]:
+        """Force of the hand on the tool without its inertial term, base_link [N].
+
+        Args:
+            t: plant time [s].
+            x: tool position along base_link x [m].
+            y: tool position along base_link y [m].
+            xd: tool velocity along x [m/s].
+            yd: tool velocity along y [m/s].
+        """
+        fx, fy = self._external
         if not self.grip:
-            return self.external_force
-        xv, xdv = self.profile.target(t - self.t0)
-        return self.k_h * (xv - x) + self.b_h * (xdv - xd) + self.external_force
+            return fx, fy
+        xv, yv, xdv, ydv = self.profile.state(t - self.t0)
+        k, b = self.k_h, self.b_h
+        return k * (xv - x) + b * (xdv - xd) + fx, k * (yv - y) + b * (ydv - yd) + fy
 
     def interaction_force(
         self, t: float, x: np.ndarray, xd: np.ndarray, xdd: np.ndarray
@@ -248,4 +307,5 @@ class OperatorHand:
         """Force the device applies to the hand, base_link [N] (what the force sensor measures)."""
         if not self.grip:
             return -self.external_force
-        return self.m_h * np.asarray(xdd) - self.force(t, x, xd)
+        fx, fy = self.force(t, float(x[0]), float(x[1]), float(xd[0]), float(xd[1]))
+        return np.array((self.m_h * xdd[0] - fx, self.m_h * xdd[1] - fy))

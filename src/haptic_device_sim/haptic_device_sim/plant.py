@@ -35,13 +35,18 @@ import pinocchio as pin
 from haptic_device_sim.arm import ArmModel
 from haptic_device_sim.errors import DeviceSimError
 
-__all__ = ['ArmPlant', 'JointFriction', 'MotorModel', 'PlantError', 'coulomb_impulse']
+__all__ = [
+    'ArmPlant',
+    'JointFriction',
+    'MotorModel',
+    'PlantError',
+    'coulomb_impulse',
+    'coulomb_impulse_2',
+]
 
-# Gauss-Seidel sweeps of the two-joint Coulomb friction problem (2x2: a few suffice).
-COULOMB_SWEEPS = 4
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
-HandForce = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
+HandForce = Callable[[float, float, float, float, float], tuple[float, float]]
 
 
 class PlantError(DeviceSimError):
@@ -137,34 +142,73 @@ class JointFriction:
         self.coulomb = _pair(coulomb, 'coulomb')
 
 
+def coulomb_impulse_2(
+    v0: float, v1: float, w00: float, w01: float, w11: float, c0: float, c1: float
+) -> tuple[float, float, bool, bool]:
+    """Coulomb friction torques over a step that stop the two joints where they can.
+
+    Solves the velocity-level complementarity problem of Coulomb friction exactly:
+    ``v_i' = v_i + (W tau_c)_i`` with ``W = h M^-1``, ``|tau_c_i| <= F_c_i``, ``v_i' = 0`` for a
+    sticking joint and ``tau_c_i = -F_c_i sign(v_i')`` for a sliding one, by trying the four
+    stick/slide combinations (most constrained first).
+
+    Args:
+        v0: joint1 velocity at the end of the step without Coulomb friction [rad/s].
+        v1: the same for joint2 [rad/s].
+        w00: ``(h M^-1)[0, 0]`` [s/(kg m^2)].
+        w01: ``(h M^-1)[0, 1]`` [s/(kg m^2)].
+        w11: ``(h M^-1)[1, 1]`` [s/(kg m^2)].
+        c0: Coulomb friction torque of joint1 [Nm].
+        c1: Coulomb friction torque of joint2 [Nm].
+
+    Returns:
+        ``(tau_c0, tau_c1, stick0, stick1)``: the signed friction torques acting on the joints
+        over the step [Nm], and which joints end the step at rest.
+    """
+    det = w00 * w11 - w01 * w01
+    # both stick: W tau = -v
+    t0 = -(w11 * v0 - w01 * v1) / det
+    t1 = -(w00 * v1 - w01 * v0) / det
+    if abs(t0) <= c0 and abs(t1) <= c1:
+        return t0, t1, True, True
+    # joint1 slides, joint2 sticks
+    for s0 in (1.0, -1.0):
+        t0 = -c0 * s0
+        t1 = -(v1 + w01 * t0) / w11
+        if abs(t1) <= c1 and (v0 + w00 * t0 + w01 * t1) * s0 >= 0.0:
+            return t0, t1, False, True
+    # joint2 slides, joint1 sticks
+    for s1 in (1.0, -1.0):
+        t1 = -c1 * s1
+        t0 = -(v0 + w01 * t1) / w00
+        if abs(t0) <= c0 and (v1 + w01 * t0 + w11 * t1) * s1 >= 0.0:
+            return t0, t1, True, False
+    # both slide
+    for s0 in (1.0, -1.0):
+        for s1 in (1.0, -1.0):
+            t0, t1 = -c0 * s0, -c1 * s1
+            if (v0 + w00 * t0 + w01 * t1) * s0 >= 0.0 and (v1 + w01 * t0 + w11 * t1) * s1 >= 0.0:
+                return t0, t1, False, False
+    # Not reached for a positive-definite W; fall back on full friction against the motion.
+    return -math.copysign(c0, v0), -math.copysign(c1, v1), False, False
+
+
 def coulomb_impulse(
     v_free: np.ndarray, minv: np.ndarray, h: float, coulomb: np.ndarray
 ) -> np.ndarray:
-    """Coulomb friction torque over a step ``h`` that stops the joints where it can.
-
-    Solves, per joint i, ``v_i = v_free_i + h (M^-1 tau_c)_i`` with ``|tau_c_i| <= F_c_i`` and
-    ``tau_c_i = -F_c_i sign(v_i)`` wherever ``v_i != 0`` (projected Gauss-Seidel), i.e. the
-    velocity-level complementarity of Coulomb friction.
+    """Vector form of :func:`coulomb_impulse_2`: ``tau_c`` [Nm] for ``v_free`` [rad/s].
 
     Args:
         v_free: joint velocity at the end of the step without Coulomb friction [rad/s].
         minv: inverse joint-space inertia at the end of the step [1/(kg m^2)].
         h: step [s].
         coulomb: Coulomb friction torque per joint [Nm].
-
-    Returns:
-        ``tau_c`` [Nm], the (signed) friction torque acting on the joints over the step.
     """
-    tau = np.zeros(2)
-    w00, w01, w11 = h * minv[0, 0], h * minv[0, 1], h * minv[1, 1]
-    v0, v1 = float(v_free[0]), float(v_free[1])
-    c0, c1 = float(coulomb[0]), float(coulomb[1])
-    t0 = t1 = 0.0
-    for _ in range(COULOMB_SWEEPS):
-        t0 = min(c0, max(-c0, -(v0 + w01 * t1) / w00))
-        t1 = min(c1, max(-c1, -(v1 + w01 * t0) / w11))
-    tau[0], tau[1] = t0, t1
-    return tau
+    t0, t1, _, _ = coulomb_impulse_2(
+        float(v_free[0]), float(v_free[1]), h * minv[0, 0], h * minv[0, 1], h * minv[1, 1],
+        float(coulomb[0]), float(coulomb[1]),
+    )
+    return np.array((t0, t1))
 
 
 class ArmPlant:
@@ -195,6 +239,9 @@ class ArmPlant:
         self.time = 0.0
         self._decay_h = -1.0
         self._decay_tc = None
+        self._e = (0.0, 0.0, 0.0, 0.0, 1.0, 1.0)
+        self._a = (0.0, 0.0)
+        self._qb, self._vb, self._tb = np.zeros(2), np.zeros(2), np.zeros(2)
 
     def set_substeps(self, substeps: int) -> None:
         """Set the number of integration substeps per sample (>= 1)."""
@@ -220,64 +267,110 @@ class ArmPlant:
     def update(self, tau_cmd: np.ndarray, dt: float, hand: HandForce | None = None) -> None:
         """Integrate ``[t, t + dt)`` with the command ``tau_cmd`` [Nm] held (zero-order hold).
 
-        Per substep ``h``: RK4 on the rigid body with the motor torque of the exact lag solution at
-        the stage times and the viscous friction at the stage velocities; the hand's force is
-        evaluated at the start of the substep and held over it (its dynamics, a few Hz, are slow
-        against the substep); then the Coulomb friction impulse.
+        Per substep ``h``: RK4 on the rigid body (ABA at each stage) with the motor torque of the
+        exact lag solution at the stage times and the viscous friction at the stage velocities;
+        the hand's force is evaluated at the start of the substep and held over it (its dynamics,
+        a few Hz, are slow against the substep); the substep's displacement is applied with
+        ``pinocchio.integrate`` (the RK4 stage points use the same map, which for the arm's two
+        revolute joints is ``q + dq``); then the Coulomb friction impulse. The scalar arithmetic is
+        unrolled over the two joints to keep the cost per sample small.
 
         Args:
             tau_cmd: commanded joint torques [Nm] (before D/A, lag and saturation).
             dt: sample period [s].
-            hand: ``hand(t, x, xd) -> F`` the force of the hand on the tool in base_link [N] at
-                time ``t`` [s], tool position ``x`` [m] and velocity ``xd`` [m/s], without the
-                hand's inertial term; None when nothing touches the tool.
+            hand: ``hand(t, x, y, xd, yd) -> (fx, fy)`` the force of the hand on the tool in
+                base_link [N] at time ``t`` [s], tool position ``(x, y)`` [m] and velocity
+                ``(xd, yd)`` [m/s], without the hand's inertial term; None when nothing touches
+                the tool.
         """
         model, data = self.model, self.data
         aba, integrate = pin.aba, pin.integrate
-        tau_q = self.motor.quantize(tau_cmd)
+        qb, vb, tb = self._qb, self._vb, self._tb
+        tq0, tq1 = self.motor.quantize(tau_cmd).tolist()
         n = self.substeps
         h = dt / n
         half = 0.5 * h
         sixth = h / 6.0
         if self._decay_h != h or self._decay_tc is not self.motor.time_constant:
-            self._e_half = self.motor.decay(half)
-            self._e_full = self._e_half * self._e_half
+            e_half = self.motor.decay(half)
+            lag = (self.motor.time_constant > 0.0).astype(float)
+            self._e = (*e_half.tolist(), *(e_half * e_half).tolist(), *lag.tolist())
             self._decay_h, self._decay_tc = h, self.motor.time_constant
-        e_half, e_full = self._e_half, self._e_full
-        b = self.friction.viscous
-        fc = self.friction.coulomb
-        has_coulomb = bool(fc[0] > 0.0 or fc[1] > 0.0)
-        q, v, t = self.q, self.v, self.time
-        tau_m = self.motor.torque
+        eh0, eh1, ef0, ef1, lag0, lag1 = self._e
+        b0, b1 = self.friction.viscous.tolist()
+        fc0, fc1 = self.friction.coulomb.tolist()
+        has_coulomb = fc0 > 0.0 or fc1 > 0.0
+        q = self.q
+        v0, v1 = self.v.tolist()
+        t = self.time
+        tm0, tm1 = self.motor.torque.tolist()
         tool = self.arm.tool_id
+        fr0 = fr1 = 0.0
         for _ in range(n):
-            d = tau_m - tau_q
-            base = tau_q
+            q0, q1 = q.tolist()
+            # Without lag (infinite bandwidth) the torque jumps to the command at once.
+            d0, d1 = (tm0 - tq0) * lag0, (tm1 - tq1) * lag1
+            c0, c1 = tq0, tq1
             if hand is not None:
-                jac = pin.computeFrameJacobian(model, data, q, tool, _LWA)[:2]
-                f = hand(t, data.oMf[tool].translation[:2], jac @ v)
-                base = tau_q + jac.T @ f
-            a1 = aba(model, data, q, v, base + d - b * v)
-            v2 = v + half * a1
-            tau_mid = base + d * e_half
-            a2 = aba(model, data, integrate(model, q, half * v), v2, tau_mid - b * v2)
-            v3 = v + half * a2
-            a3 = aba(model, data, integrate(model, q, half * v2), v3, tau_mid - b * v3)
-            v4 = v + h * a3
-            a4 = aba(model, data, integrate(model, q, h * v3), v4, base + d * e_full - b * v4)
-            q_new = integrate(model, q, sixth * (v + 2.0 * (v2 + v3) + v4))
-            v_new = v + sixth * (a1 + 2.0 * (a2 + a3) + a4)
+                (j00, j01), (j10, j11) = pin.computeFrameJacobian(
+                    model, data, q, tool, _LWA
+                )[:2].tolist()
+                x, y = pin.updateFramePlacement(model, data, tool).translation[:2].tolist()
+                fx, fy = hand(t, x, y, j00 * v0 + j01 * v1, j10 * v0 + j11 * v1)
+                c0 += j00 * fx + j10 * fy
+                c1 += j01 * fx + j11 * fy
+            # stage 1
+            tb[0], tb[1] = c0 + d0 - b0 * v0, c1 + d1 - b1 * v1
+            vb[0], vb[1] = v0, v1
+            a10, a11 = aba(model, data, q, vb, tb).tolist()
+            # stage 2
+            v20, v21 = v0 + half * a10, v1 + half * a11
+            m0, m1 = c0 + d0 * eh0, c1 + d1 * eh1
+            qb[0], qb[1] = q0 + half * v0, q1 + half * v1
+            vb[0], vb[1] = v20, v21
+            tb[0], tb[1] = m0 - b0 * v20, m1 - b1 * v21
+            a20, a21 = aba(model, data, qb, vb, tb).tolist()
+            # stage 3
+            v30, v31 = v0 + half * a20, v1 + half * a21
+            qb[0], qb[1] = q0 + half * v20, q1 + half * v21
+            vb[0], vb[1] = v30, v31
+            tb[0], tb[1] = m0 - b0 * v30, m1 - b1 * v31
+            a30, a31 = aba(model, data, qb, vb, tb).tolist()
+            # stage 4
+            v40, v41 = v0 + h * a30, v1 + h * a31
+            qb[0], qb[1] = q0 + h * v30, q1 + h * v31
+            vb[0], vb[1] = v40, v41
+            tb[0], tb[1] = c0 + d0 * ef0 - b0 * v40, c1 + d1 * ef1 - b1 * v41
+            a40, a41 = aba(model, data, qb, vb, tb).tolist()
+            dq0 = sixth * (v0 + 2.0 * (v20 + v30) + v40)
+            dq1 = sixth * (v1 + 2.0 * (v21 + v31) + v41)
+            n0 = v0 + sixth * (a10 + 2.0 * (a20 + a30) + a40)
+            n1 = v1 + sixth * (a11 + 2.0 * (a21 + a31) + a41)
             if has_coulomb:
-                minv = pin.computeMinverse(model, data, q_new)
-                minv[1, 0] = minv[0, 1]
-                tau_c = coulomb_impulse(v_new, minv, h, fc)
-                v_new = v_new + h * (minv @ tau_c)
-                self.friction_torque = tau_c - b * v_new
+                # Friction impulse over the substep (W = h M^-1 at its start); a constant torque
+                # over h moves the joint by (h / 2) W tau_c; a joint held at rest does not move.
+                minv = pin.computeMinverse(model, data, q)
+                w00, w01, w11 = minv[0, 0] * h, minv[0, 1] * h, minv[1, 1] * h
+                k0, k1, st0, st1 = coulomb_impulse_2(n0, n1, w00, w01, w11, fc0, fc1)
+                dv0, dv1 = w00 * k0 + w01 * k1, w01 * k0 + w11 * k1
+                n0 = 0.0 if st0 else n0 + dv0
+                n1 = 0.0 if st1 else n1 + dv1
+                dq0 = 0.0 if st0 and v0 == 0.0 else dq0 + half * dv0
+                dq1 = 0.0 if st1 and v1 == 0.0 else dq1 + half * dv1
+                fr0, fr1 = k0 - b0 * n0, k1 - b1 * n1
             else:
-                self.friction_torque = -b * v_new
-            self.a = (v_new - v) / h
-            q, v, t = q_new, v_new, t + h
+                fr0, fr1 = -b0 * n0, -b1 * n1
+            vb[0], vb[1] = dq0, dq1
+            q = integrate(model, q, vb)
+            self._a = ((n0 - v0) / h, (n1 - v1) / h)
+            v0, v1 = n0, n1
+            t += h
             # A convex combination of torques within the limits: the saturation holds.
-            tau_m = tau_q + d * e_full
-        self.q, self.v, self.motor.torque = q, v, tau_m
+            tm0, tm1 = tq0 + d0 * ef0, tq1 + d1 * ef1
+        self.q = q
+        self.v = np.array((v0, v1))
+        self.a = np.array(self._a)
+        self.friction_torque = np.array((fr0, fr1))
+        self.motor.torque = np.array((tm0, tm1))
         self.time = t
+

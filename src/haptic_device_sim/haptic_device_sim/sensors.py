@@ -40,6 +40,8 @@ THESIS_RESOLVER_COUNTS = (614400, 409600)
 THESIS_GAIN_V_PER_LB = (0.0165, 0.0183)
 THESIS_ZERO_LOAD_V = (0.0903, 0.0902)
 TWO_PI = 2.0 * math.pi
+# Gaussian noise is drawn in blocks of this many values (same sequence for a given seed).
+NOISE_BLOCK = 4096
 
 
 class SensorError(DeviceSimError):
@@ -67,6 +69,7 @@ class JointSensing:
         self.resolution = np.where(
             self._quantized, TWO_PI / np.where(self._quantized, self.counts_per_rev, 1), 0.0
         )
+        self._res = tuple(float(r) for r in self.resolution)
         self._previous: np.ndarray | None = None
 
     def reset(self) -> None:
@@ -75,11 +78,9 @@ class JointSensing:
 
     def quantize(self, q: np.ndarray) -> np.ndarray:
         """Angles the resolvers report for the true angles ``q`` [rad]."""
-        q = np.asarray(q, dtype=float)
-        if not self._quantized.any():
-            return q.copy()
-        res = np.where(self._quantized, self.resolution, 1.0)
-        return np.where(self._quantized, np.rint(q / res) * res, q)
+        q0, q1 = np.asarray(q, dtype=float).tolist()
+        r0, r1 = self._res
+        return np.array((round(q0 / r0) * r0 if r0 else q0, round(q1 / r1) * r1 if r1 else q1))
 
     def update(self, q: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """Quantized angles [rad] and backward-difference velocity [rad/s] at a new sample.
@@ -154,6 +155,8 @@ class StrainGauge:
         self.gain_v_per_lb = gain
         self.gain_v_per_n = gain / LBF_N
         self.zero_load_v = zero
+        self._gain = tuple(self.gain_v_per_n.tolist())
+        self._zero = tuple(zero.tolist())
 
     def set_noise(self, noise_std_v: float) -> None:
         """Set the standard deviation of the voltage noise [V] (>= 0)."""
@@ -164,6 +167,13 @@ class StrainGauge:
     def reset(self) -> None:
         """Restart the noise sequence from the seed."""
         self._rng = np.random.default_rng(self.seed)
+        self._noise: list[float] = []
+
+    def _standard_normal_pair(self) -> tuple[float, float]:
+        if not self._noise:
+            self._noise = self._rng.standard_normal(NOISE_BLOCK).tolist()[::-1]
+        noise = self._noise
+        return noise.pop(), noise.pop()
 
     def voltage(self, force_tool: np.ndarray) -> np.ndarray:
         """Noise-free analog output [V] for the force in the tool frame [N]."""
@@ -171,12 +181,21 @@ class StrainGauge:
 
     def quantize(self, volts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """A/D conversion: codes [counts] and the voltages they stand for [V]."""
-        codes = np.clip(np.rint(volts / self.lsb), self._code_min, self._code_max)
-        return codes.astype(np.int64), codes * self.lsb
+        lsb, lo, hi = self.lsb, self._code_min, self._code_max
+        codes = [min(hi, max(lo, round(v / lsb))) for v in np.asarray(volts, float).tolist()]
+        return np.array(codes, dtype=np.int64), np.array(codes, dtype=float) * lsb
 
     def read(self, force_tool: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One reading: A/D codes [counts] and quantized voltages [V] for a tool-frame force."""
-        volts = self.voltage(force_tool)
+        f0, f1 = np.asarray(force_tool, dtype=float).tolist()
+        g0, g1 = self._gain
+        z0, z1 = self._zero
+        v0, v1 = z0 + g0 * f0, z1 + g1 * f1
         if self.noise_std_v > 0.0:
-            volts = volts + self._rng.normal(0.0, self.noise_std_v, 2)
-        return self.quantize(volts)
+            n0, n1 = self._standard_normal_pair()
+            v0 += self.noise_std_v * n0
+            v1 += self.noise_std_v * n1
+        lsb, lo, hi = self.lsb, self._code_min, self._code_max
+        c0 = min(hi, max(lo, round(v0 / lsb)))
+        c1 = min(hi, max(lo, round(v1 / lsb)))
+        return np.array((c0, c1), dtype=np.int64), np.array((c0 * lsb, c1 * lsb))
