@@ -15,10 +15,12 @@ topics, so that the rest of the graph cannot tell which one runs. For every new 
 Frames lost, duplicated, reordered or corrupted are detected by sequence number and CRC, counted,
 and reported on ``/udp_rig/status`` (diagnostic_msgs/DiagnosticArray) every
 ``status_period_samples`` samples. When the target stays silent for ``target_timeout`` seconds
-the loop stops safely: a disabling command (enable = 0, D/A at zero) is sent, the status turns to
-ERROR, and nothing is published until ``~/start`` is called again. On shutdown the same disabling
-command is sent. The node also offers what :class:`haptic_device_sim.lockstep.LockstepGraph`
-needs of a device (``start()``, ``k``, ``pause_at``, ``resume()``, ``pending_command``).
+while it owes a frame (a realtime target always; a lockstep target once its newest state has been
+answered, counted from that answer) the loop stops safely: a disabling command (enable = 0,
+D/A at zero) is sent, the status turns to ERROR, and nothing is published until ``~/start`` is
+called again. On shutdown the same disabling command is sent. The node also offers what
+:class:`haptic_device_sim.lockstep.LockstepGraph` needs of a device (``start()``, ``k``,
+``pause_at``, ``resume()``, ``pending_command``).
 
 A receiver thread blocks on the socket and publishes; commands are sent from the executor.
 """
@@ -123,6 +125,8 @@ class UdpRigNode(Node):
         self._prev: tuple[int, np.ndarray] | None = None
         self._last_rx = 0.0
         self._last_hello = 0.0
+        self._last_cmd_time = 0.0
+        self._lockstep = False
 
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.bind((str(p('local_address').value), int(p('local_port').value)))
@@ -276,7 +280,12 @@ class UdpRigNode(Node):
             now = time.monotonic()
             if self._last_seq is None and now - self._last_hello > HELLO_PERIOD_S:
                 self._send_hello()
-            if now - self._last_rx <= self.target_timeout:
+            reference = self._last_rx
+            if self._lockstep and self._last_seq is not None:
+                if self._commanded_seq != self._last_seq:
+                    return  # the target waits for our command: it owes us nothing yet
+                reference = max(reference, self._last_cmd_time)
+            if now - reference <= self.target_timeout:
                 return
             self.silent = True
             self.silences += 1
@@ -301,6 +310,7 @@ class UdpRigNode(Node):
             effort = self._sent_torque.get(frame.applied_sequence, np.zeros(len(JOINT_NAMES)))
             age = (frame.sequence - frame.applied_sequence - 1) % 2**32
         self.target_missed_commands = frame.missed_commands
+        self._lockstep = bool(frame.flags & FLAG_LOCKSTEP)
         self._last_seq = frame.sequence
         self.stamp_ns = t
         self._stamp_to_seq[t] = frame.sequence
@@ -388,6 +398,7 @@ class UdpRigNode(Node):
             if len(self._sent_torque) > STAMP_MEMORY:
                 self._sent_torque.pop(next(iter(self._sent_torque)))
             self._send(CommandFrame(self._next_cmd_seq(), seq, stamp, codes, FLAG_ENABLE))
+            self._last_cmd_time = time.monotonic()
             self.commands_sent += 1
 
     # --- teardown --------------------------------------------------------------------------------

@@ -16,6 +16,7 @@ from sensor_msgs.msg import JointState
 
 from haptic_device_sim.ros_util import ns_to_stamp, stamp_to_ns
 from hil_bridge.udp_protocol import (
+    FLAG_LOCKSTEP,
     NO_SEQUENCE,
     RigConversion,
     StateFrame,
@@ -283,3 +284,31 @@ def test_realtime_target_streams_and_applies_newest_command():
     finally:
         h.close()
         target.stop()
+
+
+def test_lockstep_target_waiting_for_the_graph_is_not_silence():
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(('127.0.0.1', 0))
+    h = Harness(sock.getsockname()[1], target_timeout=0.2)
+    h.answer = False
+    try:
+        h.node.start()
+        _, host = h.recv(sock)
+        sock.sendto(encode_state(StateFrame(0, MS, (0, 0), (0, 0), flags=FLAG_LOCKSTEP)), host)
+        h.spin_until(lambda: len(h.js) == 1)
+        end = time.monotonic() + 0.5  # the graph is slow: the target waits for it, no fault
+        while time.monotonic() < end:
+            h.ex.spin_once(timeout_sec=0.01)
+        assert not h.node.silent
+        cmd = JointState(name=['joint1', 'joint2'], effort=[1.0, 0.0])
+        cmd.header.stamp = h.js[0].header.stamp
+        h.cmd.publish(cmd)
+        assert decode_command(h.recv(sock)[0]).state_sequence == 0
+        t0 = time.monotonic()
+        # now the target owes the next state: silence counts from the command
+        assert not decode_command(h.recv(sock)[0]).enable
+        assert 0.2 <= time.monotonic() - t0 < 0.4
+        assert h.node.silent
+    finally:
+        h.close()
+        sock.close()
