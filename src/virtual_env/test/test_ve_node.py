@@ -11,6 +11,7 @@ from haptic_msgs.msg import VirtualEnvState
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
 
 from haptic_device_sim.arm import ArmModel
 from haptic_device_sim.ros_util import load_params_file, ns_to_stamp, stamp_to_ns
@@ -168,6 +169,25 @@ def test_parameter_and_model_changes_take_effect_at_the_next_sample(harness):
     for s in harness.state:
         assert np.all(np.isfinite([s.position.x, s.velocity.x, s.desired_acceleration.x,
                                    s.kinetic_energy, s.potential_energy]))
+
+
+def test_reset_service_restarts_the_object_at_the_tool(harness):
+    for k in range(1, 4):
+        harness.publish(k, X0, sensor=(1.0, -2.0))
+    moved = harness.state[-1]
+    assert moved.velocity.x < 0.0 < moved.velocity.y
+    client = harness.io.create_client(Trigger, '/virtual_env/reset')
+    harness.spin_until(client.service_is_ready)
+    future = client.call_async(Trigger.Request())
+    harness.spin_until(future.done)
+    assert future.result().success
+    harness.publish(4, (0.31, 0.08), sensor=(0.0, 0.0))
+    s = harness.state[-1]
+    np.testing.assert_allclose(_xy(s.position), [0.31, 0.08], atol=1e-9)
+    np.testing.assert_array_equal(_xy(s.velocity), [0.0, 0.0])
+    assert s.kinetic_energy == 0.0
+    # x0 was given explicitly: it is kept, F = K (x0 - x) = (-2, 4) N
+    np.testing.assert_allclose(_xy(s.force), [-2.0, 4.0], atol=1e-9)
 
 
 def test_x0_defaults_to_the_first_tool_position():

@@ -143,6 +143,7 @@ class VirtualEnvironment:
         self._tool_d_prev: float | None = None
         self._object_d_prev: float | None = None
         self._model: MBK | TwoSpring | Wall | None = None
+        self._wall: Wall | None = None
 
     def set_params(self, params: VirtualEnvParams) -> None:
         """Use ``params`` from the next sample on.
@@ -167,6 +168,13 @@ class VirtualEnvironment:
             self._tool_d_prev = None
             self._object_d_prev = None
         self._model = None
+        self._wall = None
+
+    def _tool_wall(self) -> Wall:
+        if self._wall is None:
+            p = self._params
+            self._wall = Wall(p.wall_position, p.wall_normal, p.wall_K, p.wall_B)
+        return self._wall
 
     def _active_model(self) -> MBK | TwoSpring | Wall:
         if self._model is None:
@@ -178,7 +186,7 @@ class VirtualEnvironment:
                 self._model = TwoSpring(p.spring_K, p.spring_rest_length, p.spring_angle_deg,
                                         self._start, a['B'])
             else:
-                self._model = Wall(p.wall_position, p.wall_normal, p.wall_K, p.wall_B)
+                self._model = self._tool_wall()
         return self._model
 
     # -- samples -------------------------------------------------------------------------------
@@ -203,9 +211,7 @@ class VirtualEnvironment:
         model = self._active_model()
         # The tool's wall history is kept whatever the model, so that switching to the wall
         # model does not see a stale penetration.
-        wall = model if isinstance(model, Wall) else Wall(
-            self._params.wall_position, self._params.wall_normal, self._params.wall_K,
-            self._params.wall_B)
+        wall = model if isinstance(model, Wall) else self._tool_wall()
         f_wall, d = wall.force(x, self._tool_d_prev, dt)
         self._tool_d_prev = d
         if isinstance(model, Wall):

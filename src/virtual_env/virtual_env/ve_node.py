@@ -13,7 +13,9 @@ A thin adapter around :class:`virtual_env.environment.VirtualEnvironment`:
 
 Purely event-driven (no timer): in lockstep it runs as fast as the device steps. Parameters are
 validated when they are set (a refused value keeps the old one and the reason says what is
-allowed) and take effect at the next sample.
+allowed) and take effect at the next sample. Service ``~/reset`` (std_srvs/Trigger): from the next
+sample, the virtual object restarts at rest at the tool, the wall damper's history is forgotten
+and an automatic ``x0`` is taken again.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
 
 from haptic_device_sim.arm import BASE_FRAME, JOINT_NAMES, ArmModel
 from haptic_device_sim.ros_util import descriptor, ns_to_stamp, run_node, stamp_to_ns
@@ -122,6 +125,7 @@ class VirtualEnvNode(Node):
         self.sample_rate = float(self.get_parameter('sample_rate').value)
         self._pending: VirtualEnvParams | None = None
         self._pending_rate: float | None = None
+        self._reset_requested = False
         self._last_joint_stamp: int | None = None
         self._last_warning: dict[str, float] = {}
         # counters, for diagnostics and tests
@@ -136,6 +140,7 @@ class VirtualEnvNode(Node):
         self.create_subscription(JointState, '/joint_states', self._on_joint_states, QOS_DEPTH)
         self.create_subscription(
             WrenchStamped, '/force_sensor/wrench', self._on_sensor_wrench, QOS_DEPTH)
+        self.create_service(Trigger, '~/reset', self._on_reset)
         self._log_model(params)
 
     # Parameters -------------------------------------------------------------------------------
@@ -176,7 +181,19 @@ class VirtualEnvNode(Node):
             self._pending_rate = rate
         return SetParametersResult(successful=True)
 
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response):  # noqa: ARG002
+        self._reset_requested = True
+        response.success = True
+        response.message = ('at the next sample: the virtual object restarts at rest at the '
+                            'tool, the wall damper forgets its history'
+                            + (', x0 becomes the tool position' if self.core.params.x0 is None
+                               else ''))
+        return response
+
     def _apply_pending(self) -> None:
+        if self._reset_requested:
+            self._reset_requested = False
+            self.core.reset()
         if self._pending_rate is not None:
             self.sample_rate, self._pending_rate = self._pending_rate, None
         if self._pending is not None:
