@@ -182,7 +182,7 @@ class DeviceNode(Node):
         self._latest_cmd: tuple[int, np.ndarray] | None = None
         self._stamp_to_k: dict[int, int] = {}
         self.pause_at: int | None = None
-        self._pending: JointState | None = None
+        self._pending: list[JointState] = []
         self._make_messages()
         if self.get_parameter('autostart').value:
             self.start()
@@ -467,7 +467,7 @@ class DeviceNode(Node):
                 self.refused_commands += 1
                 return
             if self.paused:
-                self._pending = msg
+                self._pending.append(msg)
                 return
             tau = self._valid_command(msg)
             if tau is None:
@@ -493,19 +493,20 @@ class DeviceNode(Node):
     @property
     def pending_command(self) -> bool:
         """Lockstep: True when the command of the held sample arrived during a pause."""
-        return self._pending is not None
+        return bool(self._pending)
 
     def resume(self, pause_at: int | None = None) -> None:
         """Lockstep: go on stepping, up to sample ``pause_at`` (None: without end).
 
-        While paused, the command of the held sample is kept and applied here, so a run that is
-        paused and resumed gives the same samples as one that is not.
+        While paused, the commands stamped with the held sample are kept and handled here in
+        their order, so a run that is paused and resumed gives the same samples as one that is not.
         """
         self.pause_at = pause_at
-        if self._pending is not None and not self.paused:
-            msg, self._pending = self._pending, None
+        if self._pending and not self.paused:
+            pending, self._pending = self._pending, []
             self._wait_since = time.monotonic()
-            self._on_command(msg)
+            for msg in pending:
+                self._on_command(msg)
 
     def _on_watchdog(self) -> None:
         if self.paused:
