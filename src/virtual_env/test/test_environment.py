@@ -153,6 +153,28 @@ def test_model_switch_and_parameter_change_take_effect_at_the_next_sample():
             assert np.all(np.isfinite(s.desired_acceleration)) and np.isfinite(s.kinetic_energy)
 
 
+def test_a_diverging_object_restarts_at_the_tool_instead_of_producing_nan():
+    """Two springs on a 1e-12 kg block: omega = sqrt(2 k / M) = 3e7 rad/s, so even the largest
+    number of RK4 sub-steps leaves omega h = 30, far beyond RK4's stability limit (2.8).
+
+    The integration overflows within a few samples; the object then restarts at the tool at rest
+    and every output stays finite.
+    """
+    start = np.array([0.33, 0.05])
+    ve = VirtualEnvironment(VirtualEnvParams(model='two_spring', M=1e-12, x0=tuple(start)))
+    tool = start + np.array([-0.01, 0.0])
+    for _ in range(100):
+        s = ve.update(tool, np.zeros(2), np.zeros(2), DT)
+        assert np.all(np.isfinite(s.position)) and np.all(np.isfinite(s.velocity))
+        assert np.isfinite(s.kinetic_energy) and np.isfinite(s.potential_energy)
+        if ve.object_restarts:
+            break
+    assert ve.object_restarts == 1
+    s = ve.update(tool, np.zeros(2), np.zeros(2), DT)
+    np.testing.assert_array_equal(s.position, tool)
+    np.testing.assert_array_equal(s.velocity, [0.0, 0.0])
+
+
 def test_going_back_to_automatic_x0_takes_the_next_tool_position():
     ve = VirtualEnvironment(VirtualEnvParams(model='mbk', K=100.0, x0=(0.30, 0.0)))
     ve.impedance(np.array([0.31, 0.0]), np.zeros(2), DT)

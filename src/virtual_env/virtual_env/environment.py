@@ -119,6 +119,8 @@ class VirtualEnvironment:
 
     def __init__(self, params: VirtualEnvParams | None = None) -> None:
         self._params = VirtualEnvParams() if params is None else params
+        # times the virtual object's integration left the finite numbers and was restarted
+        self.object_restarts = 0
         self.reset()
 
     # -- configuration -------------------------------------------------------------------------
@@ -223,7 +225,8 @@ class VirtualEnvironment:
     def admittance(self, f_hand: np.ndarray, tool: ToolSample, dt: float) -> VirtualEnvState:
         """Virtual object driven by the hand's force ``f_hand`` [N], and the desired acceleration.
 
-        On the first call the object starts at the tool's position at rest.
+        On the first call the object starts at the tool's position at rest; so it does again
+        if an integration step ever leaves the finite numbers (counted in ``object_restarts``).
 
         Args:
             f_hand: force of the hand on the tool, base_link [N] (minus /force_sensor/wrench).
@@ -254,7 +257,16 @@ class VirtualEnvironment:
             contact=tool.contact,
             penetration=tool.penetration,
         )
-        self._object_x, self._object_v = self._step_object(model, x, v, f_hand, m, dt)
+        with np.errstate(over='ignore', invalid='ignore'):
+            x_next, v_next = self._step_object(model, x, v, f_hand, m, dt)
+        if np.all(np.isfinite(x_next)) and np.all(np.isfinite(v_next)):
+            self._object_x, self._object_v = x_next, v_next
+        else:
+            # Only reachable with extreme parameters (e.g. a sampled wall far stiffer than the
+            # mass allows at this rate); restart at the tool rather than publish NaN.
+            self.object_restarts += 1
+            self._object_x = self._object_v = None
+            self._object_d_prev = None
         return state
 
     def update(self, x: np.ndarray, xd: np.ndarray, f_hand: np.ndarray,

@@ -268,12 +268,17 @@ class VirtualEnvNode(Node):
         tool: ToolSample = msgs[JOINT_STATES]
         force = msgs[SENSOR_WRENCH].wrench.force
         f_hand = -np.array([force.x, force.y], dtype=float)
+        restarts = self.core.object_restarts
         try:
             s = self.core.admittance(f_hand, tool, 1.0 / self.sample_rate)
         except VirtualEnvError as exc:
             self.refused_wrenches += 1
             self._warn('wrench', f'sample {stamp_ns} ns: no state: {exc}')
             return
+        if self.core.object_restarts != restarts:
+            self._warn('restart', f'sample {stamp_ns} ns: the virtual object diverged (M too '
+                                  'small for the stiffness at this sample rate?); it restarts at '
+                                  'the tool')
         out = VirtualEnvState()
         out.header.stamp = ns_to_stamp(stamp_ns)
         out.header.frame_id = BASE_FRAME
