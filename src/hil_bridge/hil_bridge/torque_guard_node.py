@@ -147,7 +147,9 @@ class TorqueGuardNode(Node):
     def send_shutdown_zero(self) -> bool:
         """Send the final zero-torque command; True when every subscriber acknowledged it."""
         self._send(self.guard.shutdown())
-        return self._pub.wait_for_all_acked(Duration(seconds=SHUTDOWN_ACK_TIMEOUT_S))
+        timeout = Duration(seconds=SHUTDOWN_ACK_TIMEOUT_S)
+        acked = self._pub.wait_for_all_acked(timeout)
+        return self._status_pub.wait_for_all_acked(timeout) and acked
 
 
 def _on_shutdown(node: TorqueGuardNode) -> None:

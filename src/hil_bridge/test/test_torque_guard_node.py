@@ -211,10 +211,9 @@ def test_process_sends_zero_on_signal(h, sig):
         n = len(h.out)
         proc.send_signal(sig)
         assert proc.wait(timeout=20.0) == 0
-        h.spin_for(0.2)
     finally:
         if proc.poll() is None:
             proc.kill()
-    shutdown = [m for m in h.status if m.intervention == 'shutdown']
-    assert shutdown, 'no shutdown status received'
-    assert any(_effort(m) == [0.0, 0.0] for m in h.out[n:])
+    # acknowledged before the process went away: already here, to be taken from the queue
+    h.spin_until(lambda: any(m.intervention == 'shutdown' for m in h.status))
+    h.spin_until(lambda: any(_effort(m) == [0.0, 0.0] for m in h.out[n:]))
