@@ -71,7 +71,8 @@ def as_axis_pair(name: str, value: Any, *, minimum: float | None = None,
     bound = ''
     if minimum is not None:
         bound = f' {">" if strict else ">="} {minimum:g}'
-    allowed = f'a finite number{bound} {unit}or a list of 2 such numbers [x, y]'.replace('  ', ' ')
+    unit = f' {unit}' if unit else ''
+    allowed = f'a finite number{bound}{unit}, or a list of 2 such numbers [x, y]'
     if _is_number(value):
         pair = (float(value), float(value))
     elif isinstance(value, Sequence | np.ndarray) and not isinstance(value, str | bytes):
