@@ -38,8 +38,9 @@ def damped_oscillator(t, m, b, k, x0, v0):
 def test_admittance_free_response_matches_the_damped_oscillator(b, case):
     """Eq 3.10 with F_hand = 0 from an initial offset: x(t) of the analytic oscillator.
 
-    The object starts at the tool's first position (offset from x0) at rest; the hand force is
-    zero; 2 s at 1 kHz; error relative to the initial offset below 1e-3, on both axes.
+    The object starts at the tool's first position (offset from x0) at rest at t = 0; the state
+    of sample i is the object at t = (i + 1) T; the hand force is zero; 2 s at 1 kHz; error
+    relative to the initial offset below 1e-3, on both axes.
     """
     x0 = np.array([0.30, 0.05])
     offset = np.array([0.02, -0.015])
@@ -51,7 +52,7 @@ def test_admittance_free_response_matches_the_damped_oscillator(b, case):
     for i in range(n):
         state = ve.update(tool, np.zeros(2), np.zeros(2), DT)
         positions[i], velocities[i] = state.position, state.velocity
-    t = np.arange(n) * DT
+    t = np.arange(1, n + 1) * DT
     for axis in range(2):
         expected = damped_oscillator(t, M, b, K, offset[axis], 0.0)
         err = np.max(np.abs(positions[:, axis] - x0[axis] - expected)) / abs(offset[axis])
@@ -170,7 +171,6 @@ def test_a_diverging_object_restarts_at_the_tool_instead_of_producing_nan():
         if ve.object_restarts:
             break
     assert ve.object_restarts == 1
-    s = ve.update(tool, np.zeros(2), np.zeros(2), DT)
     np.testing.assert_array_equal(s.position, tool)
     np.testing.assert_array_equal(s.velocity, [0.0, 0.0])
 

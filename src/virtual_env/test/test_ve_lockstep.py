@@ -120,13 +120,12 @@ def test_ve_in_lockstep_with_the_device(graph):
                                    (f_hand + f_e) / M, atol=1e-9)
         assert s.header.frame_id == 'base_link' and s.model == 'mbk' and not s.contact
 
-    # the object starts at rest at x0 and makes its first step with the first hand force held
-    # (exact ZOH: e_1 = Gamma_x F_hand, v_1 = Gamma_v F_hand)
-    first, second = state[0][1], state[1][1]
-    np.testing.assert_allclose([first.position.x, first.position.y], x0, atol=1e-12)
+    # the object starts at rest at x0 and is advanced over the first period with the first hand
+    # force held (exact ZOH: x = x0 + Gamma_x F_hand, v = Gamma_v F_hand)
+    first = state[0][1]
     gamma = zoh_second_order(M, B, K, 1e-3)[1]
     f_hand = -np.array([sensor[0][1].wrench.force.x, sensor[0][1].wrench.force.y])
-    np.testing.assert_allclose([second.position.x, second.position.y], x0 + gamma[0] * f_hand,
+    np.testing.assert_allclose([first.position.x, first.position.y], x0 + gamma[0] * f_hand,
                                atol=1e-12)
-    np.testing.assert_allclose([second.velocity.x, second.velocity.y], gamma[1] * f_hand,
+    np.testing.assert_allclose([first.velocity.x, first.velocity.y], gamma[1] * f_hand,
                                atol=1e-12)

@@ -15,6 +15,7 @@ from std_srvs.srv import Trigger
 
 from haptic_device_sim.arm import ArmModel
 from haptic_device_sim.ros_util import load_params_file, ns_to_stamp, stamp_to_ns
+from virtual_env.models import zoh_second_order
 from virtual_env.ve_node import VirtualEnvNode
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 've.yaml'
@@ -119,7 +120,12 @@ def test_state_only_for_stamps_with_a_wrench_and_hand_force_sign(harness):
     s = harness.state[0]
     assert s.model == 'mbk' and s.header.frame_id == 'base_link'
     np.testing.assert_allclose(_xy(s.desired_acceleration), [-0.5, 1.0], atol=1e-9)
-    np.testing.assert_allclose(_xy(s.position), X0, atol=1e-9)   # object starts at the tool
+    # the object starts at rest at the tool (x0) and is advanced one period with F_hand held:
+    # exact ZOH, x = x0 + Gamma_x F_hand, v = Gamma_v F_hand
+    gamma = zoh_second_order(2.0, 40.0, 200.0, 1e-3)[1]
+    np.testing.assert_allclose(_xy(s.position), np.array(X0) + gamma[0] * np.array([-1.0, 2.0]),
+                               rtol=0, atol=1e-15)
+    np.testing.assert_allclose(_xy(s.velocity), gamma[1] * np.array([-1.0, 2.0]), atol=1e-15)
     # one sample of the object later, it has moved along F_hand
     dv = _xy(harness.state[1].velocity)
     assert dv[0] < 0.0 < dv[1]
@@ -183,9 +189,12 @@ def test_reset_service_restarts_the_object_at_the_tool(harness):
     assert future.result().success
     harness.publish(4, (0.31, 0.08), sensor=(0.0, 0.0))
     s = harness.state[-1]
-    np.testing.assert_allclose(_xy(s.position), [0.31, 0.08], atol=1e-9)
-    np.testing.assert_array_equal(_xy(s.velocity), [0.0, 0.0])
-    assert s.kinetic_energy == 0.0
+    # restarted at rest at the tool, e = x - x0 = (0.01, -0.02), then one free period:
+    # x = x0 + Phi_xx e, v = Phi_vx e (exact ZOH of ve.yaml's M, B, K)
+    phi = zoh_second_order(2.0, 40.0, 200.0, 1e-3)[0]
+    e = np.array([0.01, -0.02])
+    np.testing.assert_allclose(_xy(s.position), np.array(X0) + phi[0, 0] * e, atol=1e-15)
+    np.testing.assert_allclose(_xy(s.velocity), phi[1, 0] * e, atol=1e-15)
     # x0 was given explicitly: it is kept, F = K (x0 - x) = (-2, 4) N
     np.testing.assert_allclose(_xy(s.force), [-2.0, 4.0], atol=1e-9)
 

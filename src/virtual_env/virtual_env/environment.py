@@ -17,7 +17,9 @@ Admittance causality: the virtual object ``M x_dd = F_hand + F_e(x, xd)`` is int
 measured hand force held over each sample (zero-order hold): exactly (matrix exponential) for
 M-B-K, with the sampled wall force held for the wall (a free mass between samples), with
 sub-stepped RK4 for the non-linear two springs. :meth:`VirtualEnvironment.admittance` returns the
-object's state at the sample's time t_k and then advances it to t_k+1.
+object's state at t_k+1, after the hand force of t_k has acted over [t_k, t_k+1): the reference
+for the next period, as a discrete admittance's own virtual dynamics gives it (no extra sample
+of delay).
 
 Parameter changes (:meth:`VirtualEnvironment.set_params`) take effect at the next sample.
 """
@@ -89,8 +91,8 @@ class VirtualEnvState:
 
     Attributes:
         model: active model name.
-        position: virtual object position at t_k [m].
-        velocity: virtual object velocity at t_k [m/s].
+        position: virtual object position at t_k+1 (``F_hand(t_k)`` held over the period) [m].
+        velocity: virtual object velocity at t_k+1 [m/s].
         desired_acceleration: ``M^-1 (F_hand + F_e)`` at the tool's state [m/s^2].
         force: environment force at the tool's state [N].
         kinetic_energy: ``sum M v^2 / 2`` of the virtual object [J].
@@ -225,16 +227,17 @@ class VirtualEnvironment:
     def admittance(self, f_hand: np.ndarray, tool: ToolSample, dt: float) -> VirtualEnvState:
         """Virtual object driven by the hand's force ``f_hand`` [N], and the desired acceleration.
 
-        On the first call the object starts at the tool's position at rest; so it does again
-        if an integration step ever leaves the finite numbers (counted in ``object_restarts``).
+        The object starts at the tool's position at rest at the first call (and is then advanced
+        over the first period); it restarts there if an integration step ever leaves the finite
+        numbers (counted in ``object_restarts``).
 
         Args:
             f_hand: force of the hand on the tool, base_link [N] (minus /force_sensor/wrench).
             tool: the impedance output of the same sample.
-            dt: sample period [s]; the object is advanced by it after its state is read.
+            dt: sample period [s]; the object is advanced by it.
 
         Returns:
-            The state at this sample's time.
+            The object at t_k + dt; the tool's force, contact and desired acceleration at t_k.
 
         Raises:
             VirtualEnvInputError: malformed or non-finite input.
@@ -245,8 +248,16 @@ class VirtualEnvironment:
             self._object_v = np.zeros(2)
         model = self._active_model()
         m = np.array(self._params.M)
-        x, v = self._object_x, self._object_v
-        state = VirtualEnvState(
+        with np.errstate(over='ignore', invalid='ignore'):
+            x, v = self._step_object(model, self._object_x, self._object_v, f_hand, m, dt)
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
+            # Only reachable with extreme parameters (e.g. a block far too light for its springs
+            # at this rate); restart at the tool rather than publish NaN.
+            self.object_restarts += 1
+            x, v = np.array(tool.position, dtype=float), np.zeros(2)
+            self._object_d_prev = None
+        self._object_x, self._object_v = x, v
+        return VirtualEnvState(
             model=self._params.model,
             position=x.copy(),
             velocity=v.copy(),
@@ -257,17 +268,6 @@ class VirtualEnvironment:
             contact=tool.contact,
             penetration=tool.penetration,
         )
-        with np.errstate(over='ignore', invalid='ignore'):
-            x_next, v_next = self._step_object(model, x, v, f_hand, m, dt)
-        if np.all(np.isfinite(x_next)) and np.all(np.isfinite(v_next)):
-            self._object_x, self._object_v = x_next, v_next
-        else:
-            # Only reachable with extreme parameters (e.g. a sampled wall far stiffer than the
-            # mass allows at this rate); restart at the tool rather than publish NaN.
-            self.object_restarts += 1
-            self._object_x = self._object_v = None
-            self._object_d_prev = None
-        return state
 
     def update(self, x: np.ndarray, xd: np.ndarray, f_hand: np.ndarray,
                dt: float) -> VirtualEnvState:
