@@ -341,33 +341,37 @@ class DeviceNode(Node):
         self._msg_clock = ClockMsg()
 
     def _publish(self) -> None:
+        # A topic without subscribers is not serialized (a later subscriber gets the next sample).
         s = self.sim.sample
         stamp = ns_to_stamp(self.stamp_ns)
-        if self.clock_mode == 'lockstep':
+        if self.clock_mode == 'lockstep' and self._pub_clock.get_subscription_count():
             self._msg_clock.clock = stamp
             self._pub_clock.publish(self._msg_clock)
-        js = self._msg_js
-        js.header.stamp = stamp
-        js.position = _darray(s.position.tolist())
-        js.velocity = _darray(s.velocity.tolist())
-        js.effort = _darray(s.effort.tolist())
-        self._pub_joints.publish(js)
-        raw = self._msg_raw
-        raw.header.stamp = stamp
-        raw.voltage = _darray(s.volts.tolist())
-        raw.counts = array.array('i', s.counts.tolist())
-        self._pub_raw.publish(raw)
+        if self._pub_joints.get_subscription_count():
+            js = self._msg_js
+            js.header.stamp = stamp
+            js.position = _darray(s.position.tolist())
+            js.velocity = _darray(s.velocity.tolist())
+            js.effort = _darray(s.effort.tolist())
+            self._pub_joints.publish(js)
+        if self._pub_raw.get_subscription_count():
+            raw = self._msg_raw
+            raw.header.stamp = stamp
+            raw.voltage = _darray(s.volts.tolist())
+            raw.counts = array.array('i', s.counts.tolist())
+            self._pub_raw.publish(raw)
         if self._pub_truth.get_subscription_count():
             self._publish_truth(s, stamp)
-        tm = self._msg_timing
-        tm.header.stamp = stamp
-        tm.sample = self.k
-        tm.missed_commands = self.missed_commands
-        tm.deadline_misses = self.deadline_misses
-        tm.lateness = self._lateness
-        tm.command_age_samples = self._age
-        tm.refused_commands = self.refused_commands
-        self._pub_timing.publish(tm)
+        if self._pub_timing.get_subscription_count():
+            tm = self._msg_timing
+            tm.header.stamp = stamp
+            tm.sample = self.k
+            tm.missed_commands = self.missed_commands
+            tm.deadline_misses = self.deadline_misses
+            tm.lateness = self._lateness
+            tm.command_age_samples = self._age
+            tm.refused_commands = self.refused_commands
+            self._pub_timing.publish(tm)
 
     def _publish_truth(self, s, stamp) -> None:
         gt = self._msg_truth
@@ -396,7 +400,7 @@ class DeviceNode(Node):
         self.k = 1
         self.stamp_ns = self._period_ns
         if self.clock_mode == 'realtime':
-            self.stamp_ns = self.get_clock().now().nanoseconds
+            self.stamp_ns = Clock(clock_type=ClockType.SYSTEM_TIME).now().nanoseconds
         self.sim.reset(t0=self.stamp_ns * 1e-9)
         self._remember_stamp()
         self._age = -1

@@ -93,6 +93,8 @@ class MotorModel:
             self._code_max = 2 ** (self.dac_bits - 1) - 1
         else:
             self.dac_lsb = np.zeros(2)
+        self._limits = tuple(self.torque_limits.tolist())
+        self._lsb = tuple(self.dac_lsb.tolist())
         self.set_bandwidth(bandwidth_hz)
         self.torque = np.zeros(2)
 
@@ -113,12 +115,18 @@ class MotorModel:
 
     def quantize(self, tau_cmd: np.ndarray) -> np.ndarray:
         """Torque the D/A converter outputs for the command ``tau_cmd`` [Nm] (within the range)."""
-        limits = self.torque_limits
-        tau = np.minimum(np.maximum(np.asarray(tau_cmd, dtype=float), -limits), limits)
+        return np.array(self.quantize_2(*np.asarray(tau_cmd, dtype=float).tolist()))
+
+    def quantize_2(self, tau0: float, tau1: float) -> tuple[float, float]:
+        """Scalar form of :meth:`quantize` for the two joints [Nm]."""
+        l0, l1 = self._limits
+        tau0 = min(l0, max(-l0, tau0))
+        tau1 = min(l1, max(-l1, tau1))
         if not self.dac_bits:
-            return tau
-        codes = np.minimum(np.maximum(np.rint(tau / self.dac_lsb), self._code_min), self._code_max)
-        return codes * self.dac_lsb
+            return tau0, tau1
+        s0, s1 = self._lsb
+        lo, hi = self._code_min, self._code_max
+        return min(hi, max(lo, round(tau0 / s0))) * s0, min(hi, max(lo, round(tau1 / s1))) * s1
 
     def decay(self, h: float) -> np.ndarray:
         """``exp(-h / T)`` per joint for a time ``h`` [s] (0 where there is no lag)."""
@@ -286,7 +294,7 @@ class ArmPlant:
         model, data = self.model, self.data
         aba, integrate = pin.aba, pin.integrate
         qb, vb, tb = self._qb, self._vb, self._tb
-        tq0, tq1 = self.motor.quantize(tau_cmd).tolist()
+        tq0, tq1 = self.motor.quantize_2(*np.asarray(tau_cmd, dtype=float).tolist())
         n = self.substeps
         h = dt / n
         half = 0.5 * h
