@@ -263,3 +263,42 @@ def test_a_run_cut_into_pieces_equals_one_run(ctx):
     whole = run([150])
     assert len(whole) == 150
     assert run([1, 49, 100]) == whole
+
+
+def test_operator_topics_follow_target_and_extra_force(ctx):
+    from geometry_msgs.msg import PointStamped, WrenchStamped
+
+    device = DeviceNode(
+        context=ctx,
+        parameter_overrides=params(operator__profile='follow', force_sensor__noise_std_v=0.0),
+    )
+    responder = Responder(lambda m: [command(m.header.stamp, effort=(0.0, 0.0))], context=ctx)
+    driver = rclpy.create_node('operator_driver', context=ctx)
+    target_pub = driver.create_publisher(PointStamped, '/operator/target', 10)
+    wrench_pub = driver.create_publisher(WrenchStamped, '/operator/wrench', 10)
+    try:
+        with LockstepGraph([device, responder, driver], context=ctx) as graph:
+            truth = graph.probe('/device/ground_truth', DeviceGroundTruth)
+            graph.wait_for_matched(10.0)
+            graph.run(1)
+            start = truth[-1][1].tool_position
+            target = PointStamped()
+            target.point.x, target.point.y = start.x + 0.01, start.y
+            target_pub.publish(target)
+            graph.spin_for(0.05)
+            graph.run(1500)
+            gt = truth[-1][1]
+            assert gt.hand_target.x == pytest.approx(start.x + 0.01)
+            assert gt.tool_position.x - start.x > 0.002  # the hand pulled the tool along +x
+            device.set_parameters([Parameter('operator.grip', value=False)])
+            wrench = WrenchStamped()
+            wrench.wrench.force.x = 4.0
+            wrench_pub.publish(wrench)
+            graph.spin_for(0.05)
+            graph.run(2)
+            assert truth[-1][1].interaction_force.x == pytest.approx(-4.0)
+            assert not truth[-1][1].grip
+    finally:
+        driver.destroy_node()
+        responder.destroy_node()
+        device.destroy_node()
