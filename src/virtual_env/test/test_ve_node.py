@@ -142,6 +142,8 @@ def test_bad_parameters_are_refused_with_a_reason_and_the_old_value_kept(harness
         ({'wall_normal': [0.0, 0.0]}, 'non-zero'),
         ({'spring_rest_length': -0.1}, '> 0'),
         ({'sample_rate': 20000.0}, ''),
+        ({'wall_K': 'stiff'}, 'finite number'),
+        ({'wall_position': [0.3, 0.0, 0.0]}, 'list of 2'),
     ]
     for values, allowed in cases:
         result = harness.set(**values)
@@ -160,7 +162,7 @@ def test_parameter_and_model_changes_take_effect_at_the_next_sample(harness):
     harness.publish(2, (0.31, 0.08))
     np.testing.assert_allclose(_xy(harness.wrench[-1].wrench.force), [-1.0, 6.0], atol=1e-9)
     # wall at x = 0.305 m, free space at smaller x: the tool at x = 0.31 is 5 mm deep
-    assert harness.set(model='wall', wall_position=[0.305, 0.0], wall_K=1000.0).successful
+    assert harness.set(model='wall', wall_position=[0.305, 0.0], wall_K=1000).successful
     harness.publish(3, (0.31, 0.08), sensor=(0.0, 0.0))
     np.testing.assert_allclose(_xy(harness.wrench[-1].wrench.force), [-5.0, 0.0], atol=1e-9)
     s = harness.state[-1]

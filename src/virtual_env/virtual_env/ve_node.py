@@ -105,10 +105,9 @@ class VirtualEnvNode(Node):
             'x0', [], _dynamic(descriptor(
                 'rest position of the mbk spring and start point of the two springs, base_link '
                 '[m] [x, y]; [] = the tool position at the first sample'), **dyn))
-        for name, (default, text) in _FLOAT_PARAMS.items():
-            self.declare_parameter(name, default, descriptor(text))
-        for name, (default, text) in _PAIR_PARAMS.items():
-            self.declare_parameter(name, default, descriptor(text))
+        # Dynamically typed so that integers (`wall_K: 5000`) are accepted; validated below.
+        for name, (default, text) in {**_FLOAT_PARAMS, **_PAIR_PARAMS}.items():
+            self.declare_parameter(name, default, _dynamic(descriptor(text), **dyn))
         self.declare_parameter(
             'sample_rate', 1000.0,
             descriptor('loop sample rate [Hz]; the VE integrates with the period 1 / sample_rate',
