@@ -146,6 +146,10 @@ class DeviceNode(Node):
         except DeviceSimError as err:
             raise DeviceSimError(f'{NODE_NAME}: bad parameters: {err}') from err
         self.clock_mode = self.get_parameter('clock_mode').value
+        if self.clock_mode not in CLOCK_MODES:
+            raise DeviceSimError(
+                f'{NODE_NAME}: clock_mode must be one of {CLOCK_MODES}, got {self.clock_mode!r}'
+            )
         self.sample_rate = float(self.get_parameter('sample_rate').value)
         self.command_timeout = float(self.get_parameter('command_timeout').value)
         self._period_ns = period_ns(self.sample_rate)
@@ -299,7 +303,7 @@ class DeviceNode(Node):
             if p.name in ('clock_mode', 'autostart', 'arm.link_lengths', 'arm.link_masses'):
                 return SetParametersResult(successful=False, reason=f'{p.name} is read-only')
             if p.name not in _PARAMS:
-                return SetParametersResult(successful=False, reason=f'unknown {p.name}')
+                continue  # use_sim_time and the other parameters every node has
             error = self._check_value(p.name, p.value)
             if error:
                 return SetParametersResult(successful=False, reason=error)

@@ -14,6 +14,7 @@ from std_srvs.srv import Trigger
 
 from haptic_device_sim.device import DeviceSimulator
 from haptic_device_sim.device_node import DeviceNode
+from haptic_device_sim.errors import DeviceSimError
 from haptic_device_sim.lockstep import LockstepGraph
 from haptic_device_sim.ros_util import load_params_file, stamp_to_ns
 
@@ -192,6 +193,7 @@ def test_start_service_and_parameters(ctx):
             assert refused('operator.m_h', -1.0)
             assert refused('friction.viscous', [0.1])
             assert refused('operator.profile', 'dance')
+            assert device.set_parameters([Parameter('use_sim_time', value=False)])[0].successful
             ok = device.set_parameters([Parameter('operator.k_h', value=500.0)])[0]
             assert ok.successful and device.sim.hand.k_h == 500.0
             ok = device.set_parameters([Parameter('sample_rate', value=800.0)])[0]
@@ -202,6 +204,10 @@ def test_start_service_and_parameters(ctx):
 
 
 def test_read_only_parameters(ctx):
+    with pytest.raises(DeviceSimError, match='clock_mode'):
+        DeviceNode(context=ctx, parameter_overrides=params(clock_mode='fast'))
+    with pytest.raises(DeviceSimError, match='URDF'):
+        DeviceNode(context=ctx, parameter_overrides=params(arm__link_lengths=[0.3, 0.2]))
     device = DeviceNode(context=ctx, parameter_overrides=params())
     try:
         for name, value in (('motor.torque_limits', [1.0, 1.0]), ('resolver.counts_per_rev',
