@@ -7,7 +7,8 @@ negative of the interaction force, i.e. what the sensor measures) against the to
 
 Figures (printed with -s; seed 003 = Keemink et al. 2018):
 
-* pure virtual damping b_v = 40 Ns/m (m_v = 0.05 kg): at constant speed F / v = b_v;
+* pure virtual damping b_v = 40 Ns/m (m_v = 0.05 kg): at constant speed F / v = b_v; the same
+  with the virtual environment's M-B-K object as the virtual dynamics (virtual_env in the graph);
 * pure virtual stiffness k_v = 200 N/m (m_v = 0.2 kg): the apparent stiffness is the seed's
   k_app = (1/k_v + 1/k_i)^-1 (section 5.4), about 9 % below k_v with Table 1's k_i = 2000 N/m
   and 2 % below with k_i = 10000 N/m;
@@ -38,12 +39,14 @@ from haptic_device_sim.lockstep import LockstepGraph
 from haptic_device_sim.ros_util import load_params_file
 from hil_bridge.force_sensor_node import ForceSensorNode
 from hil_bridge.torque_guard_node import TorqueGuardNode
+from virtual_env.ve_node import VirtualEnvNode
 
 SRC = Path(__file__).resolve().parents[1] / 'src'
 DEVICE = SRC / 'haptic_device_sim' / 'config' / 'device.yaml'
 SENSOR = SRC / 'hil_bridge' / 'config' / 'force_sensor.yaml'
 GUARD = SRC / 'hil_bridge' / 'config' / 'torque_guard.yaml'
 ADMITTANCE = SRC / 'haptic_controllers' / 'config' / 'admittance.yaml'
+VE = SRC / 'virtual_env' / 'config' / 've.yaml'
 SIM_TIME = [Parameter('use_sim_time', value=True)]
 DT = 1e-3
 Q0 = np.array([0.0, np.pi / 2])  # device.yaml's initial position
@@ -56,8 +59,11 @@ def _params(values):
     return [Parameter(k, value=v) for k, v in values.items()]
 
 
-def run_graph(admittance, operator, n_samples, sensor=()):
-    """Run the graph for ``n_samples``; return ground-truth arrays, last state and guard status."""
+def run_graph(admittance, operator, n_samples, sensor=(), ve=None):
+    """Run the graph for ``n_samples``; return ground-truth arrays, last state and guard status.
+
+    With ``ve`` (parameters of virtual_env), the virtual environment node is in the graph too.
+    """
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     nodes = []
@@ -72,6 +78,9 @@ def run_graph(admittance, operator, n_samples, sensor=()):
             TorqueGuardNode(context=ctx, parameter_overrides=load_params_file(
                 GUARD, 'torque_guard') + SIM_TIME),
         ]
+        if ve is not None:
+            nodes.append(VirtualEnvNode(context=ctx, parameter_overrides=load_params_file(
+                VE, 'virtual_env') + SIM_TIME + _params(ve)))
         with LockstepGraph(nodes, context=ctx) as graph:
             truth = graph.probe('/device/ground_truth', DeviceGroundTruth)
             state = graph.probe('/admittance_controller/state', ControllerState)
@@ -127,6 +136,24 @@ def test_pure_virtual_damping():
     print(f'\npure damping: b_v = {b_v} Ns/m, rendered {b_app:.3f} Ns/m (error {err:+.2%}) '
           f'over {np.count_nonzero(steady)} samples at |v| = {speed} m/s')
     assert abs(err) < 0.02
+
+
+def test_damping_of_the_virtual_environment():
+    # virtual_dynamics_source: virtual_env: the VE's M-B-K object (M = 0.05 kg, B = 40 Ns/m,
+    # K = 0) gives the velocity reference; the same constant-speed check as above.
+    b_ve, speed = 40.0, 0.05
+    run = run_graph(
+        {'virtual_dynamics_source': 'virtual_env'},
+        {'operator.profile': 'waypoints', 'operator.speed': speed,
+         'operator.waypoints': [X0[0] + 0.05, X0[1], X0[0], X0[1]]},
+        2500, ve={'model': 'mbk', 'M': 0.05, 'B': b_ve, 'K': 0.0})
+    v, f = run['v'][:, 0], run['f'][:, 0]
+    steady = np.abs(np.abs(v) - speed) < 0.05 * speed
+    assert np.count_nonzero(steady) > 500
+    b_app = float(np.mean(f[steady] / v[steady]))
+    print(f'\nVE damping: B = {b_ve} Ns/m, rendered {b_app:.3f} Ns/m '
+          f'(error {b_app / b_ve - 1.0:+.2%})')
+    assert b_app == pytest.approx(b_ve, rel=0.02)
 
 
 @pytest.mark.parametrize('k_i', [2000.0, 10000.0])
