@@ -304,6 +304,35 @@ def test_free_space_apparent_inertia_open_loop_and_force_feedback(arm, figures):
     assert all(a > b for a, b in zip(ff, ff[1:], strict=False))
 
 
+# --- positive feedback: inertia reduction Z_c = m_c s^2 (seed 004) -------------------------------
+
+M_C = 0.4
+
+
+def test_positive_feedback_reduces_the_light_direction_by_m_c(arm, figures):
+    lam = arm.cartesian_inertia(Q0)
+    w, u = np.linalg.eigh(lam)
+    d = u[:, 0]
+    rec, missed = run_graph(
+        FREE_N, device={**FREE_SINE, 'operator.sinusoid_direction': d.tolist()},
+        ve={'model': 'mbk', 'M': 0.1, 'B': 0.0, 'K': 0.0},
+        controller={'variant': 'positive_feedback', 'm_c': M_C})
+    check_loop_health(rec, missed, FREE_N)
+    state = rec['state'][max(rec['state'])]
+    assert all(state.condition_holds) and len(state.condition_names) == 2
+    t, f, x, v, a = truth_arrays(rec)
+    m_app, coef, rel_resid = apparent_mass(t, f, v, a, d)
+    expected = w[0] - M_C
+    print(f'positive_feedback m_c={M_C:g} along {d.round(3)}: apparent inertia {m_app:.4f} kg, '
+          f'expected lambda_min - m_c = {expected:.4f} kg ({100 * (m_app / expected - 1):+.2f} '
+          f'%), fit b {coef[1]:.3f} N s/m, residual {rel_resid:.3f}; stability limit '
+          f'm_m(q0) + m_h = {w[0]:.4f} kg here (m_h = 0 assumed)')
+    # The fed-back acceleration is a 20 Hz-filtered backward difference of the resolver
+    # velocity: its lag at 2 Hz costs a few percent of m_c.
+    assert m_app == pytest.approx(expected, rel=0.08)
+    assert rel_resid < 0.2
+
+
 # --- model-based: rendered M, B, K -------------------------------------------------------------
 
 MBK = {'M': 2.0, 'B': 20.0, 'K': 200.0}

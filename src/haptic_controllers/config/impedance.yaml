@@ -10,8 +10,8 @@ impedance_controller:
     K_F: 0.0                         # force-feedback gain (>= 0)
     force_feedback_feedforward: false  # force_feedback plus the model feed-forward
     inertia_compensation: 1.0        # fraction of I(q) qdd_hat fed forward (0..1)
-    viscous_friction: [0.0, 0.0]     # viscous friction estimate [N m s/rad]
-    coulomb_friction: [0.0, 0.0]     # Coulomb friction estimate [N m]
+    viscous_friction: [0.05, 0.005]  # viscous friction estimate [N m s/rad] (the simulated rig's)
+    coulomb_friction: [0.2, 0.03]    # Coulomb friction estimate [N m] (the simulated rig's)
     coulomb_velocity: 0.01           # smoothing of sign(qd) [rad/s]
     acceleration_cutoff_hz: 20.0     # Butterworth cut-off of the acceleration estimate [Hz] (thesis 4.6)
     acceleration_filter_order: 2

@@ -148,8 +148,13 @@ def test_model_based_uses_ve_state_and_sensor(h, arm):
     cmd, st = h.sample(1, xdd=xdd, sensor=f_m)
     q, dq = np.array(Q), np.array(DQ)
     ddq = np.linalg.solve(arm.jacobian(q), xdd - arm.jacobian_dot_times_qdot(q, dq))
-    ref = arm.mass_matrix(q) @ ddq + arm.nonlinear_effects(q, dq) + arm.jacobian(q).T @ f_m
+    cfg = {p.name: p.value for p in load_params_file(CONFIG, 'impedance_controller')}
+    friction = np.array(cfg['viscous_friction']) * dq + np.array(cfg['coulomb_friction']) * (
+        np.tanh(dq / cfg['coulomb_velocity']))
+    ref = (arm.mass_matrix(q) @ ddq + arm.nonlinear_effects(q, dq) + arm.jacobian(q).T @ f_m
+           + friction)
     np.testing.assert_allclose(cmd.effort, ref, atol=1e-10)
+    assert list(st.term_names) == ['inertia', 'coriolis', 'hand_force', 'friction']
     assert st.variant == 'model_based' and not st.singularity_guard_active
 
 
