@@ -40,9 +40,9 @@ from haptic_device_sim.device import DeviceConfig, DeviceSimulator
 from haptic_device_sim.errors import DeviceSimError
 from haptic_device_sim.operator import PROFILES
 from haptic_device_sim.ros_util import descriptor, ns_to_stamp, run_node, stamp_to_ns
-from haptic_device_sim.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE
+from haptic_device_sim.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, period_ns
 
-__all__ = ['DeviceNode', 'main', 'period_ns']
+__all__ = ['DeviceNode', 'main']
 
 NODE_NAME = 'haptic_device'
 CLOCK_MODES = ('lockstep', 'realtime')
@@ -54,11 +54,6 @@ STAMP_MEMORY = 1000
 # Lockstep: the missing-command watchdog looks this many times per timeout.
 WATCHDOG_CHECKS_PER_TIMEOUT = 4
 _D = float
-
-
-def period_ns(sample_rate: float) -> int:
-    """Sample period [ns] at ``sample_rate`` [Hz], rounded to the nanosecond."""
-    return int(round(1e9 / sample_rate))
 
 
 def _darray(values) -> array.array:

@@ -1,8 +1,11 @@
 """Sample clock and exact-time synchronisation of the loop's inputs (ROS-free).
 
-Stamps are integer nanoseconds. Sample k of a loop at ``sample_rate`` Hz is stamped
-``t_k = round(k * 1e9 / sample_rate)`` ns, computed exactly with rationals so that stamps of
-different nodes agree bit for bit whatever k.
+Stamps are integer nanoseconds. The device stamps its samples by accumulating an integer period,
+``t_k+1 = t_k + period_ns(sample_rate)``, ``t_1 = period_ns(sample_rate)`` (so that a change of
+``sample_rate`` at run time takes effect at the next sample); every other node stamps its outputs
+with its inputs' stamp. For rates whose period is a whole number of nanoseconds (1000, 800, 500
+and 200 Hz: 1, 1.25, 2 and 5 ms) this equals ``sample_stamp_ns(k, sample_rate)``,
+``round(k * 1e9 / sample_rate)`` computed exactly with rationals.
 """
 
 from __future__ import annotations
@@ -12,10 +15,15 @@ from collections.abc import Callable, Hashable
 from fractions import Fraction
 from typing import Any
 
-__all__ = ['ExactTimeSync', 'sample_stamp_ns', 'MIN_SAMPLE_RATE', 'MAX_SAMPLE_RATE']
+__all__ = ['ExactTimeSync', 'period_ns', 'sample_stamp_ns', 'MIN_SAMPLE_RATE', 'MAX_SAMPLE_RATE']
 
 MIN_SAMPLE_RATE = 50.0
 MAX_SAMPLE_RATE = 10000.0
+
+
+def period_ns(sample_rate: float) -> int:
+    """Sample period [ns] at ``sample_rate`` [Hz], rounded to the nanosecond."""
+    return int(round(1e9 / sample_rate))
 
 
 def sample_stamp_ns(k: int, sample_rate: float) -> int:

@@ -308,3 +308,10 @@ def test_operator_topics_follow_target_and_extra_force(ctx):
         driver.destroy_node()
         responder.destroy_node()
         device.destroy_node()
+
+
+@pytest.mark.parametrize('rate', [800.0, 200.0])
+def test_stamps_at_other_thesis_rates(ctx, rate):
+    _, rec, _ = run_graph(ctx, 10, topics=TOPICS[:1], sample_rate=rate)
+    period = round(1e9 / rate)
+    assert [s for s, _ in rec['/joint_states']] == [k * period for k in range(1, 11)]

@@ -151,3 +151,4 @@ def test_bad_parameters_are_refused():
         MotorModel(LIMITS, 12, 0.0)
     with pytest.raises(PlantError, match='integer >= 1'):
         plant(substeps=0)
+
