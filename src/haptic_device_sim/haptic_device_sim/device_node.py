@@ -453,12 +453,12 @@ class DeviceNode(Node):
     def _valid_command(self, msg: JointState) -> np.ndarray | None:
         names = tuple(msg.name)
         effort = msg.effort
-        if len(effort) != 2 or (names and len(names) != 2):
+        if len(effort) != 2 or len(names) != 2:
             self.refused_commands += 1
             return None
         if names == JOINT_NAMES:
             return np.array(effort, dtype=float)
-        if names and set(names) == set(JOINT_NAMES):
+        if set(names) == set(JOINT_NAMES):
             return np.array([effort[names.index(n)] for n in JOINT_NAMES], dtype=float)
         self.refused_commands += 1
         return None

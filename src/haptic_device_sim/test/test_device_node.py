@@ -147,14 +147,15 @@ def test_wrong_stamp_names_or_length_are_refused_and_counted(ctx):
         return [
             later,                                   # a stamp the device did not ask for
             command(t, names=('joint1', 'elbow')),   # wrong names
-            command(t, effort=(1.0, 2.0, 3.0), names=()),   # wrong length
+            command(t, effort=(1.0, 2.0, 3.0)),      # wrong length
+            command(t, names=()),                    # no names
             command(t, effort=(5.0, 0.5)),           # the valid one
         ]
 
     device, rec, _ = run_graph(ctx, 5, make=bad_then_good, topics=TOPICS[:1])
-    # 3 bad commands before the good one of samples 1-4; at the held sample 5 the device keeps
+    # 4 bad commands before the good one of samples 1-4; at the held sample 5 the device keeps
     # the commands of its stamp for the next run and refuses only the wrong stamp
-    assert device.refused_commands == 3 * 4 + 1
+    assert device.refused_commands == 4 * 4 + 1
     assert device.pending_command
     assert device.missed_commands == 0
     lsb = 2 * 88.2 / 4096
