@@ -228,3 +228,4 @@ def test_virtual_inertia_below_the_arms():
     c_fb, c_ff = conditions(st_fb), conditions(st_ff)
     assert not c_fb['y.eq7_c_m1'] and not c_fb['y.eq8_c_m2']
     assert c_ff['y.eq9_g1'] and c_ff['y.eq10_g2']
+    assert c_fb['y.discrete_stable'] and c_ff['y.discrete_stable']

@@ -35,7 +35,14 @@ from haptic_controllers.admittance import (
 )
 from haptic_controllers.passivity import Rational
 
-__all__ = ['SingleDofPlant', 'discrete_admittance', 'frequency_response', 'simulate']
+__all__ = [
+    'SingleDofPlant',
+    'discrete_admittance',
+    'discrete_poles',
+    'frequency_response',
+    'is_discrete_stable',
+    'simulate',
+]
 
 
 @dataclass
@@ -104,6 +111,24 @@ def discrete_admittance(params: AdmittanceParams, plant: SingleDofPlant, dt: flo
     f_c_ext = c_ref * v_ref[0] + g_f * f_m[0]
     f_c_v = c_ref * v_ref[1] - c_fb + g_f * f_m[1]
     return (p_v * (1 + f_c_ext) / (1 - p_v * f_c_v)).reduced()
+
+
+def discrete_poles(y: Rational) -> np.ndarray:
+    """Poles ``z`` of a rational function of ``z^-1`` (``z = 1 / w`` for the roots ``w``)."""
+    den = y.den_coef
+    if len(den) < 2:
+        return np.zeros(0, dtype=complex)
+    return 1.0 / np.roots(den[::-1])
+
+
+def is_discrete_stable(params: AdmittanceParams, plant: SingleDofPlant, dt: float) -> bool:
+    """Uncoupled stability of the sampled loop (seed section 4.2, condition 1, in discrete time).
+
+    All poles of ``Y_a(z)`` inside the unit circle, or on it at ``z = 1`` (the free virtual
+    inertia), with a relative tolerance of 1e-6.
+    """
+    poles = discrete_poles(discrete_admittance(params, plant, dt))
+    return bool(np.all(np.abs(poles) <= 1.0 + 1e-6))
 
 
 def frequency_response(y: Rational, w: np.ndarray, dt: float) -> np.ndarray:

@@ -32,6 +32,7 @@ from haptic_controllers.admittance import (
     AdmittanceError,
     AdmittanceParams,
 )
+from haptic_controllers.admittance_model import SingleDofPlant, is_discrete_stable
 from haptic_controllers.passivity import arm_axis_models, seed_conditions
 from haptic_device_sim.arm import JOINT_NAMES, ArmModel
 from haptic_device_sim.ros_util import descriptor, ns_to_stamp, run_node, stamp_to_ns
@@ -122,6 +123,7 @@ class AdmittanceNode(Node):
         self._last_warning: dict[str, float] = {}
         self._q: np.ndarray | None = None
         self._conditions: tuple[list[str], list[bool]] = ([], [])
+        self._discrete_stable: list[bool] | None = None
         self._samples_since_check = 0
         self._make_sync()
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -188,7 +190,8 @@ class AdmittanceNode(Node):
         if error:
             self.get_logger().warning(f'parameter change refused: {error}')
             return SetParametersResult(successful=False, reason=error)
-        failing = [name for name, ok in zip(*self._evaluate(candidate), strict=True) if not ok]
+        names, holds = self._evaluate(candidate, discrete=True, keep=False)
+        failing = [name for name, ok in zip(names, holds, strict=True) if not ok]
         if failing:
             self.get_logger().warning(
                 f'parameter change accepted; passivity conditions that fail at the current '
@@ -207,10 +210,18 @@ class AdmittanceNode(Node):
         if source_changed:
             self._make_sync()
         self._samples_since_check = 0
-        self._conditions = self._evaluate(self.values)
+        self._conditions = self._evaluate(self.values, discrete=True)
 
-    def _evaluate(self, values: dict) -> tuple[list[str], list[bool]]:
-        """Seed 003 passivity conditions of each axis at the current configuration."""
+    def _evaluate(
+        self, values: dict, discrete: bool = False, keep: bool = True
+    ) -> tuple[list[str], list[bool]]:
+        """Seed 003 passivity conditions of each axis at the current configuration.
+
+        The closed forms are cheap and re-evaluated as the arm moves; the stability of the sampled
+        single-DOF loop (``discrete_stable``, which needs the discrete closed loop) only when
+        ``discrete`` is set (start and parameter changes), else the last result is reused.
+        ``keep`` stores that result.
+        """
         q = self._q if self._q is not None else np.array([0.0, np.pi / 2])
         try:
             models = arm_axis_models(
@@ -220,11 +231,28 @@ class AdmittanceNode(Node):
         except (AdmittanceError, ValueError, np.linalg.LinAlgError) as exc:
             self.get_logger().warning(f'passivity conditions not evaluated: {exc}')
             return [], []
+        law = self._law(values)
+        stable = self._discrete_stable
+        if discrete or stable is None:
+            dt = 1.0 / float(values['sample_rate'])
+            stable = []
+            for i, model in enumerate(models):
+                axis_law = AdmittanceParams(**{
+                    **law.__dict__,
+                    **{k: np.atleast_1d(getattr(law, k))[i % np.size(getattr(law, k))]
+                       for k in ('m_v', 'b_v', 'k_v', 'mu_ff', 'beta_ff', 'mu_c')},
+                    'x0': None})
+                plant = SingleDofPlant(m_r=model.m_r, m_ps=model.m_ps, b_r=model.b_r)
+                stable.append(is_discrete_stable(axis_law, plant, dt))
+            if keep:
+                self._discrete_stable = stable
         names, holds = [], []
-        for axis, model in zip(AXES, models, strict=True):
+        for i, (axis, model) in enumerate(zip(AXES, models, strict=True)):
             for cond in seed_conditions(model):
                 names.append(f'{axis}.{cond.name}')
                 holds.append(cond.holds)
+            names.append(f'{axis}.discrete_stable')
+            holds.append(bool(stable[i]))
         return names, holds
 
     def _make_sync(self) -> None:
@@ -281,7 +309,7 @@ class AdmittanceNode(Node):
         period = self.values['passivity_period'] * self.values['sample_rate']
         if first or self._samples_since_check >= period:
             self._samples_since_check = 0
-            self._conditions = self._evaluate(self.values)
+            self._conditions = self._evaluate(self.values, discrete=first)
         if out.guard_active:
             self._warn('singularity', f'near a singularity (theta2 = {q[1]:.4f} rad, sigma_min '
                        f'= {out.sigma_min:.2e} m): damped least-squares inverse of J active')

@@ -195,3 +195,18 @@ def test_virtual_env_source_uses_the_virtual_object_velocity():
         np.testing.assert_allclose(state.terms[0:2], expected, rtol=1e-6)
     finally:
         h.close()
+
+
+def test_discrete_instability_is_reported(harness):
+    # Fig. 8's feed-forward with a 2 kg post-sensor mass: the sampled loop is unstable
+    # (m_ps (G_f + mu_ff / m_v) = 20 kg > m_r + m_ps); accepted, reported per axis.
+    _, state = harness.step(1)
+    conds = dict(zip(state.condition_names, state.condition_holds, strict=True))
+    assert conds['x.discrete_stable'] and conds['y.discrete_stable']
+    result = harness.node.set_parameters([
+        Parameter('G_f', value=5.0), Parameter('mu_ff', value=[10.0, 10.0]),
+        Parameter('beta_ff', value=[2.0, 2.0]), Parameter('model.m_ps', value=[2.0, 2.0])])
+    assert all(r.successful for r in result)
+    _, state = harness.step(2)
+    conds = dict(zip(state.condition_names, state.condition_holds, strict=True))
+    assert not conds['x.discrete_stable'] and not conds['y.discrete_stable']
