@@ -546,6 +546,9 @@ class AdmittanceController:
         q = np.asarray(q, dtype=float)
         dq = np.asarray(dq, dtype=float)
         f_hand = np.asarray(f_hand, dtype=float)
+        for name, value in (('q', q), ('dq', dq), ('f_hand', f_hand)):
+            if value.shape != (2,) or not np.all(np.isfinite(value)):
+                raise AdmittanceError(f'{name} must be 2 finite values, got {value.tolist()}')
         if self._pending or self._dt is None or abs(dt - self._dt) > 1e-12:
             self._rebuild(dt)
         jac = self.arm.jacobian(q)

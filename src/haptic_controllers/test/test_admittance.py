@@ -118,3 +118,9 @@ def test_pure_damping_reference_on_the_arm():
     for _ in range(200):
         out = ctrl.update(Q, np.zeros(2), np.array([4.0, -2.0]), DT)
     np.testing.assert_allclose(out.v_ref, [0.1, -0.05], rtol=1e-9)
+
+
+def test_non_finite_inputs_are_refused():
+    ctrl = AdmittanceController(AdmittanceParams())
+    with pytest.raises(AdmittanceError, match='f_hand must be 2 finite values'):
+        ctrl.update(Q, np.zeros(2), np.array([np.nan, 0.0]), DT)
