@@ -328,34 +328,40 @@ class DeviceSimulator:
         model, data, tool = self.arm.model, self._data, self._tool
         q, v, a = plant.q, plant.v, plant.a
         pin.forwardKinematics(model, data, q, v, a)
-        x = pin.updateFramePlacement(model, data, tool).translation[:2].copy()
-        xd = pin.getFrameVelocity(model, data, tool, _LWA).linear[:2].copy()
-        xdd = pin.getFrameClassicalAcceleration(model, data, tool, _LWA).linear[:2].copy()
+        x0, x1 = pin.updateFramePlacement(model, data, tool).translation[:2].tolist()
+        xd0, xd1 = pin.getFrameVelocity(model, data, tool, _LWA).linear[:2].tolist()
+        xdd0, xdd1 = pin.getFrameClassicalAcceleration(model, data, tool, _LWA).linear[:2].tolist()
         t = plant.time
-        f = self.hand.interaction_force(t, x, xd, xdd)
-        f0, f1 = f.tolist()
+        hand = self.hand
+        f0, f1 = hand.interaction_force_2(t, x0, x1, xd0, xd1, xdd0, xdd1)
         q0, q1 = q.tolist()
         c, s = math.cos(q0 + q1), math.sin(q0 + q1)
-        f_tool = np.array((c * f0 + s * f1, c * f1 - s * f0))
-        counts, volts = self.gauge.read(f_tool)
-        q_meas, v_est = self.joints.update(q, dt)
+        ft0, ft1 = c * f0 + s * f1, c * f1 - s * f0
+        n0, n1, u0, u1 = self.gauge.read_2(ft0, ft1)
+        m0, m1, w0, w1 = self.joints.update_2(q0, q1, dt)
+        h0, h1 = hand.profile.state(t - hand.t0)[:2]
+        buf = np.array((
+            m0, m1, w0, w1, *plant.motor.torque.tolist(), u0, u1, q0, q1, *v.tolist(),
+            *a.tolist(), *plant.friction_torque.tolist(), x0, x1, xd0, xd1, xdd0, xdd1, f0, f1,
+            ft0, ft1, h0, h1,
+        ))
         return DeviceSample(
             time=t,
-            position=q_meas,
-            velocity=v_est,
-            effort=plant.motor.torque,
-            counts=counts,
-            volts=volts,
-            true_position=q,
-            true_velocity=v,
-            true_acceleration=a,
-            friction_torque=plant.friction_torque,
-            tool_position=x,
-            tool_velocity=xd,
-            tool_acceleration=xdd,
-            interaction_force=f,
-            interaction_force_tool=f_tool,
-            hand_target=self.hand.target(t)[0],
-            grip=self.hand.grip,
+            position=buf[0:2],
+            velocity=buf[2:4],
+            effort=buf[4:6],
+            counts=np.array((n0, n1), dtype=np.int64),
+            volts=buf[6:8],
+            true_position=buf[8:10],
+            true_velocity=buf[10:12],
+            true_acceleration=buf[12:14],
+            friction_torque=buf[14:16],
+            tool_position=buf[16:18],
+            tool_velocity=buf[18:20],
+            tool_acceleration=buf[20:22],
+            interaction_force=buf[22:24],
+            interaction_force_tool=buf[24:26],
+            hand_target=buf[26:28],
+            grip=hand.grip,
             applied_command_age=age,
         )

@@ -305,7 +305,27 @@ class OperatorHand:
         self, t: float, x: np.ndarray, xd: np.ndarray, xdd: np.ndarray
     ) -> np.ndarray:
         """Force the device applies to the hand, base_link [N] (what the force sensor measures)."""
+        x0, x1 = np.asarray(x, dtype=float).tolist()
+        xd0, xd1 = np.asarray(xd, dtype=float).tolist()
+        xdd0, xdd1 = np.asarray(xdd, dtype=float).tolist()
+        return np.array(self.interaction_force_2(t, x0, x1, xd0, xd1, xdd0, xdd1))
+
+    def interaction_force_2(
+        self, t: float, x: float, y: float, xd: float, yd: float, xdd: float, ydd: float
+    ) -> tuple[float, float]:
+        """Scalar form of :meth:`interaction_force` (positions, velocities, accelerations).
+
+        Args:
+            t: plant time [s].
+            x: tool position along base_link x [m].
+            y: tool position along y [m].
+            xd: tool velocity along x [m/s].
+            yd: tool velocity along y [m/s].
+            xdd: tool acceleration along x [m/s^2].
+            ydd: tool acceleration along y [m/s^2].
+        """
         if not self.grip:
-            return -self.external_force
-        fx, fy = self.force(t, float(x[0]), float(x[1]), float(xd[0]), float(xd[1]))
-        return np.array((self.m_h * xdd[0] - fx, self.m_h * xdd[1] - fy))
+            fx, fy = self._external
+            return -fx, -fy
+        fx, fy = self.force(t, x, y, xd, yd)
+        return self.m_h * xdd - fx, self.m_h * ydd - fy

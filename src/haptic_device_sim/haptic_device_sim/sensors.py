@@ -70,7 +70,7 @@ class JointSensing:
             self._quantized, TWO_PI / np.where(self._quantized, self.counts_per_rev, 1), 0.0
         )
         self._res = tuple(float(r) for r in self.resolution)
-        self._previous: np.ndarray | None = None
+        self._previous: tuple[float, float] | None = None
 
     def reset(self) -> None:
         """Forget the previous reading (the next velocity is 0)."""
@@ -89,13 +89,19 @@ class JointSensing:
             q: true joint angles [rad].
             dt: time since the previous sample [s].
         """
-        q_meas = self.quantize(q)
-        if self._previous is None:
-            v = np.zeros(2)
-        else:
-            v = (q_meas - self._previous) / dt
-        self._previous = q_meas
-        return q_meas, v
+        m0, m1, v0, v1 = self.update_2(*np.asarray(q, dtype=float).tolist(), dt)
+        return np.array((m0, m1)), np.array((v0, v1))
+
+    def update_2(self, q0: float, q1: float, dt: float) -> tuple[float, float, float, float]:
+        """Scalar form of :meth:`update`: ``(q0_meas, q1_meas, v0, v1)`` [rad, rad/s]."""
+        r0, r1 = self._res
+        m0 = round(q0 / r0) * r0 if r0 else q0
+        m1 = round(q1 / r1) * r1 if r1 else q1
+        prev = self._previous
+        self._previous = (m0, m1)
+        if prev is None:
+            return m0, m1, 0.0, 0.0
+        return m0, m1, (m0 - prev[0]) / dt, (m1 - prev[1]) / dt
 
 
 class StrainGauge:
@@ -187,7 +193,11 @@ class StrainGauge:
 
     def read(self, force_tool: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One reading: A/D codes [counts] and quantized voltages [V] for a tool-frame force."""
-        f0, f1 = np.asarray(force_tool, dtype=float).tolist()
+        c0, c1, v0, v1 = self.read_2(*np.asarray(force_tool, dtype=float).tolist())
+        return np.array((c0, c1), dtype=np.int64), np.array((v0, v1))
+
+    def read_2(self, f0: float, f1: float) -> tuple[int, int, float, float]:
+        """Scalar form of :meth:`read`: ``(code0, code1, volts0, volts1)`` for ``F`` [N]."""
         g0, g1 = self._gain
         z0, z1 = self._zero
         v0, v1 = z0 + g0 * f0, z1 + g1 * f1
@@ -198,4 +208,4 @@ class StrainGauge:
         lsb, lo, hi = self.lsb, self._code_min, self._code_max
         c0 = min(hi, max(lo, round(v0 / lsb)))
         c1 = min(hi, max(lo, round(v1 / lsb)))
-        return np.array((c0, c1), dtype=np.int64), np.array((c0 * lsb, c1 * lsb))
+        return c0, c1, c0 * lsb, c1 * lsb
