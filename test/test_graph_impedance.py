@@ -123,6 +123,9 @@ def check_loop_health(rec, missed, n):
     # In lockstep the controller answers within the sample it was given; only the first samples,
     # which the guard answers with its start-up zero torque before the controller's first
     # command, may already see the clock of the next one.
+    latency = np.array([s.loop_latency for s in states.values()]) * 1e6
+    print(f'controller loop latency: median {np.median(latency):.0f} us, '
+          f'p99 {np.percentile(latency, 99):.0f} us')
     ages = [s.input_age_samples for s in states.values()]
     late = [k for k, age in enumerate(ages) if age != 0]
     assert all(k < STARTUP_SAMPLES for k in late), (late[:20], len(late))

@@ -106,6 +106,9 @@ class ImpedanceNode(Node):
         except ImpedanceError as exc:
             raise ImpedanceError(f'{self.get_name()}: invalid parameters at start: {exc}') from exc
         self._pending: ImpedanceParams | None = None
+        # Newest message of each input, so that a change of the synchronised set mid-sample
+        # does not lose the inputs of that sample already there: name -> (stamp_ns, msg).
+        self._latest: dict[str, tuple[int, object]] = {}
         self._newest_arrival = 0.0
         self._last_warning = -np.inf
         self._sync: ExactTimeSync | None = None
@@ -177,20 +180,30 @@ class ImpedanceNode(Node):
                 f'variant {pending.variant}, inputs {", ".join(self._sync.names)} (state reset)')
 
     def _make_sync(self) -> None:
+        last = self._sync.last_stamp if self._sync is not None else None
         self._sync = ExactTimeSync(
             required_inputs(self.core.params), self._on_synced,
             queue_size=int(self.get_parameter('sync_queue_size').value))
+        # Carry the inputs of a sample not yet computed over to the new set (applied at the
+        # next input, a change can fall between the inputs of one sample).
+        for name in self._sync.names:
+            if name in self._latest:
+                stamp, msg = self._latest[name]
+                if last is None or stamp > last:
+                    self._sync.add(name, stamp, msg)
 
     # Loop ---------------------------------------------------------------------------------
 
     def _on_input(self, name: str, msg) -> None:
         arrival = time.perf_counter()
+        stamp = stamp_to_ns(msg.header.stamp)
         if self._pending is not None:
             self._apply_pending()
+        self._latest[name] = (stamp, msg)
         if name not in self._sync.names:
             return
         self._newest_arrival = arrival
-        self._sync.add(name, stamp_to_ns(msg.header.stamp), msg)
+        self._sync.add(name, stamp, msg)
 
     def _joint_state(self, msg: JointState) -> tuple[np.ndarray, np.ndarray]:
         names = list(msg.name)

@@ -142,6 +142,23 @@ def test_force_feedback_waits_for_the_sensor_of_the_same_stamp(h, arm):
     np.testing.assert_allclose(st.terms[2:], jac.T @ (2.0 * (f_e - f_m)), atol=1e-12)
 
 
+def test_variant_change_between_the_inputs_of_one_sample_loses_no_sample(h, arm):
+    f_e, f_m = np.array([1.0, -1.0]), np.array([0.2, 0.3])
+    h.publish(5, sensor=f_m)  # joint state and sensor of sample 5, VE force not yet there
+    h.spin_for(0.05)
+    assert not h.torque
+    assert h.set(variant='force_feedback', K_F=1.5).successful
+    w = WrenchStamped()
+    w.header.stamp = ns_to_stamp(5 * MS)
+    w.wrench.force.x, w.wrench.force.y = f_e
+    h.ve.publish(w)
+    h.spin_until(lambda: h.torque and h.state)
+    assert stamp_to_ns(h.torque[0].header.stamp) == 5 * MS
+    assert h.state[0].variant == 'force_feedback'
+    np.testing.assert_allclose(
+        h.torque[0].effort, arm.jacobian(np.array(Q)).T @ (f_e + 1.5 * (f_e - f_m)), atol=1e-12)
+
+
 def test_model_based_uses_ve_state_and_sensor(h, arm):
     assert h.set(variant='model_based').successful
     xdd, f_m = np.array([0.5, -0.4]), np.array([1.0, 2.0])
