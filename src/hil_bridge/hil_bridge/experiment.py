@@ -1,0 +1,722 @@
+"""``haptic_experiment``: run a scenario on the simulated rig, record it, analyse it, report it.
+
+Commands::
+
+    haptic_experiment list
+    haptic_experiment run SCENARIO [--processes] [--realtime] [--short] [--out DIR]
+    haptic_experiment demo [--out DIR] [--short]
+
+In-process (default) every node (device, force_sensor, virtual_env, the controller, torque_guard,
+recorder) lives in one process and is spun by one EventsExecutor in lockstep
+(:class:`haptic_device_sim.lockstep.LockstepGraph`): results do not depend on the machine.
+``--processes`` starts each node as its own process from its installed executable
+(``<prefix>/lib/<pkg>/<exe>`` found through the ament index, which is what ``ros2 run`` does) with
+a generated params file, then starts the device with its ``~/start`` service. ``--realtime`` runs
+the device on the wall clock (``clock_mode: realtime``) instead of in lockstep.
+
+The output folder of a scenario holds one bag per run point (``bags/<label>``), ``metrics.json``,
+``report.md`` and the PNG plots (:mod:`hil_bridge.report`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from hil_bridge.analysis import (
+    acceleration_estimate,
+    fit_impedance,
+    hold_table,
+    load_bag,
+    motion_error,
+    saturation_count,
+    signal_range,
+)
+from hil_bridge.scenario import (
+    NODES,
+    RunPoint,
+    Scenario,
+    ScenarioError,
+    list_scenarios,
+    load_scenario,
+    run_points,
+)
+
+__all__ = [
+    'DEMO_SCENARIOS',
+    'analyse_point',
+    'graph_params',
+    'main',
+    'run_point',
+    'run_scenario',
+]
+
+# The default selection of `haptic_experiment demo` (fits in < 5 min on 2 cores).
+DEMO_SCENARIOS = (
+    'static_holds',
+    'slow_motion',
+    'noise_filter',
+    'mb_sweep',
+    'sampling_rate',
+    'extremes',
+    'admittance_static',
+    'admittance_mb_sweep',
+)
+# Samples per LockstepGraph.run() call: the progress bar's step.
+CHUNK_S = 0.25
+# Fraction of each hold averaged (its end) for the Table 5.2 measures.
+HOLD_AVERAGE_FRACTION = 0.4
+# Motor torque limits of the device [Nm] (NSK Megatorque, thesis 4.2.1), when no parameter says.
+TORQUE_LIMITS = (88.2, 9.8)
+# Thesis cut-off of the acceleration estimate's Butterworth filter [Hz] (section 4.6).
+ACC_CUTOFF_HZ = 20.0
+# Topics the analysis reads.
+ANALYSIS_TOPICS = (
+    '/device/ground_truth',
+    '/force_sensor/wrench',
+    '/virtual_env/wrench',
+    '/joint_states',
+    '/impedance_controller/state',
+    '/admittance_controller/state',
+    '/torque_guard/status',
+    '/device/timing',
+)
+# Wall time a processes run waits for the graph to come up and match [s].
+PROCESS_STARTUP_TIMEOUT_S = 60.0
+# Counts of endpoints must stay unchanged this long before the device is started [s].
+PROCESS_STABLE_S = 1.5
+
+
+# --- parameters ----------------------------------------------------------------------------------
+
+def _share(package: str) -> Path | None:
+    try:
+        from ament_index_python.packages import (
+            PackageNotFoundError,
+            get_package_share_directory,
+        )
+
+        try:
+            return Path(get_package_share_directory(package))
+        except PackageNotFoundError:
+            return None
+    except ImportError:
+        return None
+
+
+def shipped_params(node: str) -> dict[str, Any]:
+    """The parameters the shipped ``config/<node>.yaml`` gives ``node`` (flattened names)."""
+    from haptic_device_sim.ros_util import load_params_file
+
+    package, _, filename = NODES[node]
+    share = _share(package)
+    candidates = ([share / 'config' / filename] if share else []) + [
+        Path(__file__).resolve().parents[2] / package / 'config' / filename
+    ]
+    for path in candidates:
+        if path.is_file():
+            return {p.name: p.value for p in load_params_file(path, node)}
+    raise ScenarioError(f'cannot find config/{filename} of {package}')
+
+
+def _ve_force(ve: dict[str, Any], x: np.ndarray) -> np.ndarray:
+    """Static force of the VE at ``x`` (two-spring or M-B-K), for the hand's aim point [N]."""
+    model = ve.get('model', 'mbk')
+    x0 = np.asarray(ve.get('x0') or [], dtype=float)
+    if model == 'two_spring':
+        from virtual_env.models import TwoSpring
+
+        env = TwoSpring(float(ve['spring_K']), float(ve['spring_rest_length']),
+                        float(ve['spring_angle_deg']), x0)
+        return env.force(x)
+    if model == 'mbk' and x0.size == 2:
+        return -np.asarray(ve['K'], dtype=float) * (x - x0)
+    return np.zeros(2)
+
+
+def graph_params(point: RunPoint, realtime: bool = False) -> dict[str, dict[str, Any]]:
+    """Parameters of every node of a run point: shipped config, scenario, operator, sample rate."""
+    from haptic_device_sim.arm import ArmModel
+
+    nodes = ['haptic_device', 'force_sensor', 'virtual_env',
+             f'{point.controller}_controller', 'torque_guard']
+    out: dict[str, dict[str, Any]] = {}
+    for node in nodes:
+        values = shipped_params(node)
+        values.update(point.params.get(node, {}))
+        values['sample_rate'] = float(point.sample_rate)
+        if node != 'haptic_device':
+            values['use_sim_time'] = not realtime
+        out[node] = values
+    device = out['haptic_device']
+    device['autostart'] = False
+    device['clock_mode'] = 'realtime' if realtime else 'lockstep'
+    op = point.operator
+    arm = ArmModel()
+    k_h = float(device.get('operator.k_h', 300.0))
+    if op['profile'] == 'hold':
+        points = np.asarray(op['points'], dtype=float)
+        aims = []
+        for p in points:
+            aim = p - _ve_force(out['virtual_env'], p) / k_h if op.get('compensate') else p
+            aims.append(aim)
+        device['operator.profile'] = 'hold'
+        device['operator.hold_points'] = np.asarray(aims).reshape(-1).tolist()
+        device['operator.hold_durations'] = [float(op['hold_s'])] * len(points)
+        start = points[0]
+    elif op['profile'] == 'sinusoid':
+        device['operator.profile'] = 'sinusoid'
+        device['operator.sinusoid_amplitude'] = float(op.get('amplitude', 0.02))
+        device['operator.sinusoid_frequency'] = float(op.get('frequency_hz', 0.5))
+        device['operator.sinusoid_direction'] = [float(v) for v in op.get('direction', [1, 0])]
+        start = np.asarray(op['start'], dtype=float) if 'start' in op else None
+    else:
+        device['operator.profile'] = 'waypoints'
+        device['operator.waypoints'] = np.asarray(op['points'], dtype=float).reshape(-1).tolist()
+        device['operator.speed'] = float(op.get('speed', 0.02))
+        start = np.asarray(op['start'], dtype=float) if 'start' in op else None
+    if start is not None:
+        device['initial_position'] = arm.inverse_kinematics(start, elbow=1).tolist()
+    return out
+
+
+# --- running -------------------------------------------------------------------------------------
+
+class Progress:
+    """A one-line progress bar over simulated time and sweep points (stderr)."""
+
+    def __init__(self, name: str, n_points: int, enabled: bool = True) -> None:
+        self.name = name
+        self.n_points = n_points
+        self.enabled = enabled and n_points > 0
+        self.t0 = time.monotonic()
+
+    def update(self, point: int, label: str, sim_s: float, total_s: float) -> None:
+        """Show point ``point`` (0-based) at ``sim_s`` of ``total_s`` simulated seconds."""
+        if not self.enabled:
+            return
+        frac = (point + min(1.0, sim_s / total_s if total_s else 1.0)) / self.n_points
+        width = 24
+        bar = '#' * int(frac * width) + '-' * (width - int(frac * width))
+        wall = time.monotonic() - self.t0
+        sys.stderr.write(
+            f'\r{self.name:<20} [{bar}] point {point + 1}/{self.n_points} {label[:18]:<18} '
+            f'{sim_s:5.2f}/{total_s:.2f} s sim  {wall:6.1f} s wall'
+        )
+        sys.stderr.flush()
+
+    def done(self) -> None:
+        """End the line."""
+        if self.enabled:
+            sys.stderr.write('\n')
+            sys.stderr.flush()
+
+
+def _node_classes() -> dict[str, type]:
+    from haptic_controllers.admittance_node import AdmittanceNode
+    from haptic_controllers.impedance_node import ImpedanceNode
+    from haptic_device_sim.device_node import DeviceNode
+    from hil_bridge.force_sensor_node import ForceSensorNode
+    from hil_bridge.recorder_node import RecorderNode
+    from hil_bridge.torque_guard_node import TorqueGuardNode
+    from virtual_env.ve_node import VirtualEnvNode
+
+    return {
+        'haptic_device': DeviceNode,
+        'force_sensor': ForceSensorNode,
+        'virtual_env': VirtualEnvNode,
+        'impedance_controller': ImpedanceNode,
+        'admittance_controller': AdmittanceNode,
+        'torque_guard': TorqueGuardNode,
+        'recorder': RecorderNode,
+    }
+
+
+def _overrides(values: dict[str, Any]) -> list:
+    from rclpy.parameter import Parameter
+
+    return [Parameter(k, value=v) for k, v in values.items() if not (
+        isinstance(v, (list, tuple)) and len(v) == 0)]
+
+
+def _recorder_params(bag: Path, realtime: bool) -> dict[str, Any]:
+    values = shipped_params('recorder')
+    values['output'] = str(bag)
+    values['use_sim_time'] = not realtime
+    return values
+
+
+def run_in_process(point: RunPoint, bag: Path, realtime: bool = False,
+                   progress: Progress | None = None, record: bool = True) -> dict[str, Any]:
+    """Run one point with every node in this process (lockstep unless ``realtime``).
+
+    ``record=False`` leaves the recorder out (benchmarks only: nothing to analyse then).
+    """
+    import rclpy
+
+    from haptic_device_sim.lockstep import LockstepGraph
+
+    params = graph_params(point, realtime)
+    if record:
+        params['recorder'] = _recorder_params(bag, realtime)
+    classes = _node_classes()
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    nodes = []
+    wall0 = time.monotonic()
+    info: dict[str, Any] = {}
+    try:
+        for name, values in params.items():
+            nodes.append(classes[name](context=ctx, parameter_overrides=_overrides(values)))
+        recorder = nodes[-1] if record else None
+        device = nodes[0]
+        with LockstepGraph(nodes, context=ctx) as graph:
+            graph.wait_for_matched(timeout=30.0)
+            names = ['/' + n for n in params]
+            deadline = time.monotonic() + 10.0
+            while (recorder is not None and not recorder.snapshot_complete(names)
+                   and time.monotonic() < deadline):
+                recorder.request_snapshots()
+                graph.spin_for(0.02)
+            t_run = time.monotonic()
+            n_total = point.n_samples
+            chunk = max(1, int(CHUNK_S * point.sample_rate))
+            if realtime:
+                graph.start()
+                end = time.monotonic() + point.duration
+                while time.monotonic() < end:
+                    graph.spin_for(min(CHUNK_S, end - time.monotonic()))
+                    if progress:
+                        progress.update(point.index_in_run, point.label,
+                                        point.duration - (end - time.monotonic()), point.duration)
+            else:
+                done = 0
+                while done < n_total:
+                    step = min(chunk, n_total - done)
+                    graph.run(step, timeout=120.0)
+                    done += step
+                    if progress:
+                        progress.update(point.index_in_run, point.label,
+                                        done / point.sample_rate, point.duration)
+            info['run_wall_s'] = time.monotonic() - t_run
+            info['missed_commands'] = int(getattr(device, 'missed_commands', 0))
+            info['samples'] = int(device.k)
+        if recorder is not None:
+            info['recorder'] = recorder.close_bag()
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.shutdown(context=ctx)
+    info['wall_s'] = time.monotonic() - wall0
+    return info
+
+
+def _nest(values: dict[str, Any]) -> dict[str, Any]:
+    tree: dict[str, Any] = {}
+    for name, value in values.items():
+        if isinstance(value, (list, tuple)) and len(value) == 0:
+            continue  # params files cannot hold an empty array: the node's default applies
+        parts = name.split('.')
+        node = tree
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = list(value) if isinstance(value, tuple) else value
+    return tree
+
+
+def executable(package: str, exe: str) -> Path:
+    """``<prefix>/lib/<package>/<exe>`` through the ament index, as ``ros2 run`` finds it."""
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+    try:
+        prefix = Path(get_package_prefix(package))
+    except PackageNotFoundError as exc:
+        raise ScenarioError(f'package {package} is not installed (source install/setup)') from exc
+    path = prefix / 'lib' / package / exe
+    if not os.access(path, os.X_OK):
+        raise ScenarioError(f'{path} is not an executable: build the workspace')
+    return path
+
+
+def run_processes(point: RunPoint, bag: Path, realtime: bool = False,
+                  progress: Progress | None = None) -> dict[str, Any]:
+    """Run one point with every node as its own process (``ros2 run`` layout, params files)."""
+    import rclpy
+    from haptic_msgs.msg import LoopTiming
+    from rclpy.executors import SingleThreadedExecutor
+    from std_srvs.srv import Trigger
+
+    params = graph_params(point, realtime)
+    params['recorder'] = _recorder_params(bag, realtime)
+    workdir = Path(tempfile.mkdtemp(prefix='haptic_params_', dir=bag.parent))
+    procs: dict[str, subprocess.Popen] = {}
+    logs = {}
+    wall0 = time.monotonic()
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node('haptic_experiment', context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    timing: dict[str, Any] = {'sample': 0, 'missed': 0}
+
+    def on_timing(msg) -> None:
+        timing['sample'] = int(msg.sample)
+        timing['missed'] = int(msg.missed_commands)
+
+    node.create_subscription(LoopTiming, '/device/timing', on_timing, 100)
+    info: dict[str, Any] = {}
+    try:
+        order = ['recorder', 'torque_guard', f'{point.controller}_controller', 'virtual_env',
+                 'force_sensor', 'haptic_device']
+        for name in order:
+            package, exe, _ = NODES[name]
+            path = workdir / f'{name}.yaml'
+            path.write_text(yaml.safe_dump({name: {'ros__parameters': _nest(params[name])}}))
+            logs[name] = open(workdir / f'{name}.log', 'w')  # noqa: SIM115 (closed in finally)
+            procs[name] = subprocess.Popen(
+                [str(executable(package, exe)), '--ros-args', '--params-file', str(path)],
+                stdout=logs[name], stderr=subprocess.STDOUT,
+            )
+        _wait_graph(node, executor, procs, workdir)
+        client = node.create_client(Trigger, '/haptic_device/start')
+        if not client.wait_for_service(timeout_sec=10.0):
+            raise ScenarioError('the device has no ~/start service')
+        future = client.call_async(Trigger.Request())
+        executor.spin_until_future_complete(future, timeout_sec=10.0)
+        t_run = time.monotonic()
+        n_total = point.n_samples
+        limit = t_run + max(120.0, 20.0 * point.duration)
+        while timing['sample'] < n_total:
+            executor.spin_once(timeout_sec=0.05)
+            if progress:
+                progress.update(point.index_in_run, point.label,
+                                timing['sample'] / point.sample_rate, point.duration)
+            dead = [n for n, p in procs.items() if p.poll() is not None]
+            if dead:
+                raise ScenarioError(f'{dead} exited early; logs in {workdir}')
+            if time.monotonic() > limit:
+                raise ScenarioError(f'sample {timing["sample"]} of {n_total} after '
+                                    f'{limit - t_run:.0f} s; logs in {workdir}')
+        info['run_wall_s'] = time.monotonic() - t_run
+        info['missed_commands'] = timing['missed']
+        info['samples'] = timing['sample']
+    finally:
+        for name in ['haptic_device', 'force_sensor', 'virtual_env',
+                     f'{point.controller}_controller', 'torque_guard', 'recorder']:
+            proc = procs.get(name)
+            if proc is not None and proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+                try:
+                    proc.wait(timeout=20.0)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
+        for log in logs.values():
+            log.close()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+    info['returncodes'] = {n: p.returncode for n, p in procs.items()}
+    info['wall_s'] = time.monotonic() - wall0
+    info['params_dir'] = str(workdir)
+    return info
+
+
+def _wait_graph(node, executor, procs, workdir: Path) -> None:
+    """Wait until every node is up and the endpoint counts of the loop are stable."""
+    expected = {'/' + n for n in procs}
+    deadline = time.monotonic() + PROCESS_STARTUP_TIMEOUT_S
+    last, stable_since = None, time.monotonic()
+    while True:
+        executor.spin_once(timeout_sec=0.05)
+        dead = [n for n, p in procs.items() if p.poll() is not None]
+        if dead:
+            raise ScenarioError(f'{dead} exited at start; logs in {workdir}')
+        names = {('/' + n) if ns == '/' else f'{ns}/{n}'
+                 for n, ns in node.get_node_names_and_namespaces()}
+        counts = tuple(
+            (t, node.count_publishers(t), node.count_subscribers(t))
+            for t, _ in sorted(node.get_topic_names_and_types())
+        )
+        if counts != last:
+            last, stable_since = counts, time.monotonic()
+        if expected <= names and time.monotonic() - stable_since > PROCESS_STABLE_S:
+            return
+        if time.monotonic() > deadline:
+            raise ScenarioError(
+                f'graph not up after {PROCESS_STARTUP_TIMEOUT_S} s: missing '
+                f'{sorted(expected - names)}; logs in {workdir}'
+            )
+
+
+def run_point(point: RunPoint, bag: Path, processes: bool = False, realtime: bool = False,
+              progress: Progress | None = None) -> dict[str, Any]:
+    """Run one point, in process or as processes; returns run information (wall time, counts)."""
+    bag.parent.mkdir(parents=True, exist_ok=True)
+    if processes:
+        return run_processes(point, bag, realtime, progress)
+    return run_in_process(point, bag, realtime, progress)
+
+
+# --- analysis ------------------------------------------------------------------------------------
+
+def _xy(a: np.ndarray) -> np.ndarray:
+    return np.asarray(a, dtype=float)[:, :2]
+
+
+def analyse_point(point: RunPoint, bag: Path, params: dict[str, dict[str, Any]]
+                  ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """Metrics of one run from its bag, and the aligned series used by the plots."""
+    rec = load_bag(bag, ANALYSIS_TOPICS)
+    truth = rec['/device/ground_truth']
+    sensor = rec['/force_sensor/wrench']
+    ve = rec['/virtual_env/wrench']
+    n_max = point.n_samples
+    common = np.intersect1d(np.intersect1d(truth['stamp'], sensor['stamp']), ve['stamp'])
+    common = common[:n_max]
+    if len(common) < 10:
+        raise ScenarioError(f'{bag}: only {len(common)} samples with truth, sensor and VE force')
+    it = np.searchsorted(truth['stamp'], common)
+    t = common * 1e-9
+    t = t - t[0] + 1.0 / point.sample_rate
+    x = _xy(truth['tool_position'][it])
+    v = _xy(truth['tool_velocity'][it])
+    a = _xy(truth['tool_acceleration'][it])
+    f_int = _xy(truth['interaction_force'][it])
+    f_meas = _xy(sensor['wrench.force'][np.searchsorted(sensor['stamp'], common)])
+    f_ve = _xy(ve['wrench.force'][np.searchsorted(ve['stamp'], common)])
+    ve_params = params['virtual_env']
+    f_theory = f_ve.copy()
+    if point.theory == 'mbk':
+        f_theory = f_ve - np.asarray(ve_params.get('M', 0.0), dtype=float) * a
+    series = {'t': t, 'x': x, 'v': v, 'a': a, 'f_meas': f_meas, 'f_theory': f_theory,
+              'f_true': f_int}
+    metrics: dict[str, Any] = {'label': point.label, 'sample_rate': point.sample_rate,
+                               'duration': point.duration, 'samples': int(len(common))}
+    metrics.update({k: v for k, v in point.extra.items() if isinstance(v, (int, float, str))})
+    if point.operator['profile'] == 'hold':
+        hold = float(point.operator['hold_s'])
+        avg = HOLD_AVERAGE_FRACTION * hold
+        windows = [((i + 1) * hold - avg, (i + 1) * hold - 0.5 / point.sample_rate)
+                   for i in range(len(point.operator['points']))]
+        rows = hold_table(t, x, f_meas, f_theory, windows)
+        for row, target in zip(rows, point.operator['points'], strict=True):
+            row['x_target'], row['y_target'] = float(target[0]), float(target[1])
+        metrics['holds'] = rows
+        metrics['hold_error_mean_percent'] = float(np.mean([r['error_percent'] for r in rows]))
+        metrics['hold_error_max_percent'] = float(np.max([r['error_percent'] for r in rows]))
+    moving = t > point.settle_s
+    if np.sum(moving) > 10 and np.sqrt(np.mean(np.sum(f_theory[moving] ** 2, axis=1))) > 0:
+        err = motion_error(f_meas[moving], f_theory[moving])
+        metrics['motion_error_percent'] = err['nrmse_percent']
+        metrics['motion_rmse_n'] = err['rmse']
+        metrics['motion_max_error_n'] = err['max_abs']
+        metrics['force_rms_theory_n'] = err['rms_theory']
+        metrics['sensor_error_n'] = motion_error(f_meas[moving], f_int[moving])['rmse']
+        try:
+            fit = fit_impedance(x[moving], v[moving], a[moving], f_int[moving])
+            metrics['fit'] = fit
+        except np.linalg.LinAlgError:
+            pass
+    joints = rec['/joint_states']
+    jt = joints['t']
+    if len(jt) > 3:
+        acc_raw = acceleration_estimate(jt, joints['velocity'])
+        acc_f = acceleration_estimate(jt, joints['velocity'], cutoff_hz=min(
+            ACC_CUTOFF_HZ, 0.45 * point.sample_rate))
+        skip = jt - jt[0] > min(point.settle_s, 0.1)
+        metrics['acc_raw_peak'] = signal_range(acc_raw[skip])['peak']
+        metrics['acc_filtered_peak'] = signal_range(acc_f[skip])['peak']
+        series['jt'] = jt - jt[0]
+        series['acc_raw'] = acc_raw
+        series['acc_filtered'] = acc_f
+    ctrl_topic = f'/{point.controller}_controller/state'
+    limits = params['torque_guard'].get('torque_limits', list(TORQUE_LIMITS))
+    if rec.counts.get(ctrl_topic):
+        state = rec[ctrl_topic]
+        tau_c = np.asarray(state['torque_computed'], dtype=float)
+        metrics['saturation_samples'] = saturation_count(tau_c, limits)
+        metrics['torque_computed_peak'] = np.max(np.abs(tau_c), axis=0).tolist()
+        series['ct'] = state['t'] - state['t'][0]
+        series['tau_computed'] = tau_c
+        series['tau_sent'] = np.asarray(state['torque_sent'], dtype=float)
+    if rec.counts.get('/torque_guard/status'):
+        guard = rec['/torque_guard/status']
+        metrics['guard_clips'] = int(guard['count_clip'][-1])
+        metrics['guard_nan'] = int(guard['count_nan'][-1])
+        series['gt'] = guard['t'] - guard['t'][0]
+        series['tau_guard'] = np.asarray(guard['torque_sent'], dtype=float)
+    metrics['f_theory_peak_n'] = float(np.max(np.linalg.norm(f_theory, axis=1)))
+    metrics['f_meas_peak_n'] = float(np.max(np.linalg.norm(f_meas, axis=1)))
+    metrics['motion_peak_m'] = float(np.max(np.linalg.norm(x - x[0], axis=1)))
+    metrics['stable'] = bool(np.all(np.isfinite(f_meas)) and metrics['f_meas_peak_n'] < 1e4)
+    return metrics, series
+
+
+# --- scenarios -----------------------------------------------------------------------------------
+
+def _slug(label: str) -> str:
+    return re.sub(r'[^A-Za-z0-9_.-]+', '_', label).strip('_') or 'run'
+
+
+def run_scenario(
+    scenario: Scenario | str | Path,
+    out: Path | str,
+    processes: bool = False,
+    realtime: bool = False,
+    short: bool = False,
+    progress: bool = True,
+    plots: bool = True,
+    form: str | None = None,
+) -> dict[str, Any]:
+    """Run every point of a scenario, analyse, write ``metrics.json``, ``report.md``, plots.
+
+    ``form`` (``'full'``, ``'short'``, ``'demo'``) overrides ``short``
+    (:func:`hil_bridge.scenario.run_points`).
+    """
+    from hil_bridge import report
+
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    form = form or ('short' if short else 'full')
+    points = run_points(scenario, form=form)
+    bar = Progress(scenario.name, len(points), enabled=progress)
+    results = []
+    series = []
+    wall0 = time.monotonic()
+    for i, point in enumerate(points):
+        point.index_in_run = i
+        bag = out / 'bags' / _slug(f'{i:02d}_{point.label}')
+        if bag.exists():
+            import shutil
+
+            shutil.rmtree(bag)
+        info = run_point(point, bag, processes=processes, realtime=realtime, progress=bar)
+        metrics, data = analyse_point(point, bag, graph_params(point, realtime))
+        metrics['run'] = {k: v for k, v in info.items() if k != 'recorder'}
+        metrics['run']['sim_per_wall'] = point.duration / max(info['run_wall_s'], 1e-9)
+        rstats = info.get('recorder') or {}
+        metrics['recorder_dropped'] = int(rstats.get('total_dropped', 0))
+        metrics['bag'] = str(bag.relative_to(out))
+        results.append(metrics)
+        series.append(data)
+    bar.done()
+    summary = {
+        'scenario': scenario.name,
+        'title': scenario.title,
+        'reference': scenario.reference,
+        'controller': scenario.controller,
+        'mode': ('processes' if processes else 'in-process') + (', realtime' if realtime else ''),
+        'form': form,
+        'short': form == 'short',
+        'wall_s': time.monotonic() - wall0,
+        'points': results,
+    }
+    summary['headline'] = report.headline(scenario, summary)
+    (out / 'metrics.json').write_text(json.dumps(summary, indent=2, default=_json_default))
+    figures = report.plot(scenario, results, series, out) if plots else []
+    report.write_report(scenario, summary, figures, out)
+    return summary
+
+
+def _json_default(value):
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f'{type(value)} is not JSON serializable')
+
+
+def run_demo(out: Path, short: bool = False, processes: bool = False) -> list[dict[str, Any]]:
+    """Run the default selection, print a summary table and where the report is."""
+    from hil_bridge import report
+
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.monotonic()
+    summaries = []
+    for name in DEMO_SCENARIOS:
+        summaries.append(run_scenario(name, out / name, processes=processes,
+                                      form='short' if short else 'demo'))
+    wall = time.monotonic() - t0
+    table = report.demo_table(summaries)
+    text = report.demo_report(summaries, wall)
+    (out / 'report.md').write_text(text)
+    print(table)
+    print(f'\n{len(summaries)} scenarios in {wall:.0f} s wall. Report: {out / "report.md"}')
+    return summaries
+
+
+# --- command line ---------------------------------------------------------------------------
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog='haptic_experiment',
+        description='Run the thesis experiments on the simulated haptic workstation.',
+    )
+    sub = parser.add_subparsers(dest='command', required=True)
+    sub.add_parser('list', help='list the shipped scenarios')
+    run = sub.add_parser('run', help='run one scenario (shipped name or YAML path)')
+    run.add_argument('scenario')
+    run.add_argument('--processes', action='store_true',
+                     help='each node as its own process from its installed executable')
+    run.add_argument('--realtime', action='store_true', help='device on the wall clock')
+    run.add_argument('--short', action='store_true', help="the scenario's short form")
+    run.add_argument('--out', default=None, help='output folder (default results/<scenario>)')
+    run.add_argument('--no-plots', action='store_true', help='metrics and report only')
+    demo = sub.add_parser('demo', help='run the default selection and print a summary')
+    demo.add_argument('--out', default='results')
+    demo.add_argument('--short', action='store_true')
+    demo.add_argument('--processes', action='store_true')
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``haptic_experiment``."""
+    import matplotlib
+
+    matplotlib.use('Agg')
+    from hil_bridge import report
+
+    args = _parser().parse_args(sys.argv[1:] if argv is None else argv)
+    try:
+        if args.command == 'list':
+            for path in list_scenarios():
+                sc = load_scenario(path)
+                n = len(sc.sweep)
+                print(f'{sc.name:<22} {sc.controller:<11} {n:>2} run(s)  {sc.title}'
+                      f'{"  [" + sc.reference + "]" if sc.reference else ""}')
+            return 0
+        if args.command == 'run':
+            sc = load_scenario(args.scenario)
+            out = Path(args.out) if args.out else Path('results') / sc.name
+            summary = run_scenario(sc, out, processes=args.processes, realtime=args.realtime,
+                                   short=args.short, plots=not args.no_plots)
+            print(report.scenario_table(summary))
+            print(f'\n{summary["headline"]}\nwall {summary["wall_s"]:.1f} s. '
+                  f'Report: {out / "report.md"}')
+            return 0
+        run_demo(Path(args.out), short=args.short, processes=args.processes)
+        return 0
+    except ScenarioError as exc:
+        print(f'haptic_experiment: {exc}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,418 @@
+"""rosbag2 recording of serialized messages off the loop's path (ROS-free core of ``recorder``).
+
+The recorder writes a rosbag2 bag (``metadata.yaml`` version 9, MCAP storage) with the pure-Python
+``rosbags`` library. Messages arrive already serialized (CDR bytes from a raw subscription) and are
+written as received: nothing is deserialized. Every connection carries its full message definition
+(the ``.msg`` text of the type and of every type it uses, as ``ros2 bag record`` stores it), so any
+rosbag2 reader decodes the project's ``haptic_msgs`` types without the workspace installed.
+
+The loop never waits for the disk: :meth:`BagRecorder.put` only appends to a bounded queue and a
+writer thread empties it. When the queue is full the message is dropped and counted per topic; the
+counts are reported by :meth:`BagRecorder.stats` and stored in the bag's custom metadata.
+
+Usage::
+
+    typestore = haptic_typestore()
+    rec = BagRecorder('run1', {'/joint_states': 'sensor_msgs/msg/JointState'}, typestore)
+    rec.open()
+    rec.put('/joint_states', stamp_ns, cdr_bytes)       # from the subscription callback
+    rec.set_custom_data('parameters', yaml_text)
+    rec.close()                                          # flushes the queue, writes metadata.yaml
+"""
+
+from __future__ import annotations
+
+import struct
+import threading
+import time
+from collections import deque
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+
+import yaml
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys.store import Typestore
+
+from hil_bridge.butterworth import SignalLayerError
+
+__all__ = [
+    'BAG_VERSION',
+    'BagRecorder',
+    'DEFAULT_TOPICS',
+    'RecordingError',
+    'STAMPED_TYPES',
+    'cdr_stamp_ns',
+    'haptic_msg_dir',
+    'haptic_typestore',
+    'parameter_event_cdr',
+]
+
+# rosbag2 metadata version written (Jazzy's rosbag2 reads 1..9).
+BAG_VERSION = 9
+# Period at which the writer thread empties the queue [s]. Polling (instead of a condition
+# variable) keeps put() free of locks and thread wake-ups: the loop's thread never waits for it.
+WRITER_POLL_S = 0.01
+
+# The loop's topics (ARCHITECTURE.md) and the analysis topics, with their types: the recorder's
+# default selection. The type of a topic that is not listed here is looked up in the ROS graph.
+DEFAULT_TOPICS: dict[str, str] = {
+    '/clock': 'rosgraph_msgs/msg/Clock',
+    '/joint_states': 'sensor_msgs/msg/JointState',
+    '/force_sensor/raw': 'haptic_msgs/msg/AnalogReading',
+    '/force_sensor/wrench': 'geometry_msgs/msg/WrenchStamped',
+    '/virtual_env/wrench': 'geometry_msgs/msg/WrenchStamped',
+    '/virtual_env/state': 'haptic_msgs/msg/VirtualEnvState',
+    '/torque_cmd': 'sensor_msgs/msg/JointState',
+    '/device/torque_cmd': 'sensor_msgs/msg/JointState',
+    '/device/ground_truth': 'haptic_msgs/msg/DeviceGroundTruth',
+    '/device/timing': 'haptic_msgs/msg/LoopTiming',
+    '/torque_guard/status': 'haptic_msgs/msg/GuardStatus',
+    '/impedance_controller/state': 'haptic_msgs/msg/ControllerState',
+    '/admittance_controller/state': 'haptic_msgs/msg/ControllerState',
+    '/operator/target': 'geometry_msgs/msg/PointStamped',
+    '/operator/wrench': 'geometry_msgs/msg/WrenchStamped',
+    '/parameter_events': 'rcl_interfaces/msg/ParameterEvent',
+}
+
+# Types whose serialized form begins with a builtin_interfaces/Time (a std_msgs/Header or a bare
+# stamp): their stamp is read from the CDR bytes without deserializing the message.
+STAMPED_TYPES = frozenset({
+    'rosgraph_msgs/msg/Clock',
+    'sensor_msgs/msg/JointState',
+    'geometry_msgs/msg/WrenchStamped',
+    'geometry_msgs/msg/PointStamped',
+    'geometry_msgs/msg/PoseStamped',
+    'geometry_msgs/msg/TwistStamped',
+    'rcl_interfaces/msg/ParameterEvent',
+    'haptic_msgs/msg/AnalogReading',
+    'haptic_msgs/msg/VirtualEnvState',
+    'haptic_msgs/msg/ControllerState',
+    'haptic_msgs/msg/DeviceGroundTruth',
+    'haptic_msgs/msg/GuardStatus',
+    'haptic_msgs/msg/LoopTiming',
+})
+
+# CDR encapsulation header: 2 bytes representation id (0x0001 little endian), 2 bytes options.
+_CDR_HEADER = 4
+_CDR_LE = (0, 1)
+_TIME = struct.Struct('<iI')
+_TIME_BE = struct.Struct('>iI')
+
+
+class RecordingError(SignalLayerError):
+    """The bag cannot be opened or written, or a topic or type is unknown."""
+
+
+def cdr_stamp_ns(data: bytes | memoryview) -> int:
+    """Stamp [ns] of a serialized message that begins with a builtin_interfaces/Time.
+
+    The first field of a std_msgs/Header (and of rosgraph_msgs/Clock) is ``int32 sec`` then
+    ``uint32 nanosec``, right after the 4-byte CDR encapsulation header, so the stamp is read
+    without deserializing the message.
+
+    Args:
+        data: CDR bytes of a message of one of :data:`STAMPED_TYPES`.
+
+    Returns:
+        The stamp in integer nanoseconds.
+    """
+    if len(data) < _CDR_HEADER + _TIME.size:
+        raise RecordingError(f'serialized message of {len(data)} bytes is too short for a stamp')
+    little = data[0] == _CDR_LE[0] and data[1] in (1, 3)
+    sec, nanosec = (_TIME if little else _TIME_BE).unpack_from(data, _CDR_HEADER)
+    return sec * 1_000_000_000 + nanosec
+
+
+def haptic_msg_dir() -> Path:
+    """Folder of the haptic_msgs ``.msg`` files: ``share/haptic_msgs/msg`` or the sources."""
+    try:
+        from ament_index_python.packages import (
+            PackageNotFoundError,
+            get_package_share_directory,
+        )
+
+        try:
+            path = Path(get_package_share_directory('haptic_msgs')) / 'msg'
+            if path.is_dir():
+                return path
+        except PackageNotFoundError:
+            pass
+    except ImportError:
+        pass
+    path = Path(__file__).resolve().parents[2] / 'haptic_msgs' / 'msg'
+    if not path.is_dir():
+        raise RecordingError(f'cannot find the haptic_msgs .msg files in share/ nor at {path}')
+    return path
+
+
+def haptic_typestore(msg_dirs: Iterable[Path | str] | None = None) -> Typestore:
+    """The ROS 2 Jazzy typestore of ``rosbags`` with the haptic_msgs message types added.
+
+    Args:
+        msg_dirs: folders of ``<pkg>/msg/*.msg`` files to register, named ``<pkg>/msg/<Name>``
+            after the folder's parent; default: :func:`haptic_msg_dir`.
+
+    Returns:
+        A typestore that serializes, deserializes and describes every type the loop uses.
+    """
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types: dict = {}
+    for folder in [Path(d) for d in (msg_dirs or [haptic_msg_dir()])]:
+        package = folder.resolve().parent.name
+        files = sorted(folder.glob('*.msg'))
+        if not files:
+            raise RecordingError(f'no .msg file in {folder}')
+        for path in files:
+            types.update(get_types_from_msg(path.read_text(), f'{package}/msg/{path.stem}'))
+    store.register(types)
+    return store
+
+
+def _parameter_value(store: Typestore, value):
+    """rcl_interfaces/msg/ParameterValue of a Python value (rcl_interfaces/ParameterType)."""
+    import numpy as np
+
+    fields = {
+        'type': 0, 'bool_value': False, 'integer_value': 0, 'double_value': 0.0,
+        'string_value': '', 'byte_array_value': np.zeros(0, np.uint8),
+        'bool_array_value': np.zeros(0, bool), 'integer_array_value': np.zeros(0, np.int64),
+        'double_array_value': np.zeros(0, np.float64), 'string_array_value': [],
+    }
+    if isinstance(value, bool):
+        fields.update(type=1, bool_value=value)
+    elif isinstance(value, int):
+        fields.update(type=2, integer_value=value)
+    elif isinstance(value, float):
+        fields.update(type=3, double_value=value)
+    elif isinstance(value, str):
+        fields.update(type=4, string_value=value)
+    elif isinstance(value, (bytes, bytearray)):
+        fields.update(type=5, byte_array_value=np.frombuffer(bytes(value), np.uint8))
+    elif isinstance(value, (list, tuple)) and value:
+        if all(isinstance(v, bool) for v in value):
+            fields.update(type=6, bool_array_value=np.array(value, bool))
+        elif all(isinstance(v, int) and not isinstance(v, bool) for v in value):
+            fields.update(type=7, integer_array_value=np.array(value, np.int64))
+        elif all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+            fields.update(type=8, double_array_value=np.array(value, np.float64))
+        elif all(isinstance(v, str) for v in value):
+            fields.update(type=9, string_array_value=list(value))
+        else:
+            return None
+    else:
+        return None
+    return store.types['rcl_interfaces/msg/ParameterValue'](**fields)
+
+
+def parameter_event_cdr(
+    store: Typestore, node: str, stamp_ns: int, values: Mapping[str, object]
+) -> bytes:
+    """CDR bytes of an rcl_interfaces/msg/ParameterEvent listing ``values`` as new parameters.
+
+    Args:
+        store: a typestore with the rcl_interfaces types (:func:`haptic_typestore`).
+        node: fully qualified node name, e.g. ``/virtual_env``.
+        stamp_ns: stamp of the event [ns].
+        values: parameter name -> value (bool, int, float, str, bytes or a non-empty list of
+            one of them); values without a ROS parameter type (an empty list) are left out.
+    """
+    time_cls = store.types['builtin_interfaces/msg/Time']
+    param_cls = store.types['rcl_interfaces/msg/Parameter']
+    params = []
+    for name, value in values.items():
+        pv = _parameter_value(store, value)
+        if pv is not None:
+            params.append(param_cls(name=str(name), value=pv))
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    msg = store.types['rcl_interfaces/msg/ParameterEvent'](
+        stamp=time_cls(sec=sec, nanosec=nanosec),
+        node=node,
+        new_parameters=params,
+        changed_parameters=[],
+        deleted_parameters=[],
+    )
+    return bytes(store.serialize_cdr(msg, 'rcl_interfaces/msg/ParameterEvent'))
+
+
+class BagRecorder:
+    """Bounded-queue rosbag2 writer of serialized messages with a writer thread.
+
+    Args:
+        path: bag folder to create (must not exist).
+        topics: topic name -> message type (``pkg/msg/Name``) of every connection.
+        typestore: typestore that knows every type of ``topics`` (for its definition and hash).
+        queue_size: messages held at most between :meth:`put` and the disk; more are dropped.
+        storage: ``'mcap'`` (default) or ``'sqlite3'``.
+    """
+
+    def __init__(
+        self,
+        path: Path | str,
+        topics: Mapping[str, str],
+        typestore: Typestore,
+        queue_size: int = 100_000,
+        storage: str = 'mcap',
+    ) -> None:
+        if queue_size < 1:
+            raise RecordingError(f'queue_size must be >= 1 message, got {queue_size}')
+        try:
+            self._plugin = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}[storage]
+        except KeyError:
+            raise RecordingError(f"storage must be 'mcap' or 'sqlite3', got {storage!r}") from None
+        self.path = Path(path)
+        self.typestore = typestore
+        self.topics: dict[str, str] = {}
+        self.queue_size = int(queue_size)
+        self._queue: deque = deque()
+        self._busy = False
+        self._writer: Writer | None = None
+        self._connections: dict = {}
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self._custom: dict[str, str] = {}
+        self.received: dict[str, int] = {}
+        self.written: dict[str, int] = {}
+        self.dropped: dict[str, int] = {}
+        self.write_error: str = ''
+        self.closed = False
+        self._pending_topics = dict(topics)
+
+    def open(self) -> None:
+        """Create the bag, its connections, and start the writer thread."""
+        if self._writer is not None:
+            raise RecordingError(f'bag {self.path} is already open')
+        writer = Writer(self.path, version=BAG_VERSION, storage_plugin=self._plugin)
+        try:
+            writer.open()
+        except Exception as exc:  # noqa: BLE001 (rosbags raises several kinds)
+            raise RecordingError(f'cannot create bag {self.path}: {exc}') from exc
+        self._writer = writer
+        for topic, msgtype in self._pending_topics.items():
+            self.add_topic(topic, msgtype)
+        self._thread = threading.Thread(target=self._run, name='bag_writer', daemon=True)
+        self._thread.start()
+
+    def add_topic(self, topic: str, msgtype: str) -> None:
+        """Add a connection (before or after :meth:`open`); its messages may then be put."""
+        if msgtype not in self.typestore.fielddefs:
+            raise RecordingError(
+                f'type {msgtype!r} of topic {topic!r} is unknown to the typestore; register its '
+                '.msg definition (haptic_typestore(msg_dirs=...))'
+            )
+        if topic in self.topics:
+            if self.topics[topic] != msgtype:
+                raise RecordingError(
+                    f'topic {topic!r} is recorded as {self.topics[topic]}, not {msgtype}'
+                )
+            return
+        if self._writer is None:
+            self._pending_topics[topic] = msgtype
+            return
+        with self._lock:
+            self._connections[topic] = self._writer.add_connection(
+                topic, msgtype, typestore=self.typestore
+            )
+        self.topics[topic] = msgtype
+        self.received[topic] = 0
+        self.written[topic] = 0
+        self.dropped[topic] = 0
+
+    def put(self, topic: str, timestamp_ns: int, data: bytes) -> bool:
+        """Queue one serialized message; never blocks.
+
+        Args:
+            topic: a topic added with :meth:`add_topic`.
+            timestamp_ns: the bag timestamp of the message [ns].
+            data: its CDR bytes.
+
+        Returns:
+            False when the message was dropped (queue full, or the bag is closed).
+        """
+        self.received[topic] += 1
+        if self.closed or len(self._queue) >= self.queue_size:
+            self.dropped[topic] += 1
+            return False
+        self._queue.append((topic, timestamp_ns, data))
+        return True
+
+    def set_custom_data(self, key: str, value: str) -> None:
+        """Store ``key: value`` (text) in the bag's ``custom_data`` metadata at close."""
+        self._custom[str(key)] = str(value)
+
+    def _run(self) -> None:
+        pop = self._queue.popleft
+        while True:
+            stopping = self._stop.is_set()
+            self._busy = True
+            while self._queue:
+                topic, stamp, data = pop()
+                try:
+                    with self._lock:
+                        self._writer.write(self._connections[topic], int(stamp), data)
+                    self.written[topic] += 1
+                except Exception as exc:  # noqa: BLE001 (keep recording the other messages)
+                    self.write_error = f'{type(exc).__name__}: {exc}'
+                    self.dropped[topic] += 1
+            self._busy = False
+            if stopping:
+                return
+            time.sleep(WRITER_POLL_S)
+
+    def pending(self) -> int:
+        """Messages queued and not yet written."""
+        return len(self._queue) + int(self._busy)
+
+    def flush(self, timeout_s: float = 10.0) -> bool:
+        """Wait until the queue is empty (at most ``timeout_s`` [s]); True when it is."""
+        deadline = time.monotonic() + timeout_s
+        while self.pending():
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.005)
+        return True
+
+    def stats(self) -> dict:
+        """Counts per topic: received, written, dropped; plus totals and the last write error."""
+        return {
+            'received': dict(self.received),
+            'written': dict(self.written),
+            'dropped': dict(self.dropped),
+            'total_received': sum(self.received.values()),
+            'total_written': sum(self.written.values()),
+            'total_dropped': sum(self.dropped.values()),
+            'write_error': self.write_error,
+        }
+
+    def close(self) -> dict:
+        """Write every queued message, the custom metadata and ``metadata.yaml``; idempotent.
+
+        Returns:
+            :meth:`stats` after the last write.
+        """
+        if self.closed or self._writer is None:
+            self.closed = True
+            return self.stats()
+        self.closed = True
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+        stats = self.stats()
+        with self._lock:
+            for key, value in self._custom.items():
+                self._writer.set_custom_data(key, value)
+            self._writer.set_custom_data(
+                'recorder_stats', yaml.safe_dump(stats, sort_keys=True, default_flow_style=False)
+            )
+            self._writer.close()
+        return stats
+
+    def __enter__(self) -> BagRecorder:
+        """Open the bag."""
+        self.open()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        """Close the bag."""
+        self.close()

@@ -1,0 +1,368 @@
+"""``recorder`` node: rosbag2 (MCAP) recording of the loop's topics and of every node's parameters.
+
+Raw subscriptions (``create_subscription(..., raw=True)``) hand over the CDR bytes, which the
+:class:`hil_bridge.recorder.BagRecorder` queues for its writer thread: the callback neither
+deserializes nor touches the disk, so the recorder never slows the loop down. Bag timestamps are
+the messages' header stamps (the sample time t_k in lockstep) for the stamped types of the loop,
+else the node's clock at reception.
+
+Parameters of every node in the graph are stored with the bag, in two forms:
+
+* topic ``/recorder/parameters`` (rcl_interfaces/msg/ParameterEvent): one message per node with
+  all its parameters in ``new_parameters``, written when the node is first seen;
+  ``/parameter_events`` is recorded too, so later changes are in the bag;
+* the bag's ``custom_data['parameters']``: a ROS 2 params file (``/node: {ros__parameters: ...}``)
+  of the last known values, usable with ``--params-file`` to run the experiment again.
+
+On SIGINT and SIGTERM the queue is written out and ``metadata.yaml`` closed (``on_shutdown``).
+"""
+
+from __future__ import annotations
+
+import datetime
+import importlib
+from pathlib import Path
+
+import yaml
+from rcl_interfaces.msg import ParameterEvent, SetParametersResult
+from rcl_interfaces.srv import GetParameters, ListParameters
+from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.node import Node
+from rclpy.parameter import parameter_value_to_python
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+
+from haptic_device_sim.ros_util import descriptor, run_node
+from hil_bridge.recorder import (
+    DEFAULT_TOPICS,
+    STAMPED_TYPES,
+    BagRecorder,
+    RecordingError,
+    cdr_stamp_ns,
+    haptic_typestore,
+    parameter_event_cdr,
+)
+
+__all__ = ['RecorderNode', 'main', 'PARAMETERS_TOPIC']
+
+PARAMETERS_TOPIC = '/recorder/parameters'
+PARAMETER_EVENTS = '/parameter_events'
+# Service call timeout of a parameter snapshot before the node is asked again [s].
+SNAPSHOT_TIMEOUT_S = 5.0
+
+
+def _message_class(msgtype: str):
+    package, kind, name = msgtype.split('/')
+    return getattr(importlib.import_module(f'{package}.{kind}'), name)
+
+
+def _type_name(types: list[str]) -> str:
+    return types[0] if types else ''
+
+
+class RecorderNode(Node):
+    """Records the configured topics to a rosbag2 bag (module docstring)."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('recorder', **kwargs)
+        p = self.declare_parameter(
+            'topics',
+            list(DEFAULT_TOPICS),
+            descriptor(
+                'Topics to record (absolute names). Types of topics outside the loop are looked '
+                'up in the graph.',
+                read_only=True,
+            ),
+        )
+        self.topic_names = [str(t) for t in p.value]
+        stamp = datetime.datetime.now().strftime('%Y%m%d_%H%M%S')
+        self.output = str(
+            self.declare_parameter(
+                'output',
+                f'recording_{stamp}',
+                descriptor('Bag folder to create (must not exist) [path].', read_only=True),
+            ).value
+        )
+        storage = str(
+            self.declare_parameter(
+                'storage',
+                'mcap',
+                descriptor("Storage plugin: 'mcap' or 'sqlite3'.", read_only=True),
+            ).value
+        )
+        queue_size = int(
+            self.declare_parameter(
+                'queue_size',
+                100_000,
+                descriptor(
+                    'Messages held at most between reception and the disk; more are dropped and '
+                    'counted [messages].',
+                    read_only=True,
+                    int_range=(1, 10_000_000),
+                ),
+            ).value
+        )
+        self.depth = int(
+            self.declare_parameter(
+                'subscription_depth',
+                1000,
+                descriptor(
+                    'History depth of the recording subscriptions (reliable, keep last) '
+                    '[messages].',
+                    read_only=True,
+                    int_range=(1, 100_000),
+                ),
+            ).value
+        )
+        self.discovery_period = float(
+            self.declare_parameter(
+                'discovery_period',
+                0.5,
+                descriptor(
+                    'Wall-clock period of the look for new topics and nodes [s].',
+                    float_range=(0.01, 60.0),
+                ),
+            ).value
+        )
+        self.add_on_set_parameters_callback(self._on_set)
+
+        self.typestore = haptic_typestore()
+        self.bag = BagRecorder(self.output, {}, self.typestore, queue_size, storage)
+        self.bag.open()
+        self.bag.add_topic(PARAMETERS_TOPIC, 'rcl_interfaces/msg/ParameterEvent')
+        self.parameters: dict[str, dict] = {}
+        self._snapshot_pending: dict[str, float] = {}
+        self._recording: dict[str, object] = {}
+        self._last_dropped = 0
+        self.incompatible_qos: dict[str, int] = {}
+        for topic in self.topic_names:
+            msgtype = DEFAULT_TOPICS.get(topic)
+            if msgtype is not None:
+                self._subscribe(topic, msgtype)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._timer = self.create_timer(self.discovery_period, self.discover, clock=steady)
+        self.get_logger().info(
+            f'recording {len(self.topic_names)} topics to {Path(self.output).resolve()}'
+        )
+
+    def _on_set(self, params) -> SetParametersResult:
+        for param in params:
+            if param.name == 'discovery_period':
+                value = float(param.value)
+                if not 0.01 <= value <= 60.0:
+                    return SetParametersResult(
+                        successful=False, reason='discovery_period must be in [0.01, 60] s'
+                    )
+        return SetParametersResult(successful=True)
+
+    def _subscribe(self, topic: str, msgtype: str) -> None:
+        if topic in self._recording:
+            return
+        try:
+            cls = _message_class(msgtype)
+        except (ImportError, AttributeError, ValueError) as exc:
+            self.get_logger().error(f'cannot record {topic}: type {msgtype} not importable: {exc}')
+            return
+        if msgtype not in self.typestore.fielddefs:
+            self._register_package_types(msgtype)
+        try:
+            self.bag.add_topic(topic, msgtype)
+        except RecordingError as exc:
+            self.get_logger().error(str(exc))
+            return
+        stamped = msgtype in STAMPED_TYPES
+        put = self.bag.put
+        clock = self.get_clock()
+
+        if stamped:
+
+            def callback(data: bytes, topic: str = topic) -> None:
+                put(topic, cdr_stamp_ns(data), data)
+
+        else:
+
+            def callback(data: bytes, topic: str = topic) -> None:
+                put(topic, clock.now().nanoseconds, data)
+
+        if topic == PARAMETER_EVENTS:
+            raw_callback = callback
+
+            def callback(data: bytes) -> None:
+                raw_callback(data)
+                self._on_parameter_event(deserialize_message(data, ParameterEvent))
+
+        qos = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=self.depth,
+            reliability=ReliabilityPolicy.RELIABLE,
+        )
+        events = SubscriptionEventCallbacks(
+            incompatible_qos=lambda _status, topic=topic: self._on_incompatible(topic)
+        )
+        self._recording[topic] = self.create_subscription(
+            cls, topic, callback, qos, raw=True, event_callbacks=events
+        )
+
+    def _on_incompatible(self, topic: str) -> None:
+        self.incompatible_qos[topic] = self.incompatible_qos.get(topic, 0) + 1
+        self.get_logger().warning(
+            f'{topic}: a publisher offers an incompatible QoS (best effort?); not recorded'
+        )
+
+    def _register_package_types(self, msgtype: str) -> None:
+        from ament_index_python.packages import (
+            PackageNotFoundError,
+            get_package_share_directory,
+        )
+        from rosbags.typesys import get_types_from_msg
+
+        package = msgtype.split('/')[0]
+        try:
+            folder = Path(get_package_share_directory(package)) / 'msg'
+        except PackageNotFoundError:
+            return
+        types: dict = {}
+        for path in sorted(folder.glob('*.msg')):
+            types.update(get_types_from_msg(path.read_text(), f'{package}/msg/{path.stem}'))
+        self.typestore.register(types)
+
+    def discover(self) -> None:
+        """Subscribe to configured topics that appeared; snapshot the parameters of new nodes."""
+        missing = [t for t in self.topic_names if t not in self._recording]
+        if missing:
+            for name, types in self.get_topic_names_and_types():
+                if name in missing and _type_name(types):
+                    self._subscribe(name, _type_name(types))
+        self.request_snapshots()
+        dropped = self.bag.stats()['total_dropped']
+        if dropped > self._last_dropped:
+            self.get_logger().warning(
+                f'{dropped - self._last_dropped} messages dropped (queue full); '
+                f'{dropped} in total'
+            )
+            self._last_dropped = dropped
+
+    def request_snapshots(self) -> list[str]:
+        """Ask every node not yet snapshotted for its parameters; returns the nodes asked."""
+        now = self.get_clock().now().nanoseconds
+        steady = Clock(clock_type=ClockType.STEADY_TIME).now().nanoseconds * 1e-9
+        asked = []
+        for name, namespace in self.get_node_names_and_namespaces():
+            full = (namespace.rstrip('/') + '/' + name) if namespace != '/' else '/' + name
+            if full == self.get_fully_qualified_name():
+                if full not in self.parameters:
+                    self._store_snapshot(full, self._own_parameters(), now)
+                continue
+            if full in self.parameters:
+                continue
+            started = self._snapshot_pending.get(full)
+            if started is not None and steady - started < SNAPSHOT_TIMEOUT_S:
+                continue
+            client = self.create_client(ListParameters, f'{full}/list_parameters')
+            if not client.service_is_ready():
+                self.destroy_client(client)
+                continue
+            self._snapshot_pending[full] = steady
+            future = client.call_async(ListParameters.Request())
+            future.add_done_callback(
+                lambda f, full=full, client=client: self._on_list(full, client, f)
+            )
+            asked.append(full)
+        return asked
+
+    def _own_parameters(self) -> dict:
+        return {name: self.get_parameter(name).value for name in sorted(self._parameters)}
+
+    def _on_list(self, full: str, list_client, future) -> None:
+        self.destroy_client(list_client)
+        result = future.result()
+        if result is None:
+            self._snapshot_pending.pop(full, None)
+            return
+        names = list(result.result.names)
+        client = self.create_client(GetParameters, f'{full}/get_parameters')
+        request = GetParameters.Request(names=names)
+        get = client.call_async(request)
+        get.add_done_callback(
+            lambda f, full=full, names=names, client=client: self._on_get(full, names, client, f)
+        )
+
+    def _on_get(self, full: str, names: list[str], client, future) -> None:
+        self.destroy_client(client)
+        self._snapshot_pending.pop(full, None)
+        result = future.result()
+        if result is None:
+            return
+        pairs = zip(names, result.values, strict=False)
+        values = {n: parameter_value_to_python(v) for n, v in pairs}
+        self._store_snapshot(full, values, self.get_clock().now().nanoseconds)
+
+    def _store_snapshot(self, full: str, values: dict, stamp_ns: int) -> None:
+        self.parameters[full] = _jsonable(dict(sorted(values.items())))
+        data = parameter_event_cdr(self.typestore, full, stamp_ns, self.parameters[full])
+        self.bag.put(PARAMETERS_TOPIC, int(stamp_ns), data)
+
+    def _on_parameter_event(self, event: ParameterEvent) -> None:
+        values = self.parameters.get(event.node)
+        if values is None:
+            return
+        for param in list(event.new_parameters) + list(event.changed_parameters):
+            values[param.name] = _jsonable(parameter_value_to_python(param.value))
+        for param in event.deleted_parameters:
+            values.pop(param.name, None)
+
+    def snapshot_complete(self, nodes: list[str] | None = None) -> bool:
+        """True when the parameters of ``nodes`` (default: all nodes of the graph) are stored."""
+        if nodes is None:
+            nodes = [
+                (ns.rstrip('/') + '/' + n) if ns != '/' else '/' + n
+                for n, ns in self.get_node_names_and_namespaces()
+            ]
+        return all(n in self.parameters for n in nodes)
+
+    def params_yaml(self) -> str:
+        """The stored parameters as a ROS 2 params file."""
+        tree = {}
+        for full, values in sorted(self.parameters.items()):
+            tree[full] = {'ros__parameters': _jsonable(values)}
+        return yaml.safe_dump(tree, sort_keys=True, default_flow_style=False)
+
+    def close_bag(self) -> dict:
+        """Write out the queue, the parameters metadata and ``metadata.yaml``; idempotent."""
+        if self.bag.closed:
+            return self.bag.stats()
+        self.bag.set_custom_data('parameters', self.params_yaml())
+        self.bag.set_custom_data(
+            'recorder_incompatible_qos', yaml.safe_dump(self.incompatible_qos)
+        )
+        stats = self.bag.close()
+        self.get_logger().info(
+            f"bag {self.output} closed: {stats['total_written']} messages written, "
+            f"{stats['total_dropped']} dropped"
+        )
+        return stats
+
+    def destroy_node(self) -> None:
+        """Close the bag, then destroy the node."""
+        self.close_bag()
+        super().destroy_node()
+
+
+def _jsonable(value):
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if hasattr(value, 'tolist'):
+        return value.tolist()
+    return value
+
+
+def main(args=None) -> None:
+    """Run the recorder until SIGINT/SIGTERM, then close the bag."""
+    run_node(RecorderNode, args, on_shutdown=lambda node: node.close_bag())
+
+
+if __name__ == '__main__':
+    main()

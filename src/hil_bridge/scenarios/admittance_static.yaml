@@ -1,0 +1,33 @@
+# The static two-spring holds of static_holds.yaml under admittance control (seed 003): the
+# measured force drives the virtual_env's two-spring object, whose motion the velocity loop
+# tracks. Same points and measures, for a side-by-side table with the impedance holds.
+name: admittance_static
+title: Static two-spring holds, admittance control
+reference: thesis 001 Table 5.2 (admittance counterpart)
+controller: admittance
+sample_rate: 1000.0
+params:
+  virtual_env: {model: two_spring, x0: [0.411, 0.0597], B: 20.0}
+  admittance_controller: {virtual_dynamics_source: virtual_env}
+  haptic_device:
+    operator: {k_h: 2000.0, b_h: 150.0}
+operator:
+  profile: hold
+  compensate: true
+  hold_s: 1.0
+  points:
+    - [0.3624, 0.07919]
+    - [0.353, 0.09599]
+    - [0.343, 0.1046]
+    - [0.3443, 0.1167]
+    - [0.3379, 0.1186]
+    - [0.3504, 0.09359]
+    - [0.3608, 0.1089]
+    - [0.3528, 0.1286]
+    - [0.370, 0.0500]
+    - [0.3350, 0.0900]
+theory: ve_wrench
+settle_s: 0.5
+report: holds
+short: {points: 2, hold_s: 0.6}
+demo: {hold_s: 0.7}

@@ -1,0 +1,33 @@
+# Very stiff and very soft environments (thesis 001, section 5.4.6, Figs 5.25, 5.26), model-based
+# impedance. Stiff: K = 10000 N/m, the hand pushes about 0.023 m into it (the thesis saw about
+# 220 N, a motor at its torque limit and vibration): saturation counts and stability. Soft:
+# K = 0.01 N/m, M = 0.1 kg, B = 0.01 N s/m over a 0.1 m motion (the thesis measured about 0.01 N).
+name: extremes
+title: Very stiff (K = 10000) and very soft (K = 0.01) environments, model-based impedance
+reference: thesis 001 Figs 5.25 and 5.26
+controller: impedance
+sample_rate: 1000.0
+params:
+  impedance_controller: {variant: model_based}
+  haptic_device:
+    operator: {k_h: 3000.0, b_h: 60.0}
+operator:
+  profile: sinusoid
+  frequency_hz: 0.5
+  direction: [1.0, 0.0]
+duration: 2.0
+settle_s: 0.3
+theory: mbk
+sweep:
+  - label: stiff K=10000
+    params:
+      virtual_env: {model: mbk, K: 10000.0, M: 2.0, B: 40.0}
+    operator: {amplitude: 0.023}
+  - label: soft K=0.01
+    params:
+      virtual_env: {model: mbk, K: 0.01, M: 0.1, B: 0.01}
+      haptic_device:
+        operator: {k_h: 1000.0, b_h: 20.0}
+    operator: {amplitude: 0.05}
+report: extremes
+short: {duration: 0.6, settle_s: 0.2}
