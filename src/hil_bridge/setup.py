@@ -28,6 +28,8 @@ setup(
             'torque_guard_node = hil_bridge.torque_guard_node:main',
             'udp_rig_node = hil_bridge.udp_rig_node:main',
             'udp_sim_target = hil_bridge.udp_sim_target:main',
+            'recorder_node = hil_bridge.recorder_node:main',
+            'haptic_experiment = hil_bridge.experiment:main',
         ],
     },
 )
