@@ -307,6 +307,83 @@ def test_free_space_apparent_inertia_open_loop_and_force_feedback(arm, figures):
     assert all(a > b for a, b in zip(ff, ff[1:], strict=False))
 
 
+# --- model feed-forward: Z_d + Z_h - Z_h_hat (seed 000) ------------------------------------------
+
+ALPHA = 0.5
+
+
+def test_model_feedforward_removes_its_share_of_inertia_and_the_friction(arm):
+    lam = arm.cartesian_inertia(Q0)
+    w, u = np.linalg.eigh(lam)
+    d = u[:, 1]
+    ve = {'model': 'mbk', 'M': 0.1, 'B': 0.0, 'K': 0.0}
+    fits = {}
+    for variant in ('open_loop', 'model_feedforward'):
+        rec, missed = run_graph(
+            FREE_N, device={**FREE_SINE, 'operator.sinusoid_direction': d.tolist()}, ve=ve,
+            controller={'variant': variant, 'inertia_compensation': ALPHA})
+        check_loop_health(rec, missed, FREE_N)
+        t, f, x, v, a = truth_arrays(rec)
+        fits[variant] = apparent_mass(t, f, v, a, d)
+        m_app, coef, rel_resid = fits[variant]
+        print(f'{variant} (alpha = {ALPHA:g}) along {d.round(3)}: apparent inertia '
+              f'{m_app:.4f} kg, Coulomb part {coef[2]:.3f} N, viscous {coef[1]:.3f} N s/m, '
+              f'residual {rel_resid:.3f}')
+    m_ff, coef_ff, resid_ff = fits['model_feedforward']
+    # I(q) qdd_hat fed forward with alpha: the hand feels (1 - alpha) Lambda (+ the lag of the
+    # 20 Hz filtered acceleration estimate, a few percent).
+    assert m_ff == pytest.approx((1 - ALPHA) * w[1], rel=0.08)
+    # The friction estimate (device.yaml's values) removes most of the Coulomb force felt.
+    assert abs(coef_ff[2]) < 0.25 * abs(fits['open_loop'][1][2])
+    assert resid_ff < 0.2
+
+
+# --- runtime change of variant in lockstep -----------------------------------------------------
+
+
+def test_variant_switch_at_runtime_takes_effect_at_the_next_sample_without_a_missed_command():
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    nodes = []
+    try:
+        nodes = [
+            DeviceNode(context=ctx, parameter_overrides=params(
+                'haptic_device', {**HAND, **FREE_SINE}, sim_time=False)),
+            ForceSensorNode(context=ctx, parameter_overrides=params('force_sensor')),
+            VirtualEnvNode(context=ctx, parameter_overrides=params('virtual_env')),
+            ImpedanceNode(context=ctx, parameter_overrides=params('impedance_controller')),
+            TorqueGuardNode(context=ctx, parameter_overrides=params('torque_guard')),
+        ]
+        controller = nodes[3]
+        with LockstepGraph(nodes, context=ctx) as graph:
+            states = graph.probe('/impedance_controller/state', ControllerState)
+            graph.wait_for_matched(timeout=20.0)
+            k1 = graph.run(300)
+            result = controller.set_parameters_atomically(
+                [Parameter('variant', value='force_feedback'), Parameter('K_F', value=2.0)])
+            assert result.successful
+            refused = controller.set_parameters([Parameter('K_F', value=-1.0)])[0]
+            assert not refused.successful and 'K_F must be' in refused.reason
+            graph.run(300)
+            missed = nodes[0].missed_commands
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.shutdown(context=ctx)
+    assert missed == 0
+    by_stamp = dict(states)
+    variants = [by_stamp[s].variant for s in sorted(by_stamp)]
+    switch = variants.index('force_feedback')
+    assert variants[-1] == 'force_feedback'
+    assert set(variants[:switch]) == {'open_loop'} and set(variants[switch:]) == {
+        'force_feedback'}
+    # Sample k1 (stamp k1 ms) was computed before the change; the next one uses the new variant.
+    ms = 1_000_000
+    assert by_stamp[k1 * ms].variant == 'open_loop'
+    assert by_stamp[(k1 + 1) * ms].variant == 'force_feedback'
+    assert list(by_stamp[(k1 + 1) * ms].term_names) == ['environment', 'force_feedback']
+
+
 # --- positive feedback: inertia reduction Z_c = m_c s^2 (seed 004) -------------------------------
 
 M_C = 0.4
