@@ -133,6 +133,7 @@ class RecorderNode(Node):
         self.bag.add_topic(PARAMETERS_TOPIC, 'rcl_interfaces/msg/ParameterEvent')
         self.parameters: dict[str, dict] = {}
         self._snapshot_pending: dict[str, float] = {}
+        self._snapshot_unwritten: set[str] = set()
         self._recording: dict[str, object] = {}
         self._last_dropped = 0
         self.incompatible_qos: dict[str, int] = {}
@@ -289,16 +290,47 @@ class RecorderNode(Node):
         )
 
     def _on_get(self, full: str, names: list[str], client, future) -> None:
+        result = future.result()
+        values = list(result.values) if result is not None else []
+        if len(values) != len(names) and len(names) > 1:
+            # A node answers nothing when one value cannot be sent: ask name by name.
+            self._get_one_by_one(full, names, client)
+            return
         self.destroy_client(client)
         self._snapshot_pending.pop(full, None)
-        result = future.result()
-        if result is None:
-            return
-        pairs = zip(names, result.values, strict=False)
-        values = {n: parameter_value_to_python(v) for n, v in pairs}
-        self._store_snapshot(full, values, self.get_clock().now().nanoseconds)
+        pairs = zip(names, values, strict=False)
+        self._store_snapshot(full, {n: parameter_value_to_python(v) for n, v in pairs},
+                             self.get_clock().now().nanoseconds)
+
+    def _get_one_by_one(self, full: str, names: list[str], client) -> None:
+        # A parameter declared without a value makes the node answer nothing for it: the values
+        # arrive in the snapshot as they come, and its message is written when the last answer
+        # is there or, at the latest, when the bag closes. One request at a time.
+        collected: dict = {}
+        self.parameters[full] = collected
+        self._snapshot_unwritten.add(full)
+        self._snapshot_pending.pop(full, None)
+        queue = list(names)
+
+        def ask_next() -> None:
+            if not queue:
+                self.destroy_client(client)
+                self._store_snapshot(full, collected, self.get_clock().now().nanoseconds)
+                return
+            name = queue.pop(0)
+            fut = client.call_async(GetParameters.Request(names=[name]))
+            fut.add_done_callback(lambda f, name=name: done(name, f))
+
+        def done(name: str, f) -> None:
+            res = f.result()
+            if res is not None and len(res.values) == 1:
+                collected[name] = _jsonable(parameter_value_to_python(res.values[0]))
+            ask_next()
+
+        ask_next()
 
     def _store_snapshot(self, full: str, values: dict, stamp_ns: int) -> None:
+        self._snapshot_unwritten.discard(full)
         self.parameters[full] = _jsonable(dict(sorted(values.items())))
         data = parameter_event_cdr(self.typestore, full, stamp_ns, self.parameters[full])
         self.bag.put(PARAMETERS_TOPIC, int(stamp_ns), data)
@@ -332,6 +364,9 @@ class RecorderNode(Node):
         """Write out the queue, the parameters metadata and ``metadata.yaml``; idempotent."""
         if self.bag.closed:
             return self.bag.stats()
+        now = self.get_clock().now().nanoseconds
+        for full in sorted(self._snapshot_unwritten):
+            self._store_snapshot(full, dict(self.parameters[full]), now)
         self.bag.set_custom_data('parameters', self.params_yaml())
         self.bag.set_custom_data(
             'recorder_incompatible_qos', yaml.safe_dump(self.incompatible_qos)
