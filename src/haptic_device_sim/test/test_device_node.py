@@ -237,8 +237,10 @@ def test_realtime_reports_deadline_misses_and_command_age(ctx):
         assert all(m.clock_mode == 'realtime' for m in msgs)
         misses = [m.deadline_misses for m in msgs]
         assert misses == sorted(misses)
-        ages = [m.command_age_samples for m in msgs[10:]]
-        assert min(ages) >= 0
+        ages = [m.command_age_samples for m in msgs]
+        first = next(i for i, age in enumerate(ages) if age >= 0)  # once a command arrived,
+        ages = ages[first:]
+        assert min(ages) >= 0  # the newest one is applied (its age grows until the next)
         stamps = [stamp_to_ns(m.header.stamp) for m in msgs]
         assert set(np.diff(stamps).tolist()) == {1_000_000}
         late = np.array([m.lateness for m in msgs])
