@@ -283,8 +283,14 @@ class BagRecorder:
         """Create the bag, its connections, and start the writer thread."""
         if self._writer is not None:
             raise RecordingError(f'bag {self.path} is already open')
-        writer = Writer(self.path, version=BAG_VERSION, storage_plugin=self._plugin)
+        for topic, msgtype in self._pending_topics.items():
+            if msgtype not in self.typestore.fielddefs:
+                raise RecordingError(
+                    f'type {msgtype!r} of topic {topic!r} is unknown to the typestore; register '
+                    'its .msg definition (haptic_typestore(msg_dirs=...))'
+                )
         try:
+            writer = Writer(self.path, version=BAG_VERSION, storage_plugin=self._plugin)
             writer.open()
         except Exception as exc:  # noqa: BLE001 (rosbags raises several kinds)
             raise RecordingError(f'cannot create bag {self.path}: {exc}') from exc
