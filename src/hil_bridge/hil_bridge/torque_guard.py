@@ -12,8 +12,10 @@ keep a torque after the program stops. Rules, applied in this order to every com
 
 Commands passing rules 1-3 are *valid* and feed the watchdog. The loop clock is given by
 :meth:`TorqueGuard.tick` (one call per sample, e.g. per ``/joint_states`` stamp): before the first
-valid command ("startup") and once more than ``watchdog_timeout_samples`` samples have passed
-without a valid command ("stale"), the tick itself returns a zero command stamped with the sample.
+valid command ("startup", from the second sample on: the motors start at zero torque and in
+lockstep the controller's first command is on its way for the first stamp) and once more than
+``watchdog_timeout_samples`` samples have passed without a valid command ("stale"), the tick
+itself returns a zero command stamped with the sample.
 :meth:`TorqueGuard.shutdown` returns the final zero command ("shutdown").
 
 Usage::
@@ -159,6 +161,11 @@ class TorqueGuard:
             self.samples_since_valid += 1
         nothing = (math.nan,) * self.n_joints
         if self.last_valid_stamp is None:
+            # The motors start at zero torque; from the second sample without any valid command
+            # the guard sends zero itself. Not on the first: in lockstep the controller's first
+            # command is on its way for that very stamp and must not be pre-empted.
+            if self.samples_since_valid <= 1:
+                return None
             return self._zero(stamp_ns, nothing, 'startup')
         if self.samples_since_valid > self.watchdog_timeout_samples:
             return self._zero(stamp_ns, nothing, 'stale')

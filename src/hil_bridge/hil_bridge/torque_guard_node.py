@@ -3,7 +3,8 @@
 The rules are those of :class:`hil_bridge.torque_guard.TorqueGuard`. Every command is answered at
 once with a command of the same stamp on ``/device/torque_cmd`` (the command itself, clipped to
 the limits, or zero torque when it is unusable or the emergency stop is engaged). The loop clock
-is the stamp of ``/joint_states``: before the first valid command, and when more than
+is the stamp of ``/joint_states``: before the first valid command (from the second sample on),
+and when more than
 ``watchdog_timeout_samples`` samples have passed without one, zero torque is sent stamped with
 the current ``/joint_states`` stamp. On shutdown (SIGINT, SIGTERM) a last zero-torque command is
 sent and acknowledged before the node goes away. Each command sent is followed by a

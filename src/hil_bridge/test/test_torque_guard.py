@@ -25,11 +25,13 @@ def _run_valid(guard, k):
 
 def test_startup_zero_until_first_valid_command():
     g = _guard()
-    for k in range(3):
+    # first sample: the motors are at zero and the controller's first command is awaited
+    assert g.tick(0) is None
+    for k in range(1, 3):
         out = g.tick(k * MS)
         assert out.effort == (0.0, 0.0) and out.intervention == 'startup'
         assert out.stamp_ns == k * MS
-        assert g.counts.startup == k + 1
+        assert g.counts.startup == k
     out = g.command(JOINTS, [1.0, -2.0], 2 * MS)
     assert out.intervention == 'none' and out.effort == (1.0, -2.0) and out.stamp_ns == 2 * MS
     assert g.tick(3 * MS) is None
@@ -145,8 +147,9 @@ def test_shutdown_zero_with_last_sample_stamp():
 
 def test_duplicate_tick_ignored():
     g = _guard()
-    assert g.tick(0) is not None
     assert g.tick(0) is None
+    assert g.tick(MS) is not None
+    assert g.tick(MS) is None
     assert g.counts.startup == 1
 
 

@@ -96,11 +96,12 @@ def _effort(msg):
 
 
 def test_startup_zero_then_forward_with_stamp(h):
-    for k in range(3):
+    assert h.sample(0, expect=0) == []  # first sample: the controller's command is awaited
+    for k in range(1, 3):
         (out,) = h.sample(k)
         assert _effort(out) == [0.0, 0.0] and stamp_to_ns(out.header.stamp) == k * MS
         assert h.status[-1].intervention == 'startup'
-    assert h.status[-1].count_startup == 3
+    assert h.status[-1].count_startup == 2
     # a valid command on sample 3: the tick of 3 is still 'startup' (sent first), then the command
     outs = h.sample(3, [5.0, -1.0], expect=2)
     assert [o.effort.tolist() for o in outs] == [[0.0, 0.0], [5.0, -1.0]]
@@ -121,7 +122,7 @@ def test_startup_zero_then_forward_with_stamp(h):
     ],
 )
 def test_each_command_fault_within_the_sample(h, effort, names, kind, counter):
-    h.sample(0)
+    h.sample(0, expect=0)
     h.sample(1, [1.0, 1.0], expect=2)
     h.sample(2, [1.0, 1.0])
     before = getattr(h.status[-1], counter)
@@ -139,7 +140,7 @@ def test_each_command_fault_within_the_sample(h, effort, names, kind, counter):
 
 
 def test_silence_zero_after_watchdog_timeout(h):
-    h.sample(0)
+    h.sample(0, expect=0)
     h.sample(1, [2.0, 1.0], expect=2)
     # samples 2 .. 1 + TIMEOUT: 1 .. TIMEOUT samples without a valid command, nothing sent
     for k in range(2, 2 + TIMEOUT):
@@ -160,7 +161,7 @@ def test_silence_zero_after_watchdog_timeout(h):
 
 
 def test_emergency_stop_service(h):
-    h.sample(0)
+    h.sample(0, expect=0)
     h.sample(1, [2.0, 1.0], expect=2)
     client = h.io.create_client(SetBool, '/torque_guard/enable')
     assert client.wait_for_service(timeout_sec=5.0)
@@ -186,7 +187,7 @@ def test_limits_are_read_only(h):
 
 
 def test_shutdown_hook_sends_acknowledged_zero(h):
-    h.sample(0)
+    h.sample(0, expect=0)
     h.sample(1, [2.0, 1.0], expect=2)
     n = len(h.out)
     assert h.node.send_shutdown_zero()
