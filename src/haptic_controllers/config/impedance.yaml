@@ -9,7 +9,7 @@ impedance_controller:
     variant: open_loop               # open_loop | model_feedforward | force_feedback | model_based | positive_feedback
     K_F: 0.0                         # force-feedback gain (>= 0)
     force_feedback_feedforward: false  # force_feedback plus the model feed-forward
-    inertia_compensation: 1.0        # fraction of I(q) qdd_hat fed forward (0..1)
+    inertia_compensation: 0.5        # fraction of I(q) qdd_hat fed forward (0..1); >= 0.9 breaks with the 20 Hz estimate
     viscous_friction: [0.05, 0.005]  # viscous friction estimate [N m s/rad] (the simulated rig's)
     coulomb_friction: [0.2, 0.03]    # Coulomb friction estimate [N m] (the simulated rig's)
     coulomb_velocity: 0.01           # smoothing of sign(qd) [rad/s]

@@ -109,7 +109,10 @@ class ImpedanceParams:
         sample_rate: loop rate [Hz]; designs the acceleration filters.
         K_F: force-feedback gain (>= 0), ``force_feedback``.
         force_feedback_feedforward: add the model feed-forward to ``force_feedback``.
-        inertia_compensation: fraction (0..1) of ``I(q) qdd_hat`` fed forward.
+        inertia_compensation: fraction (0..1) of ``I(q) qdd_hat`` fed forward. The default 0.5
+            is what the 20 Hz acceleration estimate supports on the simulated rig: its lag makes
+            the fed-forward inertia a negative damping (about -9 Ns/m at 0.5), and at 0.9 and
+            above the rendering breaks down (test/test_graph_impedance.py).
         viscous_friction: viscous friction estimate per joint [N m s/rad].
         coulomb_friction: Coulomb friction estimate per joint [N m].
         coulomb_velocity: velocity scale of the smoothed sign ``tanh(qd / v)`` [rad/s].
@@ -131,7 +134,7 @@ class ImpedanceParams:
     sample_rate: float = 1000.0
     K_F: float = 0.0
     force_feedback_feedforward: bool = False
-    inertia_compensation: float = 1.0
+    inertia_compensation: float = 0.5
     viscous_friction: np.ndarray = field(default_factory=lambda: np.zeros(2))
     coulomb_friction: np.ndarray = field(default_factory=lambda: np.zeros(2))
     coulomb_velocity: float = 0.01

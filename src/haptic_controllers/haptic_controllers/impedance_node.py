@@ -57,7 +57,9 @@ _PARAMS: dict[str, tuple[object, str, dict]] = {
     'force_feedback_feedforward': (
         False, 'force_feedback: add the model feed-forward I qdd_hat + N + friction', {}),
     'inertia_compensation': (
-        1.0, 'fraction of I(q) qdd_hat fed forward [-] (0..1)', {'float_range': (0.0, 1.0)}),
+        0.5, 'fraction of I(q) qdd_hat fed forward [-] (0..1); the lag of the acceleration '
+        'estimate turns it into negative damping, 0.9 and above break the rendering',
+        {'float_range': (0.0, 1.0)}),
     'viscous_friction': ([0.0, 0.0], 'viscous friction estimate per joint [N m s/rad] (>= 0)', {}),
     'coulomb_friction': ([0.0, 0.0], 'Coulomb friction estimate per joint [N m] (>= 0)', {}),
     'coulomb_velocity': (0.01, 'velocity scale of the smoothed sign tanh(qd / v) [rad/s] (> 0)',

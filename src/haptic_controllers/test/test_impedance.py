@@ -88,7 +88,7 @@ def test_model_feedforward_adds_inertia_coriolis_friction(arm):
     # Seed 000: Z_d + Z_h - Z_h_hat; Z_h_hat = I(q) qdd_hat + N(q, qd) + b qd + f_c sign(qd).
     b_v, f_c, v_c = np.array([0.3, 0.05]), np.array([0.4, 0.1]), 0.02
     ctrl = make(arm, variant='model_feedforward', viscous_friction=b_v, coulomb_friction=f_c,
-                coulomb_velocity=v_c)
+                coulomb_velocity=v_c, inertia_compensation=1.0)
     ddq = np.array([2.0, -5.0])
     out = settle_acceleration(ctrl, ddq, f_env=F_E)
     np.testing.assert_allclose(out.terms['environment'], jac_hand(Q).T @ F_E, atol=1e-12)
