@@ -1,6 +1,7 @@
 # Very stiff and very soft environments (thesis 001, section 5.4.6, Figs 5.25, 5.26), model-based
-# impedance. Stiff: K = 10000 N/m, the hand pushes about 0.023 m into it (the thesis saw about
-# 220 N, a motor at its torque limit and vibration): saturation counts and stability. Soft:
+# impedance. Stiff: K = 10000 N/m, the hand (k_h = 3000 N/m) aims 0.1 m deep so that the tool goes
+# about 0.023 m into it (the thesis saw about 220 N, a motor at its torque limit and vibration):
+# saturation counts and stability. Soft:
 # K = 0.01 N/m, M = 0.1 kg, B = 0.01 N s/m over a 0.1 m motion (the thesis measured about 0.01 N).
 name: extremes
 title: Very stiff (K = 10000) and very soft (K = 0.01) environments, model-based impedance
@@ -22,7 +23,7 @@ sweep:
   - label: stiff K=10000
     params:
       virtual_env: {model: mbk, K: 10000.0, M: 2.0, B: 40.0}
-    operator: {amplitude: 0.023}
+    operator: {amplitude: 0.1}
   - label: soft K=0.01
     params:
       virtual_env: {model: mbk, K: 0.01, M: 0.1, B: 0.01}
@@ -31,3 +32,4 @@ sweep:
     operator: {amplitude: 0.05}
 report: extremes
 short: {duration: 0.6, settle_s: 0.2}
+demo: {duration: 1.5}

@@ -33,3 +33,4 @@ sweep:
       impedance_controller: {acceleration_cutoff_hz: 450.0, acceleration_filter_order: 1}
 report: noise
 short: {duration: 0.6, settle_s: 0.2}
+demo: {duration: 1.5}

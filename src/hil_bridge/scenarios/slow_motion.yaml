@@ -20,3 +20,4 @@ settle_s: 0.3
 theory: ve_wrench
 report: motion
 short: {duration: 0.8, settle_s: 0.2}
+demo: {duration: 3.0}

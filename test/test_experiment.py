@@ -1,0 +1,121 @@
+"""haptic_experiment: every shipped scenario in its short form, one with every node as a process.
+
+Each short run goes through the whole path a user takes (graph, recorder, bag, analysis,
+metrics.json, report.md, plots) and its metrics are checked against what the scenario is about:
+the Table 5.2 columns of the holds, the damping ratio of the M-B sweep, the Butterworth redesign
+at each rate, saturation under the stiff environment, and a clean loop (no missed command, no
+recorder drop, every sample in the bag).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from hil_bridge import experiment
+from hil_bridge.scenario import ScenarioError, list_scenarios, load_scenario, run_points
+
+SCENARIOS = [p.stem for p in list_scenarios()]
+
+
+def test_the_thesis_scenarios_are_shipped():
+    assert set(experiment.DEMO_SCENARIOS) <= set(SCENARIOS)
+    assert {'static_holds', 'slow_motion', 'noise_filter', 'mb_sweep', 'sampling_rate',
+            'extremes', 'admittance_static', 'admittance_mb_sweep'} <= set(SCENARIOS)
+
+
+def test_static_holds_cover_table_5_2_and_mb_sweep_table_5_3():
+    holds = load_scenario('static_holds')
+    points = [tuple(p) for p in holds.operator['points']]
+    assert len(points) >= 8
+    for xy in [(0.3624, 0.07919), (0.353, 0.09599), (0.343, 0.1046), (0.3443, 0.1167),
+               (0.3379, 0.1186), (0.3504, 0.09359), (0.3608, 0.1089), (0.3528, 0.1286)]:
+        assert xy in points
+    runs = run_points(load_scenario('mb_sweep'))
+    pairs = {(r.extra['M'], r.extra['B']) for r in runs}
+    assert {(2.0, 16.0), (2.0, 20.0), (2.0, 24.0), (2.0, 30.0), (2.0, 32.0), (4.0, 18.0),
+            (4.0, 24.0), (4.0, 30.0), (4.0, 32.0), (4.0, 40.0), (4.0, 60.0)} <= pairs
+    for r in runs:  # zeta = B / (2 sqrt(K M)), K = 200 N/m
+        assert r.extra['zeta'] == pytest.approx(r.extra['B'] / (2 * math.sqrt(200 * r.extra['M'])))
+    rates = sorted(r.sample_rate for r in run_points(load_scenario('sampling_rate')))
+    assert rates == [200.0, 500.0, 800.0, 1000.0]
+
+
+def test_bad_scenarios_are_refused(tmp_path):
+    with pytest.raises(ScenarioError, match='no scenario'):
+        load_scenario('no_such_scenario')
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('name: bad\nparams: {no_such_node: {a: 1}}\noperator: {profile: hold, '
+                   'points: [[0.3, 0.1]], hold_s: 1.0}\n')
+    with pytest.raises(ScenarioError, match='unknown node'):
+        load_scenario(bad)
+    bad.write_text('name: bad\nsample_rate: 20000\n')
+    with pytest.raises(ScenarioError, match='sample_rate'):
+        load_scenario(bad)
+
+
+def _check_run(summary, out):
+    assert (out / 'metrics.json').is_file() and (out / 'report.md').is_file()
+    assert list(out.glob('*.png'))
+    stored = json.loads((out / 'metrics.json').read_text())
+    assert stored['scenario'] == summary['scenario']
+    for point in summary['points']:
+        n = round(point['duration'] * point['sample_rate'])
+        assert point['samples'] == n, point['label']
+        assert point['run']['missed_commands'] == 0
+        assert point['recorder_dropped'] == 0
+        assert (out / point['bag'] / 'metadata.yaml').is_file()
+    return stored
+
+
+@pytest.mark.parametrize('name', SCENARIOS)
+def test_scenario_short_form_runs_and_produces_its_metrics(name, tmp_path):
+    scenario = load_scenario(name)
+    summary = experiment.run_scenario(scenario, tmp_path, short=True, progress=False)
+    _check_run(summary, tmp_path)
+    points = summary['points']
+    assert len(points) == len(run_points(scenario, short=True))
+    if scenario.report == 'holds':
+        for row in points[0]['holds']:
+            assert row['f_theory'] > 5.0  # the springs are stretched at every hold point
+            # The tool settles near the hold point the hand aims at (compensated for F / k_h).
+            assert math.hypot(row['x'] - row['x_target'], row['y'] - row['y_target']) < 0.01
+            assert 0.0 <= row['error_percent'] < 50.0
+    else:
+        for p in points:
+            assert math.isfinite(p['motion_error_percent'])
+            assert p['acc_raw_peak'] and p['acc_filtered_peak']
+    if scenario.report == 'noise':
+        by = {p['label']: p for p in points}
+        assert max(by['unfiltered']['torque_computed_peak']) > max(
+            by['filtered 20 Hz']['torque_computed_peak'])
+    if scenario.report == 'extremes':
+        stiff = points[0]
+        assert sum(stiff['saturation_samples']) > 0  # a motor at its torque limit (Fig 5.25)
+    if scenario.report == 'rates':
+        text = (tmp_path / 'report.md').read_text()
+        assert '0.00362168' in text  # Table 5.4 at 1 kS/s, redesigned Butterworth beside it
+
+
+def test_processes_mode_runs_every_node_as_its_own_process(tmp_path):
+    code = experiment.main(['run', 'static_holds', '--short', '--processes', '--out',
+                            str(tmp_path)])
+    assert code == 0
+    stored = json.loads((tmp_path / 'metrics.json').read_text())
+    assert stored['mode'] == 'processes'
+    point = stored['points'][0]
+    assert all(rc == 0 for rc in point['run']['returncodes'].values()), point['run']
+    assert set(point['run']['returncodes']) == {
+        'recorder', 'torque_guard', 'impedance_controller', 'virtual_env', 'force_sensor',
+        'haptic_device'}
+    assert point['samples'] == round(point['duration'] * point['sample_rate'])
+    assert len(point['holds']) == 2
+
+
+def test_cli_list(capsys):
+    assert experiment.main(['list']) == 0
+    out = capsys.readouterr().out
+    for name in SCENARIOS:
+        assert name in out
