@@ -29,8 +29,9 @@ test: lint build
 bench: build
 	@$(ENV) && python $(ROOT)/tools/bench.py
 
+# haptic_experiment is installed where `ros2 run hil_bridge haptic_experiment` finds it.
 demo: build
-	@$(ENV) && haptic_experiment demo --out $(RESULTS)
+	@$(ENV) && $(INSTALL_BASE)/hil_bridge/lib/hil_bridge/haptic_experiment demo --out $(RESULTS)
 
 clean:
 	rm -rf $(BUILD_BASE) $(INSTALL_BASE) $(ROOT)/log

@@ -551,6 +551,11 @@ def analyse_point(point: RunPoint, bag: Path, params: dict[str, dict[str, Any]]
         metrics['torque_computed_peak'] = np.max(np.abs(tau_c), axis=0).tolist()
         series['ct'] = state['t'] - state['t'][0]
         series['tau_computed'] = tau_c
+        acc_law = _law_acceleration(state, joints)
+        if acc_law is not None:
+            skip = series['ct'] > min(point.settle_s, 0.1)
+            metrics['acc_law_peak'] = signal_range(acc_law[skip])['peak']
+            series['acc_law'] = acc_law
         series['tau_sent'] = np.asarray(state['torque_sent'], dtype=float)
     if rec.counts.get('/torque_guard/status'):
         guard = rec['/torque_guard/status']
@@ -563,6 +568,31 @@ def analyse_point(point: RunPoint, bag: Path, params: dict[str, dict[str, Any]]
     metrics['motion_peak_m'] = float(np.max(np.linalg.norm(x - x[0], axis=1)))
     metrics['stable'] = bool(np.all(np.isfinite(f_meas)) and metrics['f_meas_peak_n'] < 1e4)
     return metrics, series
+
+
+def _law_acceleration(state: dict, joints: dict) -> np.ndarray | None:
+    """Joint acceleration the law asked for, ``I(q)^-1`` times its ``inertia`` term [rad/s^2].
+
+    The model-based law's ``inertia`` term is ``I(q) qdd_d`` (thesis eq 3.18 with the errata);
+    ``q`` comes from /joint_states of the same stamp.
+    """
+    from haptic_device_sim.arm import ArmModel
+
+    names = state.get('term_names')
+    if not names or 'inertia' not in names[0] or not len(joints.get('stamp', [])):
+        return None
+    i = list(names[0]).index('inertia')
+    terms = state['terms']
+    if not isinstance(terms, np.ndarray) or terms.ndim != 2:
+        return None
+    n_joints = 2
+    inertia = terms[:, i * n_joints:(i + 1) * n_joints]
+    index = np.searchsorted(joints['stamp'], state['stamp'])
+    index = np.clip(index, 0, len(joints['stamp']) - 1)
+    q = np.asarray(joints['position'], dtype=float)[index]
+    arm = ArmModel()
+    return np.array([np.linalg.solve(arm.mass_matrix(qk), tk) for qk, tk in zip(q, inertia,
+                                                                               strict=True)])
 
 
 # --- scenarios -----------------------------------------------------------------------------------

@@ -80,8 +80,8 @@ def headline(scenario, summary: dict) -> str:
         return f'force error {min(errs):.1f} .. {max(errs):.1f} % over {len(pts)} run(s)'
     if kind == 'noise':
         return '; '.join(
-            f'{p["label"]}: acc peak {max(p.get("acc_raw_peak", [0])):.0f} raw / '
-            f'{max(p.get("acc_filtered_peak", [0])):.0f} filtered rad/s^2, '
+            f'{p["label"]}: law acceleration peak {max(p.get("acc_law_peak", [0])):.0f} rad/s^2, '
+            f'torque peak {max(p.get("torque_computed_peak", [0])):.1f} Nm, '
             f'saturated {sum(p.get("saturation_samples", [0]))} samples' for p in pts)
     if kind == 'extremes':
         return '; '.join(
@@ -221,7 +221,9 @@ def _plot_noise(results, series, out: Path) -> list[Path]:
         if 'acc_raw' in data:
             ax.plot(data['jt'], data['acc_raw'][:, 0], lw=0.5, label='acc_q1 raw difference')
             ax.plot(data['jt'], data['acc_filtered'][:, 0], lw=1.0, label='acc_q1 20 Hz filtered')
-        ax.set_title(f'{res["label"]}: acceleration estimate (cf. Figs 5.10, 5.12)', fontsize=9)
+        if 'acc_law' in data:
+            ax.plot(data['ct'], data['acc_law'][:, 0], lw=0.8, label='qdd_d1 of the law')
+        ax.set_title(f'{res["label"]}: acceleration (cf. Figs 5.10, 5.12)', fontsize=9)
         ax.set_ylabel('[rad/s^2]')
         ax.legend(fontsize=7)
         bx = axes[1][i]
@@ -343,11 +345,14 @@ def write_report(scenario, summary: dict, figures: list[Path], out: Path) -> Pat
                   'acceleration estimate), against thesis Table 5.4:', '', _butter_rows(pts), '']
     if scenario.report == 'noise':
         rows = [[p['label'], p.get('acc_raw_peak'), p.get('acc_filtered_peak'),
-                 p.get('torque_computed_peak'), p.get('saturation_samples'),
-                 p.get('guard_clips')] for p in pts]
-        lines += ['Acceleration estimate (joint velocity backward difference) and torques:', '',
-                  _table(['run', 'acc peak raw [rad/s^2]', 'acc peak 20 Hz [rad/s^2]',
-                          'peak tc [Nm]', 'saturated [samples]', 'guard clips'], rows), '']
+                 p.get('acc_law_peak', '-'), p.get('torque_computed_peak'),
+                 p.get('saturation_samples'), p.get('guard_clips')] for p in pts]
+        lines += ['Acceleration (joint velocity backward difference, raw and 20 Hz filtered; '
+                  'and the joint acceleration the model-based law asks for, I(q)^-1 times its '
+                  'inertia term) and torques (peaks per joint):', '',
+                  _table(['run', 'acc raw [rad/s^2]', 'acc 20 Hz [rad/s^2]',
+                          'law qdd_d [rad/s^2]', 'peak tc [Nm]', 'saturated [samples]',
+                          'guard clips'], rows), '']
     fits = [(p['label'], p['fit']) for p in pts if 'fit' in p]
     if fits:
         rows = [[label, f['M'], f['B'], f['K']] for label, f in fits]

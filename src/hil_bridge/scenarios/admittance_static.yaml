@@ -24,10 +24,10 @@ operator:
     - [0.3504, 0.09359]
     - [0.3608, 0.1089]
     - [0.3528, 0.1286]
-    - [0.370, 0.0500]
-    - [0.3350, 0.0900]
+    - [0.3400, 0.0750]
+    - [0.3300, 0.1300]
 theory: ve_wrench
 settle_s: 0.5
 report: holds
 short: {points: 2, hold_s: 0.6}
-demo: {hold_s: 0.7}
+demo: {hold_s: 1.0}

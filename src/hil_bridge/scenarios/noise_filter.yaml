@@ -1,8 +1,8 @@
 # Effect of noise (thesis 001, section 5.4.2, Figs 5.9-5.13): model-based closed-loop impedance on
 # the M-B-K environment, with the 20 Hz Butterworth filters on the force sensor and on the
-# acceleration estimate, and without them (force filter off; acceleration filter opened to
-# 0.45 fs, the widest the controller accepts). Reported: range of the acceleration estimate and
-# calculated torques against the motor limits (saturation counts), force error.
+# acceleration the law uses (the VE's desired acceleration), and without them. Reported: range
+# of the acceleration the law asks for, calculated torques against the motor limits (saturation
+# counts), force error; at the simulated sensor's noise (2 mV) and at ten times it.
 name: noise_filter
 title: Noise, with and without the Butterworth filters, model-based impedance
 reference: thesis 001 Figs 5.9-5.13
@@ -26,11 +26,21 @@ sweep:
   - label: filtered 20 Hz
     params:
       force_sensor: {filter_order: 2, cutoff_hz: 20.0}
-      impedance_controller: {acceleration_cutoff_hz: 20.0, acceleration_filter_order: 2}
+      impedance_controller: {desired_acceleration_cutoff_hz: 20.0}
   - label: unfiltered
     params:
       force_sensor: {filter_order: 0}
-      impedance_controller: {acceleration_cutoff_hz: 450.0, acceleration_filter_order: 1}
+      impedance_controller: {desired_acceleration_cutoff_hz: 0.0}
+  - label: filtered, noise x10
+    params:
+      force_sensor: {filter_order: 2, cutoff_hz: 20.0}
+      impedance_controller: {desired_acceleration_cutoff_hz: 20.0}
+      haptic_device: {force_sensor: {noise_std_v: 0.02}}
+  - label: unfiltered, noise x10
+    params:
+      force_sensor: {filter_order: 0}
+      impedance_controller: {desired_acceleration_cutoff_hz: 0.0}
+      haptic_device: {force_sensor: {noise_std_v: 0.02}}
 report: noise
-short: {duration: 0.6, settle_s: 0.2}
+short: {duration: 0.6, settle_s: 0.2, sweep: [0, 1]}
 demo: {duration: 1.5}
