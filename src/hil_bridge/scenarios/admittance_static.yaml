@@ -1,16 +1,20 @@
 # The static two-spring holds of static_holds.yaml under admittance control (seed 003): the
 # measured force drives the virtual_env's two-spring object, whose motion the velocity loop
-# tracks. Same points and measures, for a side-by-side table with the impedance holds.
+# tracks. Same points and measures, for a side-by-side table with the impedance holds. The hand is
+# softer than in static_holds (800 N/m): with 2000 N/m the coupled hand and admittance loop rings
+# and diverges within a few holds. Expect the measured force below the VE force at the tool: the
+# PI velocity loop holds the hand's force F only with a position lag |x_tool - x_object| = F / k_i
+# (k_i = 2000 N/m), and the springs are evaluated at the object, the theory at the tool.
 name: admittance_static
 title: Static two-spring holds, admittance control
 reference: thesis 001 Table 5.2 (admittance counterpart)
 controller: admittance
 sample_rate: 1000.0
 params:
-  virtual_env: {model: two_spring, x0: [0.411, 0.0597], B: 20.0}
+  virtual_env: {model: two_spring, x0: [0.411, 0.0597], B: 40.0}
   admittance_controller: {virtual_dynamics_source: virtual_env}
   haptic_device:
-    operator: {k_h: 2000.0, b_h: 150.0}
+    operator: {k_h: 800.0, b_h: 120.0}
 operator:
   profile: hold
   compensate: true
