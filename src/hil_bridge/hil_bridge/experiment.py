@@ -82,6 +82,8 @@ HOLD_AVERAGE_FRACTION = 0.4
 TORQUE_LIMITS = (88.2, 9.8)
 # Thesis cut-off of the acceleration estimate's Butterworth filter [Hz] (section 4.6).
 ACC_CUTOFF_HZ = 20.0
+# Standard deviation of the tool motion along an axis below which no impedance is fitted [m].
+MIN_FIT_MOTION_M = 1e-3
 # Topics the analysis reads.
 ANALYSIS_TOPICS = (
     '/device/ground_truth',
@@ -527,6 +529,10 @@ def analyse_point(point: RunPoint, bag: Path, params: dict[str, dict[str, Any]]
         metrics['sensor_error_n'] = motion_error(f_meas[moving], f_int[moving])['rmse']
         try:
             fit = fit_impedance(x[moving], v[moving], a[moving], f_int[moving])
+            for j in range(2):  # an axis without motion says nothing about M, B, K
+                if np.std(x[moving, j]) < MIN_FIT_MOTION_M:
+                    for key in ('M', 'B', 'K', 'offset', 'r2'):
+                        fit[key][j] = None
             metrics['fit'] = fit
         except np.linalg.LinAlgError:
             pass

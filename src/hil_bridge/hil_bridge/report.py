@@ -53,6 +53,8 @@ DPI = 90
 
 
 def _fmt(value, digits=2) -> str:
+    if value is None:
+        return '-'
     if isinstance(value, float):
         return f'{value:.{digits}f}'
     if isinstance(value, (list, tuple)):
@@ -79,14 +81,13 @@ def headline(scenario, summary: dict) -> str:
         errs = [p.get('motion_error_percent', float('nan')) for p in pts]
         return f'force error {min(errs):.1f} .. {max(errs):.1f} % over {len(pts)} run(s)'
     if kind == 'noise':
-        return '; '.join(
-            f'{p["label"]}: law acceleration peak {max(p.get("acc_law_peak", [0])):.0f} rad/s^2, '
-            f'torque peak {max(p.get("torque_computed_peak", [0])):.1f} Nm, '
-            f'saturated {sum(p.get("saturation_samples", [0]))} samples' for p in pts)
+        return 'peak law acceleration [rad/s^2] / torque [Nm]: ' + '; '.join(
+            f'{p["label"]} {max(p.get("acc_law_peak", [0])):.0f} / '
+            f'{max(p.get("torque_computed_peak", [0])):.1f}' for p in pts)
     if kind == 'extremes':
         return '; '.join(
-            f'{p["label"]}: peak force {p["f_meas_peak_n"]:.3g} N, saturated '
-            f'{sum(p.get("saturation_samples", [0]))} samples' for p in pts)
+            f'{p["label"]}: peak {p["f_meas_peak_n"]:.3g} N at {1000 * p["motion_peak_m"]:.0f} mm,'
+            f' {sum(p.get("saturation_samples", [0]))} saturated samples' for p in pts)
     return ''
 
 
@@ -94,8 +95,8 @@ def scenario_table(summary: dict) -> str:
     """Markdown table of the run points of one scenario."""
     pts = summary['points']
     if pts and 'holds' in pts[0] and len(pts) == 1:
-        rows = [[r['x'], r['y'], r['f_theory'], r['f_meas'], r['error_percent']]
-                for r in pts[0]['holds']]
+        rows = [[f'{r["x"]:.4f}', f'{r["y"]:.4f}', r['f_theory'], r['f_meas'],
+                 r['error_percent']] for r in pts[0]['holds']]
         return _table(['X [m]', 'Y [m]', 'F theory [N]', 'F measured [N]', 'error [%]'],
                       rows)
     header = ['run', 'rate [Hz]']
@@ -135,7 +136,7 @@ def _plot_holds(results, series, out: Path) -> list[Path]:
         data = series[results.index(res)]
         t, x = data['t'], data['x']
         ax.plot(x[:, 0], x[:, 1], color='0.8', lw=0.8, label='tool path')
-        scale = 0.002
+        scale = 0.0005
         for r in rows:
             sel = np.argmin(np.abs(x[:, 0] - r['x']) + np.abs(x[:, 1] - r['y']))
             ft, fm = data['f_theory'][sel], data['f_meas'][sel]
@@ -144,7 +145,7 @@ def _plot_holds(results, series, out: Path) -> list[Path]:
             ax.arrow(r['x'], r['y'], scale * fm[0], scale * fm[1], color='tab:red',
                      width=0.0002, length_includes_head=True)
         ax.scatter(xy[:, 0], xy[:, 1], c='k', s=12, zorder=3)
-        ax.plot([], [], color='tab:blue', label='theory F (2 mm/N)')
+        ax.plot([], [], color='tab:blue', label='theory F (0.5 mm/N)')
         ax.plot([], [], color='tab:red', label='measured F')
         ax.set_xlabel('X [m]')
         ax.set_ylabel('Y [m]')
@@ -379,6 +380,26 @@ def demo_report(summaries: list[dict], wall_s: float) -> str:
     """``report.md`` of a demo: the summary table and links to each scenario's report."""
     lines = ['# Haptic workstation: thesis chapter 5 on the simulated rig', '',
              f'{len(summaries)} scenarios in {wall_s:.0f} s wall.', '', demo_table(summaries), '']
+    by = {s['scenario']: s for s in summaries}
+    if 'static_holds' in by and 'admittance_static' in by:
+        rows = []
+        for a, b in zip(by['static_holds']['points'][0]['holds'],
+                        by['admittance_static']['points'][0]['holds'], strict=False):
+            rows.append([f'{a["x_target"]:.4f}', f'{a["y_target"]:.4f}', a['error_percent'],
+                         b['error_percent']])
+        lines += ['Static holds, error per point (Table 5.2 definition):', '',
+                  _table(['X [m]', 'Y [m]', 'impedance [%]', 'admittance [%]'], rows), '']
+    if 'mb_sweep' in by and 'admittance_mb_sweep' in by:
+        adm = {p['label']: p for p in by['admittance_mb_sweep']['points']}
+        rows = []
+        for p in by['mb_sweep']['points']:
+            key = (float(p.get('M', np.nan)), float(p.get('B', np.nan)))
+            rows.append([p['label'], p.get('zeta'), p.get('motion_error_percent'),
+                         adm.get(p['label'], {}).get('motion_error_percent', '-'),
+                         THESIS_TABLE_5_3.get(key, '-')])
+        lines += ['M-B sweep at K = 200 N/m, force error over the motion:', '',
+                  _table(['run', 'zeta', 'impedance [%]', 'admittance [%]', 'thesis [%]'], rows),
+                  '']
     for s in summaries:
         lines.append(f'- [{s["title"]}]({s["scenario"]}/report.md)')
     return '\n'.join(lines) + '\n'
