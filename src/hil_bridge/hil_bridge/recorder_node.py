@@ -126,6 +126,7 @@ class RecorderNode(Node):
             ).value
         )
         self.add_on_set_parameters_callback(self._on_set)
+        self.add_post_set_parameters_callback(self._after_set)
 
         self.typestore = haptic_typestore()
         self.bag = BagRecorder(self.output, {}, self.typestore, queue_size, storage)
@@ -156,6 +157,15 @@ class RecorderNode(Node):
                         successful=False, reason='discovery_period must be in [0.01, 60] s'
                     )
         return SetParametersResult(successful=True)
+
+    def _after_set(self, params) -> None:
+        for param in params:
+            if param.name == 'discovery_period':
+                self.discovery_period = float(param.value)
+                self.destroy_timer(self._timer)
+                steady = Clock(clock_type=ClockType.STEADY_TIME)
+                self._timer = self.create_timer(self.discovery_period, self.discover,
+                                                clock=steady)
 
     def _subscribe(self, topic: str, msgtype: str) -> None:
         if topic in self._recording:
