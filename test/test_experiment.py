@@ -15,6 +15,7 @@ import math
 import pytest
 
 from hil_bridge import experiment
+from hil_bridge.analysis import load_bag
 from hil_bridge.scenario import ScenarioError, list_scenarios, load_scenario, run_points
 
 SCENARIOS = [p.stem for p in list_scenarios()]
@@ -112,6 +113,11 @@ def test_processes_mode_runs_every_node_as_its_own_process(tmp_path):
         'haptic_device'}
     assert point['samples'] == round(point['duration'] * point['sample_rate'])
     assert len(point['holds']) == 2
+    # The recorder, in its own process, found every node and stored its parameters.
+    rec = load_bag(tmp_path / point['bag'], ['/recorder/parameters'])
+    assert {'/haptic_device', '/force_sensor', '/virtual_env', '/impedance_controller',
+            '/torque_guard', '/recorder'} <= set(rec.parameters)
+    assert rec.parameters['/virtual_env']['model'] == 'two_spring'
 
 
 def test_cli_list(capsys):

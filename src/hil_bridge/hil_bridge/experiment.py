@@ -27,7 +27,6 @@ import re
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -362,7 +361,8 @@ def run_processes(point: RunPoint, bag: Path, realtime: bool = False,
 
     params = graph_params(point, realtime)
     params['recorder'] = _recorder_params(bag, realtime)
-    workdir = Path(tempfile.mkdtemp(prefix='haptic_params_', dir=bag.parent))
+    workdir = bag.parent.parent / 'params' / bag.name  # params files and logs of the processes
+    workdir.mkdir(parents=True, exist_ok=True)
     procs: dict[str, subprocess.Popen] = {}
     logs = {}
     wall0 = time.monotonic()
