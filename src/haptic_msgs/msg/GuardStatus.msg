@@ -31,6 +31,7 @@ uint64 count_length
 uint64 count_stale
 uint64 count_disabled
 uint64 count_startup
+uint64 count_shutdown
 uint64 count_valid
 
 # Samples since the last valid command [samples of the loop clock].

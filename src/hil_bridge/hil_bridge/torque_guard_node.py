@@ -113,6 +113,7 @@ class TorqueGuardNode(Node):
         status.count_stale = c.stale
         status.count_disabled = c.disabled
         status.count_startup = c.startup
+        status.count_shutdown = c.shutdown
         status.count_valid = c.valid
         status.samples_since_valid = min(self.guard.samples_since_valid, 2**32 - 1)
         self._status_pub.publish(status)

@@ -195,6 +195,7 @@ def test_shutdown_hook_sends_acknowledged_zero(h):
     assert _effort(h.out[-1]) == [0.0, 0.0]
     assert stamp_to_ns(h.out[-1].header.stamp) == MS
     h.spin_until(lambda: h.status[-1].intervention == 'shutdown')
+    assert h.status[-1].count_shutdown == 1
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
