@@ -41,6 +41,23 @@ rm -rf "${VENV}"
 if [[ "${MODE}" == "system" ]]; then
   # shellcheck disable=SC1091
   set +u; . "${ROS_DISTRO_PREFIX}/setup.bash"; set -u
+  # Pinocchio, scipy and matplotlib come from the distribution, built against its numpy (the
+  # PyPI Pinocchio wheels need numpy 2, which the system's ROS message modules are not built for).
+  missing=()
+  python3 -c 'import pinocchio' 2>/dev/null || missing+=("ros-jazzy-pinocchio")
+  python3 -c 'import scipy' 2>/dev/null || missing+=("python3-scipy")
+  python3 -c 'import matplotlib' 2>/dev/null || missing+=("python3-matplotlib")
+  python3 -c 'import colcon_core' 2>/dev/null || missing+=("python3-colcon-common-extensions")
+  if [[ ${#missing[@]} -gt 0 ]]; then
+    echo "setup_env: installing ${missing[*]} with apt-get"
+    if [[ "$(id -u)" == "0" ]]; then
+      apt-get install -y "${missing[@]}" || die "apt-get install ${missing[*]} failed"
+    elif sudo -n true 2>/dev/null; then
+      sudo apt-get install -y "${missing[@]}" || die "apt-get install ${missing[*]} failed"
+    else
+      die "this workspace needs ${missing[*]}: run 'sudo apt-get install ${missing[*]}'"
+    fi
+  fi
   python3 -m venv --system-site-packages "${VENV}"
 else
   command -v cmake >/dev/null || die "cmake is needed to build haptic_msgs (apt-get install cmake g++)"
@@ -50,8 +67,16 @@ fi
 # colcon must not crawl the environment's share/ (work-around 3).
 touch "${VENV}/COLCON_IGNORE"
 "${VENV}/bin/python" -m pip install --quiet --upgrade "pip==26.3"
-"${VENV}/bin/python" -m pip install --quiet --no-deps -r "${REQS[0]}"
-"${VENV}/bin/python" -m pip check || die "pip check found inconsistent requirements (see above)"
+if [[ "${MODE}" == "pypi" ]]; then
+  # The lock file lists every distribution, dependencies included.
+  "${VENV}/bin/python" -m pip install --quiet --no-deps -r "${REQS[0]}"
+  "${VENV}/bin/python" -m pip check || die "pip check found inconsistent requirements (see above)"
+else
+  # Keep the system's numpy: the ROS message modules in /opt/ros/jazzy are built against it.
+  constraints="${VENV}/system-constraints.txt"
+  "${VENV}/bin/python" -c 'import numpy; print(f"numpy=={numpy.__version__}")' > "${constraints}"
+  "${VENV}/bin/python" -m pip install --quiet -r "${REQS[0]}" -c "${constraints}"
+fi
 
 if [[ "${MODE}" == "pypi" ]]; then
   py_include="$("${VENV}/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
