@@ -1,60 +1,36 @@
 """admittance_controller node in one process, driven by small test publishers."""
 
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-import rclpy
 from geometry_msgs.msg import WrenchStamped
 from haptic_msgs.msg import ControllerState, VirtualEnvState
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from haptic_controllers.admittance_node import AdmittanceNode
 from haptic_device_sim.arm import ArmModel
 from haptic_device_sim.ros_util import load_params_file, ns_to_stamp, stamp_to_ns
+from haptic_device_sim.testing import NodeHarness
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'admittance.yaml'
 MS = 1_000_000
 Q = [0.3, 1.2]
 
 
-class Harness:
+class Harness(NodeHarness):
     """Plays the device, the force sensor and the VE; records /torque_cmd and ~/state."""
 
-    def __init__(self, overrides=()):
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
+    def setup(self, overrides=()):
         params = load_params_file(CONFIG, 'admittance_controller') + list(overrides)
-        self.node = AdmittanceNode(context=self.ctx, parameter_overrides=params)
-        self.io = rclpy.create_node('harness', context=self.ctx)
-        self.js = self.io.create_publisher(JointState, '/joint_states', 10)
-        self.fs = self.io.create_publisher(WrenchStamped, '/force_sensor/wrench', 10)
-        self.vs = self.io.create_publisher(VirtualEnvState, '/virtual_env/state', 10)
-        self.torque, self.state = [], []
-        self.io.create_subscription(JointState, '/torque_cmd', self.torque.append, 10)
-        self.io.create_subscription(
-            ControllerState, '/admittance_controller/state', self.state.append, 10)
-        self.ex = SingleThreadedExecutor(context=self.ctx)
-        self.ex.add_node(self.node)
-        self.ex.add_node(self.io)
-        pubs = (self.js, self.fs, self.vs)
-        self.spin_until(lambda: all(p.get_subscription_count() for p in pubs)
-                        and self.node.pub_torque.get_subscription_count()
-                        and self.node.pub_state.get_subscription_count())
-
-    def spin_until(self, cond, timeout=5.0):
-        end = time.monotonic() + timeout
-        while not cond():
-            assert time.monotonic() < end, 'timeout'
-            self.ex.spin_once(timeout_sec=0.01)
-
-    def spin_for(self, seconds):
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.ex.spin_once(timeout_sec=0.005)
+        self.node = self.add(AdmittanceNode, parameter_overrides=params)
+        self.js = self.publisher(JointState, '/joint_states')
+        self.fs = self.publisher(WrenchStamped, '/force_sensor/wrench')
+        self.vs = self.publisher(VirtualEnvState, '/virtual_env/state')
+        self.torque = self.record(JointState, '/torque_cmd')
+        self.state = self.record(ControllerState, '/admittance_controller/state')
+        self.wait_for_matched(self.js, self.fs, self.vs, self.node.pub_torque, self.node.pub_state)
 
     def send_joints(self, stamp_ns, q=Q, dq=(0.0, 0.0)):
         m = JointState()
@@ -86,17 +62,11 @@ class Harness:
         self.spin_until(lambda: len(self.torque) > n and len(self.state) > n)
         return self.torque[-1], self.state[-1]
 
-    def close(self):
-        self.node.destroy_node()
-        self.io.destroy_node()
-        rclpy.shutdown(context=self.ctx)
-
 
 @pytest.fixture
 def harness():
-    h = Harness()
-    yield h
-    h.close()
+    with Harness() as h:
+        yield h
 
 
 def test_output_has_the_input_stamp_and_the_state(harness):
@@ -179,8 +149,7 @@ def test_change_breaking_passivity_is_accepted_and_reported(harness):
 
 
 def test_virtual_env_source_uses_the_virtual_object_velocity():
-    h = Harness([Parameter('virtual_dynamics_source', value='virtual_env')])
-    try:
+    with Harness([Parameter('virtual_dynamics_source', value='virtual_env')]) as h:
         arm = ArmModel()
         x = arm.forward_kinematics(np.array(Q))
         h.send_joints(1 * MS)
@@ -193,8 +162,6 @@ def test_virtual_env_source_uses_the_virtual_object_velocity():
         # No hand force, but the virtual object moves at +0.01 m/s: the command pushes along +x.
         expected = arm.jacobian(np.array(Q)).T @ np.array([100.0 * 0.01, 0.0])
         np.testing.assert_allclose(state.terms[0:2], expected, rtol=1e-6)
-    finally:
-        h.close()
 
 
 def test_discrete_instability_is_reported(harness):

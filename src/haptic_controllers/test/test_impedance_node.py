@@ -1,20 +1,18 @@
 """impedance_controller node in one process, driven by small test publishers."""
 
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-import rclpy
 from geometry_msgs.msg import WrenchStamped
 from haptic_msgs.msg import ControllerState, VirtualEnvState
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from haptic_controllers.impedance_node import ImpedanceNode
 from haptic_device_sim.arm import ArmModel
 from haptic_device_sim.ros_util import load_params_file, ns_to_stamp, stamp_to_ns
+from haptic_device_sim.testing import NodeHarness
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'impedance.yaml'
 MS = 1_000_000
@@ -22,41 +20,20 @@ Q = [0.3, 1.2]
 DQ = [0.1, -0.2]
 
 
-class Harness:
+class Harness(NodeHarness):
     """Plays the device, the VE and the force sensor; records /torque_cmd and ~/state."""
 
-    def __init__(self, overrides=()):
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
+    def setup(self, overrides=()):
         params = load_params_file(CONFIG, 'impedance_controller') + list(overrides)
-        self.node = ImpedanceNode(context=self.ctx, parameter_overrides=params)
-        self.io = rclpy.create_node('harness', context=self.ctx)
-        self.js = self.io.create_publisher(JointState, '/joint_states', 10)
-        self.ve = self.io.create_publisher(WrenchStamped, '/virtual_env/wrench', 10)
-        self.fs = self.io.create_publisher(WrenchStamped, '/force_sensor/wrench', 10)
-        self.vs = self.io.create_publisher(VirtualEnvState, '/virtual_env/state', 10)
-        self.torque, self.state = [], []
-        self.io.create_subscription(JointState, '/torque_cmd', self.torque.append, 10)
-        self.io.create_subscription(
-            ControllerState, '/impedance_controller/state', self.state.append, 10)
-        self.ex = SingleThreadedExecutor(context=self.ctx)
-        self.ex.add_node(self.node)
-        self.ex.add_node(self.io)
-        self.spin_until(lambda: all(p.get_subscription_count() for p in
-                                    (self.js, self.ve, self.fs, self.vs))
-                        and self.node.pub_torque.get_subscription_count()
-                        and self.node.pub_state.get_subscription_count())
-
-    def spin_until(self, cond, timeout=5.0):
-        end = time.monotonic() + timeout
-        while not cond():
-            assert time.monotonic() < end, 'timeout'
-            self.ex.spin_once(timeout_sec=0.01)
-
-    def spin_for(self, seconds):
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.ex.spin_once(timeout_sec=0.005)
+        self.node = self.add(ImpedanceNode, parameter_overrides=params)
+        self.js = self.publisher(JointState, '/joint_states')
+        self.ve = self.publisher(WrenchStamped, '/virtual_env/wrench')
+        self.fs = self.publisher(WrenchStamped, '/force_sensor/wrench')
+        self.vs = self.publisher(VirtualEnvState, '/virtual_env/state')
+        self.torque = self.record(JointState, '/torque_cmd')
+        self.state = self.record(ControllerState, '/impedance_controller/state')
+        self.wait_for_matched(self.js, self.ve, self.fs, self.vs,
+                              self.node.pub_torque, self.node.pub_state)
 
     def publish(self, k, ve=None, sensor=None, xdd=None, q=Q, dq=DQ):
         stamp = ns_to_stamp(k * MS)
@@ -90,18 +67,11 @@ class Harness:
         return self.node.set_parameters_atomically(
             [Parameter(k, value=v) for k, v in values.items()])
 
-    def close(self):
-        self.ex.shutdown()
-        self.node.destroy_node()
-        self.io.destroy_node()
-        rclpy.shutdown(context=self.ctx)
-
 
 @pytest.fixture
 def h():
-    harness = Harness()
-    yield harness
-    harness.close()
+    with Harness() as harness:
+        yield harness
 
 
 @pytest.fixture(scope='module')
@@ -227,10 +197,7 @@ def test_variant_change_resets_the_acceleration_estimate(h, arm):
 
 def test_shipped_config_loads_and_declares_every_parameter():
     names = {p.name for p in load_params_file(CONFIG, 'impedance_controller')}
-    harness = Harness()
-    try:
+    with Harness() as harness:
         declared = set(harness.node._parameters)
         assert names <= declared, names - declared
         assert harness.node.get_parameter('variant').value == 'open_loop'
-    finally:
-        harness.close()
