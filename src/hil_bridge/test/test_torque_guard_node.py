@@ -1,22 +1,18 @@
 """torque_guard node in one process: each fault gives the safe output within one sample."""
 
 import math
-import os
 import signal
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
-import rclpy
 from haptic_msgs.msg import GuardStatus
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 
 from haptic_device_sim.ros_util import load_params_file, ns_to_stamp, stamp_to_ns
+from haptic_device_sim.testing import NodeHarness, RosProcess
 from hil_bridge.torque_guard_node import TorqueGuardNode
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'torque_guard.yaml'
@@ -25,39 +21,18 @@ JOINTS = ['joint1', 'joint2']
 TIMEOUT = 4
 
 
-class Harness:
+class Harness(NodeHarness):
     """Plays the device (/joint_states, one per sample) and the controller (/torque_cmd)."""
 
-    def __init__(self, overrides=()):
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
+    def setup(self, overrides=()):
         params = load_params_file(CONFIG, 'torque_guard') + [
             Parameter('watchdog_timeout_samples', value=TIMEOUT)] + list(overrides)
-        self.node = TorqueGuardNode(context=self.ctx, parameter_overrides=params)
-        self.io = rclpy.create_node('harness', context=self.ctx)
-        self.js = self.io.create_publisher(JointState, '/joint_states', 10)
-        self.cmd = self.io.create_publisher(JointState, '/torque_cmd', 10)
-        self.out, self.status = [], []
-        self.io.create_subscription(JointState, '/device/torque_cmd', self.out.append, 10)
-        self.io.create_subscription(GuardStatus, '/torque_guard/status', self.status.append, 10)
-        self.ex = SingleThreadedExecutor(context=self.ctx)
-        self.ex.add_node(self.node)
-        self.ex.add_node(self.io)
-        self.spin_until(lambda: self.js.get_subscription_count()
-                        and self.cmd.get_subscription_count()
-                        and self.node._pub.get_subscription_count()
-                        and self.node._status_pub.get_subscription_count())
-
-    def spin_until(self, cond, timeout=5.0):
-        end = time.monotonic() + timeout
-        while not cond():
-            assert time.monotonic() < end, 'timeout'
-            self.ex.spin_once(timeout_sec=0.01)
-
-    def spin_for(self, seconds):
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.ex.spin_once(timeout_sec=0.005)
+        self.node = self.add(TorqueGuardNode, parameter_overrides=params)
+        self.js = self.publisher(JointState, '/joint_states')
+        self.cmd = self.publisher(JointState, '/torque_cmd')
+        self.out = self.record(JointState, '/device/torque_cmd')
+        self.status = self.record(GuardStatus, '/torque_guard/status')
+        self.wait_for_matched(self.js, self.cmd, self.node._pub, self.node._status_pub)
 
     def sample(self, k, effort=None, names=JOINTS, expect=1):
         """Device publishes sample k; the controller answers with effort (None = silent)."""
@@ -77,18 +52,11 @@ class Harness:
             self.spin_for(0.03)
         return self.out[n:]
 
-    def close(self):
-        self.ex.shutdown()
-        self.node.destroy_node()
-        self.io.destroy_node()
-        rclpy.shutdown(context=self.ctx)
-
 
 @pytest.fixture
 def h():
-    harness = Harness()
-    yield harness
-    harness.close()
+    with Harness() as harness:
+        yield harness
 
 
 def _effort(msg):
@@ -163,17 +131,12 @@ def test_silence_zero_after_watchdog_timeout(h):
 def test_emergency_stop_service(h):
     h.sample(0, expect=0)
     h.sample(1, [2.0, 1.0], expect=2)
-    client = h.io.create_client(SetBool, '/torque_guard/enable')
-    assert client.wait_for_service(timeout_sec=5.0)
     h.sample(2, [2.0, 1.0])
-    fut = client.call_async(SetBool.Request(data=False))
-    h.spin_until(fut.done)
-    assert fut.result().success
+    assert h.call(SetBool, '/torque_guard/enable', SetBool.Request(data=False)).success
     (out,) = h.sample(3, [2.0, 1.0])
     assert _effort(out) == [0.0, 0.0] and h.status[-1].intervention == 'disabled'
     assert h.status[-1].count_disabled == 1 and not h.status[-1].enabled
-    fut = client.call_async(SetBool.Request(data=True))
-    h.spin_until(fut.done)
+    h.call(SetBool, '/torque_guard/enable', SetBool.Request(data=True))
     (out,) = h.sample(4, [2.0, 1.0])
     assert _effort(out) == [2.0, 1.0]
 
@@ -202,20 +165,15 @@ def test_shutdown_hook_sends_acknowledged_zero(h):
 def test_process_sends_zero_on_signal(h, sig):
     """The executable: a last zero-torque command leaves before the process exits."""
     code = 'from hil_bridge.torque_guard_node import main; main()'
-    proc = subprocess.Popen([sys.executable, '-c', code, '--ros-args', '-r', '__node:=guard_proc',
-                             '-p', f'watchdog_timeout_samples:={TIMEOUT}'], env=os.environ.copy())
-    try:
+    with RosProcess([sys.executable, '-c', code], ros_args=[
+            '-r', '__node:=guard_proc', '-p', f'watchdog_timeout_samples:={TIMEOUT}']) as proc:
         h.spin_until(lambda: h.cmd.get_subscription_count() >= 2, timeout=30.0)
         # drive it a few samples with a running controller
         for k in range(5):
             h.sample(k, [4.0, 1.0], expect=0)
         h.spin_until(lambda: any(_effort(m) == [4.0, 1.0] for m in h.out), timeout=10.0)
         n = len(h.out)
-        proc.send_signal(sig)
-        assert proc.wait(timeout=20.0) == 0
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+        assert proc.stop(sig, timeout=20.0) == 0, proc.output
     # acknowledged before the process went away: already here, to be taken from the queue
     h.spin_until(lambda: any(m.intervention == 'shutdown' for m in h.status))
     h.spin_until(lambda: any(_effort(m) == [0.0, 0.0] for m in h.out[n:]))
