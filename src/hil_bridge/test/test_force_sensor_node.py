@@ -1,22 +1,20 @@
 """force_sensor node in one process: calibration, filter, rotation (eqs 5.7/5.8), services."""
 
 import math
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-import rclpy
 from geometry_msgs.msg import WrenchStamped
 from haptic_msgs.msg import AnalogReading
 from haptic_msgs.srv import Calibrate
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from scipy.signal import lfilter, lfilter_zi
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from haptic_device_sim.ros_util import load_params_file, ns_to_stamp, stamp_to_ns
+from haptic_device_sim.testing import NodeHarness
 from hil_bridge.butterworth import design_butterworth
 from hil_bridge.force_sensor_node import ForceSensorNode
 
@@ -26,28 +24,15 @@ OFFSET = (0.09, 0.1)
 MS = 1_000_000
 
 
-class Harness:
-    def __init__(self, overrides):
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
-        self.node = ForceSensorNode(context=self.ctx, parameter_overrides=overrides)
-        self.io = rclpy.create_node('harness', context=self.ctx)
-        self.raw = self.io.create_publisher(AnalogReading, '/force_sensor/raw', 10)
-        self.js = self.io.create_publisher(JointState, '/joint_states', 10)
-        self.out = []
-        self.io.create_subscription(WrenchStamped, '/force_sensor/wrench', self.out.append, 10)
-        self.ex = SingleThreadedExecutor(context=self.ctx)
-        self.ex.add_node(self.node)
-        self.ex.add_node(self.io)
-        self.spin_until(lambda: self.raw.get_subscription_count()
-                        and self.js.get_subscription_count()
-                        and self.node._pub.get_subscription_count())
+class Harness(NodeHarness):
+    """Plays the device (/joint_states) and the A/D board (/force_sensor/raw)."""
 
-    def spin_until(self, cond, timeout=5.0):
-        end = time.monotonic() + timeout
-        while not cond():
-            assert time.monotonic() < end, 'timeout'
-            self.ex.spin_once(timeout_sec=0.01)
+    def setup(self, overrides):
+        self.node = self.add(ForceSensorNode, parameter_overrides=overrides)
+        self.raw = self.publisher(AnalogReading, '/force_sensor/raw')
+        self.js = self.publisher(JointState, '/joint_states')
+        self.out = self.record(WrenchStamped, '/force_sensor/wrench')
+        self.wait_for_matched(self.raw, self.js, self.node._pub)
 
     def send(self, k, volts, q, js_first=True):
         stamp = ns_to_stamp(k * MS)
@@ -62,19 +47,6 @@ class Harness:
         self.spin_until(lambda: len(self.out) > n)
         return self.out[-1]
 
-    def call(self, client_type, name, request):
-        client = self.io.create_client(client_type, name)
-        assert client.wait_for_service(timeout_sec=5.0)
-        future = client.call_async(request)
-        self.spin_until(future.done)
-        return future.result()
-
-    def close(self):
-        self.ex.shutdown()
-        self.node.destroy_node()
-        self.io.destroy_node()
-        rclpy.shutdown(context=self.ctx)
-
 
 @pytest.fixture
 def harness(request):
@@ -82,9 +54,8 @@ def harness(request):
         Parameter('calibration.gain_v_per_n', value=list(GAIN)),
         Parameter('calibration.offset_v', value=list(OFFSET)),
     ] + list(getattr(request, 'param', []))
-    h = Harness(overrides)
-    yield h
-    h.close()
+    with Harness(overrides) as h:
+        yield h
 
 
 @pytest.mark.parametrize('harness', [[Parameter('filter_order', value=0)]], indirect=True)
@@ -119,14 +90,11 @@ def test_filtered_output_equals_lfilter(harness):
 
 def test_shipped_config_loads_and_gives_thesis_defaults():
     params = load_params_file(CONFIG, 'force_sensor')
-    h = Harness(params)
-    try:
+    with Harness(params) as h:
         gain = h.node.get_parameter('calibration.gain_v_per_n').value
         assert np.array(gain) * 4.4482216152605 == pytest.approx([0.0165, 0.0183], rel=1e-12)
         assert h.node.get_parameter('cutoff_hz').value == 20.0
         assert h.node.get_parameter('filter_order').value == 2
-    finally:
-        h.close()
 
 
 @pytest.mark.parametrize(
@@ -201,11 +169,8 @@ def test_calibrate_service_fits_applies_and_saves(harness, tmp_path):
     np.testing.assert_allclose(harness.node.get_parameter('calibration.gain_v_per_n').value, gain)
     assert (tmp_path / 'cal.yaml').is_file()
     # the saved file is loaded by a new node through calibration_file
-    h2 = Harness([Parameter('calibration_file', value=str(tmp_path / 'cal.yaml'))])
-    try:
+    with Harness([Parameter('calibration_file', value=str(tmp_path / 'cal.yaml'))]) as h2:
         np.testing.assert_allclose(h2.node.get_parameter('calibration.offset_v').value, offset)
-    finally:
-        h2.close()
     bad = Calibrate.Request(channel_names=['fx', 'fy'], known_force_n=[1.0, 1.0, 1.0, 1.0],
                             mean_voltage_v=[0.1, 0.1, 0.2, 0.2])
     reply = harness.call(Calibrate, '/force_sensor/calibrate', bad)
