@@ -6,15 +6,14 @@ import time
 
 import numpy as np
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from haptic_msgs.msg import AnalogReading, LoopTiming
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from haptic_device_sim.ros_util import ns_to_stamp, stamp_to_ns
+from haptic_device_sim.testing import NodeHarness
 from hil_bridge.udp_protocol import (
     FLAG_LOCKSTEP,
     NO_SEQUENCE,
@@ -51,47 +50,35 @@ class CountingModel:
         return TargetSample(self.t, tuple(self.enc), tuple(self.adc))
 
 
-class Harness:
+class Harness(NodeHarness):
     """The rig node plus a controller that answers each sample with EFFORT."""
 
-    def __init__(self, target_port, **params):
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
+    io_name = 'controller'
+    spin_timeout = 10.0
+    spin_step = 0.005
+
+    def setup(self, target_port, **params):
         overrides = [Parameter('target_port', value=target_port),
                      Parameter('local_port', value=0),
                      Parameter('resolver.counter_bits', value=BITS),
                      Parameter('status_period_samples', value=50)]
         overrides += [Parameter(k, value=v) for k, v in params.items()]
-        self.node = UdpRigNode(context=self.ctx, parameter_overrides=overrides)
-        self.io = rclpy.create_node('controller', context=self.ctx)
-        self.cmd = self.io.create_publisher(JointState, '/device/torque_cmd', 10)
-        self.js, self.raw, self.clock, self.timing, self.status = [], [], [], [], []
+        self.node = self.add(UdpRigNode, parameter_overrides=overrides)
+        self.cmd = self.publisher(JointState, '/device/torque_cmd')
         self.answer = True
-        self.io.create_subscription(JointState, '/joint_states', self._on_js, 10)
-        self.io.create_subscription(AnalogReading, '/force_sensor/raw', self.raw.append, 10)
-        self.io.create_subscription(Clock, '/clock', self.clock.append, 10)
-        self.io.create_subscription(LoopTiming, '/device/timing', self.timing.append, 10)
-        self.io.create_subscription(DiagnosticArray, '/udp_rig/status', self.status.append, 10)
-        self.ex = SingleThreadedExecutor(context=self.ctx)
-        self.ex.add_node(self.node)
-        self.ex.add_node(self.io)
-        self.spin_until(lambda: self.cmd.get_subscription_count()
-                        and self.node._pub_joints.get_subscription_count()
-                        and self.node._pub_status.get_subscription_count()
-                        and self.node._pub_raw.get_subscription_count())
+        self.js = self.record(JointState, '/joint_states', callback=self._on_js)
+        self.raw = self.record(AnalogReading, '/force_sensor/raw')
+        self.clock = self.record(Clock, '/clock')
+        self.timing = self.record(LoopTiming, '/device/timing')
+        self.status = self.record(DiagnosticArray, '/udp_rig/status')
+        self.wait_for_matched(self.cmd, self.node._pub_joints, self.node._pub_status,
+                              self.node._pub_raw)
 
     def _on_js(self, msg):
-        self.js.append(msg)
         if self.answer:
             cmd = JointState(name=['joint1', 'joint2'], effort=list(EFFORT))
             cmd.header.stamp = msg.header.stamp
             self.cmd.publish(cmd)
-
-    def spin_until(self, cond, timeout=10.0):
-        end = time.monotonic() + timeout
-        while not cond():
-            assert time.monotonic() < end, 'timeout'
-            self.ex.spin_once(timeout_sec=0.005)
 
     def recv(self, sock, timeout=2.0):
         """A datagram from the fake target's socket, spinning the graph meanwhile."""
@@ -102,13 +89,7 @@ class Harness:
                 return sock.recvfrom(2048)
             except TimeoutError:
                 assert time.monotonic() < end, 'no datagram'
-                self.ex.spin_once(timeout_sec=0.002)
-
-    def close(self):
-        self.ex.shutdown()
-        self.node.destroy_node()
-        self.io.destroy_node()
-        rclpy.shutdown(context=self.ctx)
+                self.executor.spin_once(timeout_sec=0.002)
 
 
 def test_conversion_and_lockstep_exchange():
@@ -204,9 +185,7 @@ def test_target_silence_stops_the_loop_safely():
         assert h.node.silent and h.node.link_counts()['silences'] == 1
         # frames after the silence are not published until ~/start
         sock.sendto(encode_state(StateFrame(3, 4 * MS, (0, 0), (0, 0))), host)
-        end = time.monotonic() + 0.2
-        while time.monotonic() < end:
-            h.ex.spin_once(timeout_sec=0.01)
+        h.spin_for(0.2, step=0.01)
         assert len(h.js) == 3
         # a command for an unknown stamp is refused
         bad = JointState(name=['joint1', 'joint2'], effort=[1.0, 1.0])
@@ -296,9 +275,7 @@ def test_lockstep_target_waiting_for_the_graph_is_not_silence():
         _, host = h.recv(sock)
         sock.sendto(encode_state(StateFrame(0, MS, (0, 0), (0, 0), flags=FLAG_LOCKSTEP)), host)
         h.spin_until(lambda: len(h.js) == 1)
-        end = time.monotonic() + 0.5  # the graph is slow: the target waits for it, no fault
-        while time.monotonic() < end:
-            h.ex.spin_once(timeout_sec=0.01)
+        h.spin_for(0.5, step=0.01)  # the graph is slow: the target waits for it, no fault
         assert not h.node.silent
         cmd = JointState(name=['joint1', 'joint2'], effort=[1.0, 0.0])
         cmd.header.stamp = h.js[0].header.stamp
