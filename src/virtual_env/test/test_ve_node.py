@@ -1,20 +1,18 @@
 """virtual_env node in one process: driven by test publishers, and with the device in lockstep."""
 
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-import rclpy
 from geometry_msgs.msg import WrenchStamped
 from haptic_msgs.msg import VirtualEnvState
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from haptic_device_sim.arm import ArmModel
 from haptic_device_sim.ros_util import load_params_file, ns_to_stamp, stamp_to_ns
+from haptic_device_sim.testing import NodeHarness
 from virtual_env.models import zoh_second_order
 from virtual_env.ve_node import VirtualEnvNode
 
@@ -28,39 +26,17 @@ def _xy(v):
     return np.array([v.x, v.y])
 
 
-class Harness:
+class Harness(NodeHarness):
     """Plays the device and the force sensor; records the VE's wrench and state."""
 
-    def __init__(self, overrides=()):
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
+    def setup(self, overrides=()):
         params = load_params_file(CONFIG, 'virtual_env') + list(overrides)
-        self.node = VirtualEnvNode(context=self.ctx, parameter_overrides=params)
-        self.io = rclpy.create_node('harness', context=self.ctx)
-        self.js = self.io.create_publisher(JointState, '/joint_states', 10)
-        self.fs = self.io.create_publisher(WrenchStamped, '/force_sensor/wrench', 10)
-        self.wrench, self.state = [], []
-        self.io.create_subscription(WrenchStamped, '/virtual_env/wrench', self.wrench.append, 10)
-        self.io.create_subscription(VirtualEnvState, '/virtual_env/state', self.state.append, 10)
-        self.ex = SingleThreadedExecutor(context=self.ctx)
-        self.ex.add_node(self.node)
-        self.ex.add_node(self.io)
-        self.spin_until(lambda: self.js.get_subscription_count()
-                        and self.fs.get_subscription_count()
-                        and self.node.pub_wrench.get_subscription_count()
-                        and self.node.pub_state.get_subscription_count())
-
-    def close(self):
-        self.ex.shutdown()
-        self.node.destroy_node()
-        self.io.destroy_node()
-        rclpy.shutdown(context=self.ctx)
-
-    def spin_until(self, cond, timeout=5.0):
-        end = time.monotonic() + timeout
-        while not cond():
-            assert time.monotonic() < end, 'timeout'
-            self.ex.spin_once(timeout_sec=0.01)
+        self.node = self.add(VirtualEnvNode, parameter_overrides=params)
+        self.js = self.publisher(JointState, '/joint_states')
+        self.fs = self.publisher(WrenchStamped, '/force_sensor/wrench')
+        self.wrench = self.record(WrenchStamped, '/virtual_env/wrench')
+        self.state = self.record(VirtualEnvState, '/virtual_env/state')
+        self.wait_for_matched(self.js, self.fs, self.node.pub_wrench, self.node.pub_state)
 
     def publish(self, k, x, v=(0.0, 0.0), sensor=None):
         """Sample k (stamp k ms) with the tool at ``x`` [m] moving at ``v`` [m/s]."""
@@ -86,9 +62,8 @@ class Harness:
 
 @pytest.fixture
 def harness():
-    h = Harness([Parameter('x0', value=list(X0))])
-    yield h
-    h.close()
+    with Harness([Parameter('x0', value=list(X0))]) as h:
+        yield h
 
 
 def test_impedance_wrench_has_the_input_stamp_and_the_mbk_force(harness):
@@ -184,11 +159,7 @@ def test_reset_service_restarts_the_object_at_the_tool(harness):
         harness.publish(k, X0, sensor=(1.0, -2.0))
     moved = harness.state[-1]
     assert moved.velocity.x < 0.0 < moved.velocity.y
-    client = harness.io.create_client(Trigger, '/virtual_env/reset')
-    harness.spin_until(client.service_is_ready)
-    future = client.call_async(Trigger.Request())
-    harness.spin_until(future.done)
-    assert future.result().success
+    assert harness.call(Trigger, '/virtual_env/reset', Trigger.Request()).success
     harness.publish(4, (0.31, 0.08), sensor=(0.0, 0.0))
     s = harness.state[-1]
     # restarted at rest at the tool, e = x - x0 = (0.01, -0.02), then one free period:
@@ -202,21 +173,13 @@ def test_reset_service_restarts_the_object_at_the_tool(harness):
 
 
 def test_x0_defaults_to_the_first_tool_position():
-    h = Harness()
-    try:
+    with Harness() as h:
         h.publish(1, (0.31, 0.08))
         h.publish(2, (0.32, 0.07))
         np.testing.assert_allclose(_xy(h.wrench[0].wrench.force), [0.0, 0.0], atol=1e-9)
         np.testing.assert_allclose(_xy(h.wrench[1].wrench.force), [-2.0, 2.0], atol=1e-9)
-    finally:
-        h.close()
 
 
 def test_bad_config_at_start_is_refused():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    try:
-        with pytest.raises(ValueError, match='M = -2.0 refused'):
-            VirtualEnvNode(context=ctx, parameter_overrides=[Parameter('M', value=-2.0)])
-    finally:
-        rclpy.shutdown(context=ctx)
+    with NodeHarness() as h, pytest.raises(ValueError, match='M = -2.0 refused'):
+        h.add(VirtualEnvNode, parameter_overrides=[Parameter('M', value=-2.0)])
