@@ -330,7 +330,7 @@ def write_report(scenario, summary: dict, figures: list[Path], out: Path) -> Pat
     if scenario.report == 'holds':
         lines += ['Thesis Table 5.2 for comparison:', '',
                   _table(['X [m]', 'Y [m]', 'theory [N]', 'measured [N]', 'error [%]'],
-                         [list(r) for r in THESIS_TABLE_5_2]), '']
+                         [[f'{v:g}' for v in r] for r in THESIS_TABLE_5_2]), '']
     if scenario.report == 'mb_sweep':
         rows = []
         for p in pts:
