@@ -192,7 +192,7 @@ class NodeHarness:
         self,
         cond: Callable[[], Any],
         timeout: float | None = None,
-        message: str = 'timeout',
+        message: str | Callable[[], str] = 'timeout',
         process: RosProcess | None = None,
     ) -> None:
         """Spin the executor until ``cond()`` is true.
@@ -200,7 +200,8 @@ class NodeHarness:
         Args:
             cond: the condition, checked before each ``spin_once``.
             timeout: wall-clock limit [s] (default: the class attribute ``spin_timeout``).
-            message: the ``AssertionError`` message on timeout.
+            message: the ``AssertionError`` message on timeout, or a callable that makes it then
+                (e.g. ``lambda: f'{len(received)} received'``).
             process: fail at once, with its output, when this process has ended meanwhile.
 
         Raises:
@@ -211,7 +212,7 @@ class NodeHarness:
             if process is not None:
                 process.assert_running()
             if time.monotonic() >= end:
-                raise AssertionError(message)
+                raise AssertionError(message() if callable(message) else message)
             self.executor.spin_once(timeout_sec=self.spin_step)
 
     def spin_for(self, seconds: float, step: float = 0.005) -> None:
@@ -347,7 +348,7 @@ class RosProcess:
     def assert_running(self) -> None:
         """Raise ``AssertionError`` with the process's output when it has exited."""
         if self.popen.poll() is not None:
-            self.output = self.popen.communicate()[0] or ''
+            self.output += self.popen.communicate()[0] or ''
             raise AssertionError(
                 f'{self.name} exited with {self.popen.returncode}:\n{self.output}')
 
@@ -361,10 +362,10 @@ class RosProcess:
         if self.popen.poll() is None:
             self.popen.send_signal(sig)
         try:
-            self.output = self.popen.communicate(timeout=timeout)[0] or ''
+            self.output += self.popen.communicate(timeout=timeout)[0] or ''
         except subprocess.TimeoutExpired:
             self.popen.kill()
-            self.output = self.popen.communicate()[0] or ''
+            self.output += self.popen.communicate()[0] or ''
             raise AssertionError(f'{self.name} did not stop on {signal.Signals(sig).name} '
                                  f'within {timeout} s:\n{self.output}') from None
         return self.popen.returncode

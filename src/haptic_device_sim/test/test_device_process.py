@@ -6,86 +6,43 @@ closes the lockstep loop from this process for a few samples, and checks that SI
 cleanly.
 """
 
-import os
 import signal
-import subprocess
-import time
-from pathlib import Path
 
 import pytest
-import rclpy
-from ament_index_python.packages import PackageNotFoundError, get_package_prefix
-from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from haptic_device_sim.ros_util import stamp_to_ns
+from haptic_device_sim.testing import NodeHarness, RosProcess, installed
 
 START_TIMEOUT_S = 60.0
 SAMPLES = 20
 
 
-def _installed():
-    try:
-        prefix = Path(get_package_prefix('haptic_device_sim'))
-    except PackageNotFoundError:
-        pytest.fail('haptic_device_sim is not installed (run through `make test`)')
-    exe = prefix / 'lib' / 'haptic_device_sim' / 'device_node'
-    config = prefix / 'share' / 'haptic_device_sim' / 'config' / 'device.yaml'
-    urdf = prefix / 'share' / 'haptic_device_sim' / 'urdf' / 'two_link_arm.urdf'
-    assert exe.is_file() and os.access(exe, os.X_OK), f'{exe} missing or not executable'
-    assert config.is_file() and urdf.is_file(), f'{config} or {urdf} missing'
-    return exe, config
-
-
 def test_installed_executable_runs_the_lockstep_loop():
-    exe, config = _installed()
-    proc = subprocess.Popen([str(exe), '--ros-args', '--params-file', str(config)],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    node = rclpy.create_node('device_process_probe', context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-    try:
-        states = []
-        pub = node.create_publisher(JointState, '/device/torque_cmd', 10)
+    exe, config, _urdf = installed('haptic_device_sim', 'device_node', 'config/device.yaml',
+                                   'urdf/two_link_arm.urdf', on_missing=pytest.fail)
+    with RosProcess(exe, params_file=config) as proc:
+        with NodeHarness(io_name='device_process_probe') as h:
+            pub = h.publisher(JointState, '/device/torque_cmd')
 
-        def on_state(msg):
-            states.append(msg)
-            cmd = JointState(name=['joint1', 'joint2'], effort=[0.5, 0.05])
-            cmd.header.stamp = msg.header.stamp
-            if len(states) < SAMPLES:
-                pub.publish(cmd)
+            def on_state(msg):
+                cmd = JointState(name=['joint1', 'joint2'], effort=[0.5, 0.05])
+                cmd.header.stamp = msg.header.stamp
+                if len(states) < SAMPLES:
+                    pub.publish(cmd)
 
-        sub = node.create_subscription(JointState, '/joint_states', on_state, 10)
-        client = node.create_client(Trigger, '/haptic_device/start')
-        end = time.monotonic() + START_TIMEOUT_S
-        while not (pub.get_subscription_count() and sub.get_publisher_count()
-                   and client.service_is_ready()):
-            assert proc.poll() is None, proc.communicate()[0]
-            assert time.monotonic() < end, 'device_node did not come up'
-            ex.spin_once(timeout_sec=0.05)
-        future = client.call_async(Trigger.Request())
-        end = time.monotonic() + 20.0
-        while len(states) < SAMPLES:
-            assert time.monotonic() < end, f'{len(states)} samples received'
-            ex.spin_once(timeout_sec=0.05)
-        assert future.done() and future.result().success
-        assert [stamp_to_ns(s.header.stamp) for s in states] == [
-            k * 1_000_000 for k in range(1, SAMPLES + 1)
-        ]
-        assert states[-1].effort[0] > 0.0
-    finally:
-        ex.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-        try:
-            out = proc.communicate(timeout=15.0)[0]
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            out = proc.communicate()[0]
-            pytest.fail(f'device_node did not stop on SIGINT:\n{out}')
-    assert proc.returncode == 0, out
+            states = h.record(JointState, '/joint_states', callback=on_state)
+            client = h.io.create_client(Trigger, '/haptic_device/start')
+            h.spin_until(lambda: h.matched(pub, states) and client.service_is_ready(),
+                         timeout=START_TIMEOUT_S, message='device_node did not come up',
+                         process=proc)
+            future = client.call_async(Trigger.Request())
+            h.spin_until(lambda: len(states) >= SAMPLES, timeout=20.0,
+                         message=lambda: f'{len(states)} samples received')
+            assert future.done() and future.result().success
+            assert [stamp_to_ns(s.header.stamp) for s in states] == [
+                k * 1_000_000 for k in range(1, SAMPLES + 1)
+            ]
+            assert states[-1].effort[0] > 0.0
+        assert proc.stop(signal.SIGINT) == 0, proc.output
