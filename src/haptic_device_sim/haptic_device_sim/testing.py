@@ -1,6 +1,6 @@
 """Test scaffolding shared by the workstation's node tests (every package depends on this one).
 
-Two tools, both free of pytest and of module-level state:
+Free of pytest and of module-level state:
 
 * :class:`NodeHarness`: a private rclpy context (``rclpy.Context()``, so that tests share no
   global state), a ``SingleThreadedExecutor``, a test node ``io`` that plays the node's peers
@@ -11,6 +11,8 @@ Two tools, both free of pytest and of module-level state:
 * :class:`RosProcess` and :func:`installed`: an installed executable started in its own process
   as ``ros2 run`` starts it (``<prefix>/lib/<package>/<exe> --ros-args --params-file ...``), with
   its output captured, and stopped with a signal (:meth:`RosProcess.stop`).
+* :func:`private_context`: just a private, initialised context (for tests that build their own
+  graph, e.g. with :class:`haptic_device_sim.lockstep.LockstepGraph`).
 
 A failed wait raises ``AssertionError`` with a message, so a test fails (not errors) on it.
 
@@ -49,18 +51,39 @@ import os
 import signal
 import subprocess
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import rclpy
 from rclpy.client import Client
+from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.subscription import Subscription
 
-__all__ = ['NodeHarness', 'Received', 'RosProcess', 'installed']
+__all__ = ['NodeHarness', 'Received', 'RosProcess', 'installed', 'private_context']
+
+
+@contextmanager
+def private_context() -> Iterator[Context]:
+    """A new ``rclpy.Context``, initialised, shut down when the block ends.
+
+    Usage, a pytest fixture::
+
+        @pytest.fixture
+        def ctx():
+            with private_context() as context:
+                yield context
+    """
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        yield context
+    finally:
+        rclpy.shutdown(context=context)
 
 
 class Received(list):

@@ -17,6 +17,7 @@ from haptic_device_sim.device_node import DeviceNode
 from haptic_device_sim.errors import DeviceSimError
 from haptic_device_sim.lockstep import LockstepGraph
 from haptic_device_sim.ros_util import load_params_file, stamp_to_ns
+from haptic_device_sim.testing import private_context
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'device.yaml'
 TAU = (1.0, 0.1)
@@ -24,10 +25,8 @@ TAU = (1.0, 0.1)
 
 @pytest.fixture
 def ctx():
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    yield context
-    rclpy.shutdown(context=context)
+    with private_context() as context:
+        yield context
 
 
 def params(**extra):

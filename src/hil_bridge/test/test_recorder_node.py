@@ -5,11 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-import rclpy
 import yaml
 from rclpy.parameter import Parameter
 
 from haptic_device_sim.ros_util import load_params_file
+from haptic_device_sim.testing import private_context
 from hil_bridge.recorder import DEFAULT_TOPICS
 from hil_bridge.recorder_node import RecorderNode
 
@@ -18,10 +18,8 @@ CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'recorder.yaml'
 
 @pytest.fixture
 def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.shutdown(context=ctx)
+    with private_context() as ctx:
+        yield ctx
 
 
 def test_shipped_config_and_validation(context, tmp_path):

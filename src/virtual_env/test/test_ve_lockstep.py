@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import rclpy
 from geometry_msgs.msg import WrenchStamped
 from haptic_msgs.msg import VirtualEnvState
 from rclpy.node import Node
@@ -20,6 +19,7 @@ from haptic_device_sim.arm import ArmModel
 from haptic_device_sim.device_node import DeviceNode
 from haptic_device_sim.lockstep import LockstepGraph
 from haptic_device_sim.ros_util import load_params_file
+from haptic_device_sim.testing import private_context
 from hil_bridge.force_sensor_node import ForceSensorNode
 from virtual_env.models import zoh_second_order
 from virtual_env.ve_node import VirtualEnvNode
@@ -50,26 +50,24 @@ class ZeroTorque(Node):
 
 @pytest.fixture
 def graph():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
     device_params = load_params_file(DEVICE_CONFIG, 'haptic_device') + [
         Parameter('operator.profile', value='sinusoid'),
         Parameter('operator.sinusoid_frequency', value=2.0),
     ]
-    nodes = [
-        DeviceNode(context=ctx, parameter_overrides=device_params),
-        ForceSensorNode(context=ctx, parameter_overrides=load_params_file(
-            SENSOR_CONFIG, 'force_sensor') + SIM_TIME),
-        VirtualEnvNode(context=ctx, parameter_overrides=load_params_file(
-            VE_CONFIG, 'virtual_env') + SIM_TIME),
-        ZeroTorque(context=ctx),
-    ]
-    g = LockstepGraph(nodes, context=ctx)
-    try:
-        yield g
-    finally:
-        g.close(destroy_nodes=True)
-        rclpy.shutdown(context=ctx)
+    with private_context() as ctx:
+        nodes = [
+            DeviceNode(context=ctx, parameter_overrides=device_params),
+            ForceSensorNode(context=ctx, parameter_overrides=load_params_file(
+                SENSOR_CONFIG, 'force_sensor') + SIM_TIME),
+            VirtualEnvNode(context=ctx, parameter_overrides=load_params_file(
+                VE_CONFIG, 'virtual_env') + SIM_TIME),
+            ZeroTorque(context=ctx),
+        ]
+        g = LockstepGraph(nodes, context=ctx)
+        try:
+            yield g
+        finally:
+            g.close(destroy_nodes=True)
 
 
 def test_ve_in_lockstep_with_the_device(graph):
