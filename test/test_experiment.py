@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 
+import numpy as np
 import pytest
 
 from hil_bridge import experiment
@@ -118,6 +119,42 @@ def test_processes_mode_runs_every_node_as_its_own_process(tmp_path):
     assert {'/haptic_device', '/force_sensor', '/virtual_env', '/impedance_controller',
             '/torque_guard', '/recorder'} <= set(rec.parameters)
     assert rec.parameters['/virtual_env']['model'] == 'two_spring'
+
+
+def test_realtime_short_run_produces_its_metrics_and_the_device_timing(tmp_path):
+    """static_holds short (1.2 s) with the device on the wall clock, every node in this process.
+
+    The in-process graph need not keep up with 1 kHz: deadline misses are a figure to print, not a
+    pass/fail on speed. What must hold: the metrics, report and plots are written, the hold table
+    has its rows, and the device published its realtime timing (clock mode, sample index, stamps
+    one period apart per sample, a non-decreasing deadline-miss count).
+    """
+    summary = experiment.run_scenario('static_holds', tmp_path, realtime=True, short=True,
+                                      progress=False)
+    assert (tmp_path / 'metrics.json').is_file() and (tmp_path / 'report.md').is_file()
+    assert list(tmp_path.glob('*.png'))
+    stored = json.loads((tmp_path / 'metrics.json').read_text())
+    assert stored['mode'] == summary['mode'] == 'in-process, realtime'
+    (point,) = stored['points']
+    assert point['recorder_dropped'] == 0
+    assert len(point['holds']) == 2
+    for row in point['holds']:
+        assert row['f_theory'] > 5.0  # the springs are stretched at every hold point
+        assert math.isfinite(row['f_meas']) and math.isfinite(row['error_percent'])
+    timing = load_bag(tmp_path / point['bag'], ['/device/timing'])['/device/timing']
+    samples, stamps = timing['sample'], timing['stamp']
+    assert len(samples) > 0 and set(timing['clock_mode']) == {'realtime'}
+    assert np.all(np.diff(samples) > 0)
+    period_ns = round(1e9 / point['sample_rate'])
+    assert np.array_equal(np.diff(stamps), np.diff(samples) * period_ns)
+    misses = timing['deadline_misses']
+    assert np.all(np.diff(misses) >= 0) and 0 <= misses[-1] <= samples[-1]
+    assert np.all(np.isfinite(timing['lateness']))
+    assert point['run']['samples'] >= samples[-1]
+    print(f'\nrealtime static_holds short: {point["run"]["samples"]} device samples in '
+          f'{point["run"]["run_wall_s"]:.2f} s wall, deadline misses {misses[-1]} of '
+          f'{samples[-1]}, lateness median {np.median(timing["lateness"]) * 1e3:.3f} ms, '
+          f'{point["samples"]} complete samples analysed')
 
 
 def test_cli_list(capsys):
