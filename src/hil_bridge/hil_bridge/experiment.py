@@ -528,7 +528,14 @@ def analyse_point(point: RunPoint, bag: Path, params: dict[str, dict[str, Any]]
         metrics['force_rms_theory_n'] = err['rms_theory']
         metrics['sensor_error_n'] = motion_error(f_meas[moving], f_int[moving])['rmse']
         try:
-            fit = fit_impedance(x[moving], v[moving], a[moving], f_int[moving])
+            single = point.operator['profile'] == 'sinusoid'
+            # One frequency: a = -w^2 x, so M and K are not separable; fit B and the dynamic
+            # stiffness K - M w^2 instead.
+            fit = fit_impedance(x[moving], v[moving], a[moving], f_int[moving],
+                                terms=('B', 'K') if single else ('M', 'B', 'K'))
+            if single:
+                fit['M'] = [None, None]
+                fit['dynamic_stiffness_hz'] = float(point.operator.get('frequency_hz', 0.5))
             for j in range(2):  # an axis without motion says nothing about M, B, K
                 if np.std(x[moving, j]) < MIN_FIT_MOTION_M:
                     for key in ('M', 'B', 'K', 'offset', 'r2'):

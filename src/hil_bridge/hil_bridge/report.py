@@ -354,9 +354,21 @@ def write_report(scenario, summary: dict, figures: list[Path], out: Path) -> Pat
                   _table(['run', 'acc raw [rad/s^2]', 'acc 20 Hz [rad/s^2]',
                           'law qdd_d [rad/s^2]', 'peak tc [Nm]', 'saturated [samples]',
                           'guard clips'], rows), '']
-    fits = [(p['label'], p['fit']) for p in pts if 'fit' in p]
-    if fits:
-        rows = [[label, f['M'], f['B'], f['K']] for label, f in fits]
+    fits = [p for p in pts if 'fit' in p]
+    dynamic = [p for p in fits if p['fit'].get('dynamic_stiffness_hz')]
+    if dynamic:
+        hz = dynamic[0]['fit']['dynamic_stiffness_hz']
+        w2 = (2 * np.pi * hz) ** 2
+        rows = [[p['label'], p['fit']['B'], p['fit']['K'],
+                 p['K'] - p['M'] * w2 if isinstance(p.get('K'), float | int)
+                 and isinstance(p.get('M'), float | int) else '-'] for p in dynamic]
+        lines += [f'Rendered impedance, least squares F = -(B v + K_dyn x) + c on the ground '
+                  f'truth (per axis x, y). The hand moves at one frequency ({hz:g} Hz), where '
+                  'a = -w^2 x: M and K cannot be separated, only the dynamic stiffness '
+                  'K_dyn = K - M w^2 can.', '',
+                  _table(['run', 'B [Ns/m]', 'K_dyn [N/m]', 'set K - M w^2 [N/m]'], rows), '']
+    elif fits:
+        rows = [[p['label'], p['fit']['M'], p['fit']['B'], p['fit']['K']] for p in fits]
         lines += ['Rendered impedance, least squares F = -(M a + B v + K x) + c on the '
                   'ground truth (per axis x, y):', '',
                   _table(['run', 'M [kg]', 'B [Ns/m]', 'K [N/m]'], rows), '']
