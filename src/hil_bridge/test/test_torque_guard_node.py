@@ -167,7 +167,11 @@ def test_process_sends_zero_on_signal(h, sig):
     code = 'from hil_bridge.torque_guard_node import main; main()'
     with RosProcess([sys.executable, '-c', code], ros_args=[
             '-r', '__node:=guard_proc', '-p', f'watchdog_timeout_samples:={TIMEOUT}']) as proc:
-        h.spin_until(lambda: h.cmd.get_subscription_count() >= 2, timeout=30.0)
+        # both guards matched both ways: the process's outputs reach this harness too
+        h.spin_until(lambda: h.cmd.get_subscription_count() >= 2
+                     and h.js.get_subscription_count() >= 2
+                     and h.out.subscription.get_publisher_count() >= 2
+                     and h.status.subscription.get_publisher_count() >= 2, timeout=30.0)
         # drive it a few samples with a running controller
         for k in range(5):
             h.sample(k, [4.0, 1.0], expect=0)
