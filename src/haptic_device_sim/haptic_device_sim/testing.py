@@ -27,7 +27,12 @@ Usage, a node test::
             self.torque = self.record(JointState, '/torque_cmd')
             self.wait_for_matched(self.js, self.node.pub_torque)
 
-    with Harness() as h:                       # or a fixture: yield Harness(); then close()
+    @pytest.fixture
+    def h():
+        with Harness() as harness:             # closed after the test, even when it fails
+            yield harness
+
+    def test_x(h):
         h.js.publish(msg)
         h.spin_until(lambda: h.torque)         # AssertionError('timeout') after 5 s
 
@@ -329,8 +334,10 @@ class RosProcess:
 
     Started at construction as ``argv... --ros-args [--params-file params_file] [ros_args...]``
     (``--ros-args`` only when there are ROS arguments), with stdout and stderr together in one
-    pipe that :meth:`stop` reads. As a context manager, leaving the block stops the process if it
-    still runs (SIGINT, then SIGKILL) and reports nothing; call :meth:`stop` to check the exit.
+    pipe that :meth:`stop` reads (so the process should not log more than a pipe holds, ~64 KiB,
+    before it is stopped: it would block on its output). As a context manager, leaving the block
+    stops the process if it still runs (SIGINT, then SIGKILL) and reports nothing; call
+    :meth:`stop` to check the exit.
 
     Args:
         argv: the program and its own arguments (``exe``, ``[exe]``,
@@ -363,10 +370,6 @@ class RosProcess:
         self.output = ''
         self.popen = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                       text=True, env=env)
-
-    def running(self) -> bool:
-        """True while the process has not exited."""
-        return self.popen.poll() is None
 
     def assert_running(self) -> None:
         """Raise ``AssertionError`` with the process's output when it has exited."""
