@@ -36,8 +36,9 @@ from hil_bridge.torque_guard import (
 __all__ = ['TorqueGuardNode', 'main', 'SHUTDOWN_ACK_TIMEOUT_S']
 
 NODE_NAME = 'torque_guard'
-# Longest wait for the subscribers to acknowledge the shutdown zero-torque command [s].
-SHUTDOWN_ACK_TIMEOUT_S = 1.0
+# Longest wait for the subscribers to acknowledge the shutdown zero-torque command [s]. A reliable
+# FastDDS writer may learn of an acknowledgement only at its next heartbeat, 3 s by default.
+SHUTDOWN_ACK_TIMEOUT_S = 5.0
 MAX_WATCHDOG_SAMPLES = 100_000
 
 

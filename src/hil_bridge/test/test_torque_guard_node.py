@@ -3,6 +3,7 @@
 import math
 import signal
 import sys
+import threading
 from pathlib import Path
 
 import pytest
@@ -177,7 +178,14 @@ def test_process_sends_zero_on_signal(h, sig):
             h.sample(k, [4.0, 1.0], expect=0)
         h.spin_until(lambda: any(_effort(m) == [4.0, 1.0] for m in h.out), timeout=10.0)
         n = len(h.out)
-        assert proc.stop(sig, timeout=20.0) == 0, proc.output
+        # keep this side spinning while the process shuts down, as a running graph would
+        codes = []
+        stopper = threading.Thread(target=lambda: codes.append(proc.stop(sig, timeout=20.0)))
+        stopper.start()
+        h.spin_until(lambda: not stopper.is_alive(), timeout=30.0)
+        stopper.join()
+        assert codes == [0], proc.output
+        assert 'not acknowledged' not in proc.output, proc.output
     # acknowledged before the process went away: already here, to be taken from the queue
     h.spin_until(lambda: any(m.intervention == 'shutdown' for m in h.status))
     h.spin_until(lambda: any(_effort(m) == [0.0, 0.0] for m in h.out[n:]))
