@@ -173,10 +173,16 @@ def test_process_sends_zero_on_signal(h, sig):
                      and h.js.get_subscription_count() >= 2
                      and h.out.subscription.get_publisher_count() >= 2
                      and h.status.subscription.get_publisher_count() >= 2, timeout=30.0)
-        # drive it a few samples with a running controller
-        for k in range(5):
+        # drive it with a running controller until both guards answer the same sample: matching
+        # seen from this side does not yet mean the process's writers have matched this reader
+        for k in range(500):
             h.sample(k, [4.0, 1.0], expect=0)
-        h.spin_until(lambda: any(_effort(m) == [4.0, 1.0] for m in h.out), timeout=10.0)
+            stamps = [stamp_to_ns(m.header.stamp) for m in h.status]
+            if stamps.count(k * MS) >= 2:
+                break
+        else:
+            raise AssertionError('the guard process never answered a sample')
+        assert any(_effort(m) == [4.0, 1.0] for m in h.out)
         n = len(h.out)
         # keep this side spinning while the process shuts down, as a running graph would
         codes = []
