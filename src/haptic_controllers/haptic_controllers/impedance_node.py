@@ -37,7 +37,13 @@ from haptic_controllers.impedance import (
     required_inputs,
 )
 from haptic_device_sim.arm import JOINT_NAMES, ArmModel
-from haptic_device_sim.ros_util import descriptor, ns_to_stamp, run_node, stamp_to_ns
+from haptic_device_sim.ros_util import (
+    descriptor,
+    joint_effort_msg,
+    ns_to_stamp,
+    run_node,
+    stamp_to_ns,
+)
 from haptic_device_sim.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, ExactTimeSync
 
 __all__ = ['ImpedanceNode', 'main']
@@ -264,11 +270,7 @@ class ImpedanceNode(Node):
         self.pub_state.publish(st)
 
     def _publish_torque(self, stamp_ns: int, torque: np.ndarray) -> None:
-        msg = JointState()
-        msg.header.stamp = ns_to_stamp(stamp_ns)
-        msg.name = list(JOINT_NAMES)
-        msg.effort = [float(t) for t in torque]
-        self.pub_torque.publish(msg)
+        self.pub_torque.publish(joint_effort_msg(stamp_ns, JOINT_NAMES, torque))
 
 
 def main(args=None) -> None:

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import bisect
 import math
+from abc import ABC, abstractmethod
 from collections.abc import Sequence
 
 import numpy as np
@@ -60,16 +61,16 @@ def _points(values: Sequence[float], name: str) -> np.ndarray:
     return a.reshape(-1, 2)
 
 
-class _Profile:
+class _Profile(ABC):
     """Voluntary hand motion ``x_v(t), xd_v(t)``, ``t`` since the profile started [s]."""
 
     def start(self, x0: np.ndarray) -> None:
         """Begin at the hand position ``x0`` [m]."""
         self.x0 = np.array(x0, dtype=float)
 
+    @abstractmethod
     def target(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Voluntary position [m] and velocity [m/s] at ``t`` [s] since the start."""
-        raise NotImplementedError
 
     def state(self, t: float) -> tuple[float, float, float, float]:
         """``(x, y, xd, yd)`` of :meth:`target` as floats [m, m/s]."""

@@ -20,11 +20,13 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import JointState
 
 # Longest time the spin loop waits before it looks at signals again [s].
 SPIN_PERIOD_S = 0.1
 
 __all__ = [
+    'joint_effort_msg',
     'load_params_file',
     'stamp_to_ns',
     'ns_to_stamp',
@@ -41,6 +43,15 @@ def stamp_to_ns(stamp: Time) -> int:
 def ns_to_stamp(ns: int) -> Time:
     """Integer nanoseconds -> builtin_interfaces/Time."""
     return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+
+
+def joint_effort_msg(stamp_ns: int, names: Sequence[str], effort: Sequence[float]) -> JointState:
+    """A torque command: sensor_msgs/JointState with ``name`` and ``effort`` [Nm], stamped."""
+    msg = JointState()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.name = list(names)
+    msg.effort = [float(t) for t in effort]
+    return msg
 
 
 def descriptor(
