@@ -148,7 +148,9 @@ def test_realtime_short_run_produces_its_metrics_and_the_device_timing(tmp_path)
     period_ns = round(1e9 / point['sample_rate'])
     assert np.array_equal(np.diff(stamps), np.diff(samples) * period_ns)
     misses = timing['deadline_misses']
-    assert np.all(np.diff(misses) >= 0) and 0 <= misses[-1] <= samples[-1]
+    # missed deadlines never decrease; periods the loop had to skip count too, so they may
+    # outnumber the samples published
+    assert np.all(np.diff(misses) >= 0) and misses[0] >= 0
     assert np.all(np.isfinite(timing['lateness']))
     assert point['run']['samples'] >= samples[-1]
     print(f'\nrealtime static_holds short: {point["run"]["samples"]} device samples in '
