@@ -10,8 +10,6 @@ Prints:
 
 from __future__ import annotations
 
-import os
-import random
 import time
 from pathlib import Path
 
@@ -24,6 +22,7 @@ from sensor_msgs.msg import JointState
 
 from haptic_device_sim.device import DeviceConfig, DeviceSimulator
 from haptic_device_sim.device_node import DeviceNode
+from haptic_device_sim.isolation import init_context
 from haptic_device_sim.lockstep import LockstepGraph
 from haptic_device_sim.ros_util import load_params_file
 
@@ -102,8 +101,7 @@ def core_cost() -> None:
 
 def graph_rate(record_all: bool) -> None:
     """Print the lockstep rate of device + echo (``record_all``: a subscriber on every topic)."""
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
+    ctx = init_context()  # discovery off: no other graph on the machine is heard
     try:
         device = DeviceNode(context=ctx, parameter_overrides=load_params_file(CONFIG,
                                                                               'haptic_device'))
@@ -130,8 +128,6 @@ def graph_rate(record_all: bool) -> None:
 
 def main() -> None:
     """Run the benchmarks."""
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    os.environ.setdefault('ROS_DOMAIN_ID', str(random.Random().randint(1, 100)))
     core_cost()
     graph_rate(record_all=False)
     graph_rate(record_all=True)

@@ -10,6 +10,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def main() -> int:
+    """Run the benchmarks in a ROS domain leased for this run; 1 if one failed."""
+    from haptic_device_sim.isolation import process_environ, reserve_domain
+
+    lease = reserve_domain()  # no other graph on this machine is heard while measuring
+    env = process_environ(lease.domain_id)
     scripts = sorted((ROOT / 'bench').glob('bench_*.py'))
     if not scripts:
         print('make bench: no benchmark found in bench/', file=sys.stderr)
@@ -17,7 +22,7 @@ def main() -> int:
     failed = []
     for script in scripts:
         print(f'=== {script.name}', flush=True)
-        if subprocess.run([sys.executable, str(script)], cwd=ROOT).returncode != 0:
+        if subprocess.run([sys.executable, str(script)], cwd=ROOT, env=env).returncode != 0:
             failed.append(script.name)
     if failed:
         print(f'make bench: failed: {", ".join(failed)}', file=sys.stderr)

@@ -19,4 +19,7 @@ if [[ -f "${_haptic_install}/local_setup.sh" ]]; then
   # shellcheck disable=SC1091
   COLCON_CURRENT_PREFIX="${_haptic_install}" . "${_haptic_install}/local_setup.sh"
 fi
+# DDS discovery stays on this machine unless a lab asks for more (README: "Two workstations on one
+# network"); a graph on another host is not heard, whatever its domain.
+export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 unset _haptic_root _haptic_ros _haptic_install

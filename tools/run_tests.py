@@ -7,7 +7,6 @@ any failure and when no test was collected. Extra arguments are passed to pytest
 from __future__ import annotations
 
 import os
-import random
 import sys
 from pathlib import Path
 
@@ -25,9 +24,16 @@ class _Counter:
 
 
 def main(argv: list[str]) -> int:
-    # Keep DDS traffic on this machine and away from other graphs running on it.
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    os.environ.setdefault('ROS_DOMAIN_ID', str(random.Random().randint(1, 100)))
+    """Run the tests in a ROS domain leased for this session; return pytest's exit code."""
+    from haptic_device_sim.isolation import process_environ, reserve_domain
+
+    # The session's processes and harnesses share a domain that no other graph on this machine
+    # holds (a second test run, a benchmark, an experiment), with localhost discovery; in-process
+    # graphs are isolated further (discovery off, see haptic_device_sim.isolation).
+    lease = reserve_domain()
+    os.environ.update(process_environ(lease.domain_id))
+    print(f'make test: ROS domain {lease.domain_id}, discovery '
+          f'{os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"]}')
     paths = sorted(str(p) for p in ROOT.glob('src/*/test') if p.is_dir())
     paths.append(str(ROOT / 'test'))
     counter = _Counter()

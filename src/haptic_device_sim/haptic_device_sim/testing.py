@@ -69,12 +69,17 @@ from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.subscription import Subscription
 
+from haptic_device_sim.isolation import isolated_context
+
 __all__ = ['NodeHarness', 'Received', 'RosProcess', 'installed', 'private_context']
 
 
 @contextmanager
 def private_context() -> Iterator[Context]:
     """A new ``rclpy.Context``, initialised, shut down when the block ends.
+
+    Its discovery is off (:func:`haptic_device_sim.isolation.isolated_context`): the nodes created
+    in it hear each other and no other graph on this machine or network.
 
     Usage, a pytest fixture::
 
@@ -83,12 +88,8 @@ def private_context() -> Iterator[Context]:
             with private_context() as context:
                 yield context
     """
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    try:
+    with isolated_context() as context:
         yield context
-    finally:
-        rclpy.shutdown(context=context)
 
 
 class Received(list):

@@ -265,61 +265,61 @@ def run_in_process(point: RunPoint, bag: Path, realtime: bool = False,
 
     ``record=False`` leaves the recorder out (benchmarks only: nothing to analyse then).
     """
-    import rclpy
-
+    from haptic_device_sim.isolation import isolated_context
     from haptic_device_sim.lockstep import LockstepGraph
 
     params = graph_params(point, realtime)
     if record:
         params['recorder'] = _recorder_params(bag, realtime)
     classes = _node_classes()
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
     nodes = []
     wall0 = time.monotonic()
     info: dict[str, Any] = {}
-    try:
-        for name, values in params.items():
-            nodes.append(classes[name](context=ctx, parameter_overrides=_overrides(values)))
-        recorder = nodes[-1] if record else None
-        device = nodes[0]
-        with LockstepGraph(nodes, context=ctx) as graph:
-            graph.wait_for_matched(timeout=30.0)
-            names = ['/' + n for n in params]
-            deadline = time.monotonic() + 10.0
-            while (recorder is not None and not recorder.snapshot_complete(names)
-                   and time.monotonic() < deadline):
-                recorder.request_snapshots()
-                graph.spin_for(0.02)
-            t_run = time.monotonic()
-            n_total = point.n_samples
-            chunk = max(1, int(CHUNK_S * point.sample_rate))
-            if realtime:
-                graph.start()
-                end = time.monotonic() + point.duration
-                while time.monotonic() < end:
-                    graph.spin_for(min(CHUNK_S, end - time.monotonic()))
-                    if progress:
-                        progress.update(point.index_in_run, point.label,
-                                        point.duration - (end - time.monotonic()), point.duration)
-            else:
-                done = 0
-                while done < n_total:
-                    step = min(chunk, n_total - done)
-                    graph.run(step, timeout=120.0)
-                    done += step
-                    if progress:
-                        progress.update(point.index_in_run, point.label,
-                                        done / point.sample_rate, point.duration)
-            info['run_wall_s'] = time.monotonic() - t_run
-            info['missed_commands'] = int(getattr(device, 'missed_commands', 0))
-            info['samples'] = int(device.k)
-        if recorder is not None:
-            info['recorder'] = recorder.close_bag()
-    finally:
-        for node in nodes:
-            node.destroy_node()
-        rclpy.shutdown(context=ctx)
+    # Discovery off: the graph hears no other graph on this machine (a concurrent experiment,
+    # a test run, a lab graph), whatever their domain.
+    with isolated_context() as ctx:
+        try:
+            for name, values in params.items():
+                nodes.append(classes[name](context=ctx, parameter_overrides=_overrides(values)))
+            recorder = nodes[-1] if record else None
+            device = nodes[0]
+            with LockstepGraph(nodes, context=ctx) as graph:
+                graph.wait_for_matched(timeout=30.0)
+                names = ['/' + n for n in params]
+                deadline = time.monotonic() + 10.0
+                while (recorder is not None and not recorder.snapshot_complete(names)
+                       and time.monotonic() < deadline):
+                    recorder.request_snapshots()
+                    graph.spin_for(0.02)
+                t_run = time.monotonic()
+                n_total = point.n_samples
+                chunk = max(1, int(CHUNK_S * point.sample_rate))
+                if realtime:
+                    graph.start()
+                    end = time.monotonic() + point.duration
+                    while time.monotonic() < end:
+                        graph.spin_for(min(CHUNK_S, end - time.monotonic()))
+                        if progress:
+                            elapsed = point.duration - (end - time.monotonic())
+                            progress.update(point.index_in_run, point.label, elapsed,
+                                            point.duration)
+                else:
+                    done = 0
+                    while done < n_total:
+                        step = min(chunk, n_total - done)
+                        graph.run(step, timeout=120.0)
+                        done += step
+                        if progress:
+                            progress.update(point.index_in_run, point.label,
+                                            done / point.sample_rate, point.duration)
+                info['run_wall_s'] = time.monotonic() - t_run
+                info['missed_commands'] = int(getattr(device, 'missed_commands', 0))
+                info['samples'] = int(device.k)
+            if recorder is not None:
+                info['recorder'] = recorder.close_bag()
+        finally:
+            for node in nodes:
+                node.destroy_node()
     info['wall_s'] = time.monotonic() - wall0
     return info
 
@@ -359,6 +359,8 @@ def run_processes(point: RunPoint, bag: Path, realtime: bool = False,
     from rclpy.executors import SingleThreadedExecutor
     from std_srvs.srv import Trigger
 
+    from haptic_device_sim.isolation import init_context, process_environ, reserve_domain
+
     params = graph_params(point, realtime)
     params['recorder'] = _recorder_params(bag, realtime)
     workdir = bag.parent.parent / 'params' / bag.name  # params files and logs of the processes
@@ -366,8 +368,11 @@ def run_processes(point: RunPoint, bag: Path, realtime: bool = False,
     procs: dict[str, subprocess.Popen] = {}
     logs = {}
     wall0 = time.monotonic()
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
+    # A ROS domain of this run's own, leased for as long as its processes run: a concurrent run
+    # (a sweep worker, a second experiment, a test session) never shares it.
+    lease = reserve_domain()
+    env = process_environ(lease.domain_id)
+    ctx = init_context(lease.domain_id, env['ROS_AUTOMATIC_DISCOVERY_RANGE'])
     node = rclpy.create_node('haptic_experiment', context=ctx)
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
@@ -389,7 +394,7 @@ def run_processes(point: RunPoint, bag: Path, realtime: bool = False,
             logs[name] = open(workdir / f'{name}.log', 'w')  # noqa: SIM115 (closed in finally)
             procs[name] = subprocess.Popen(
                 [str(executable(package, exe)), '--ros-args', '--params-file', str(path)],
-                stdout=logs[name], stderr=subprocess.STDOUT,
+                stdout=logs[name], stderr=subprocess.STDOUT, env=env,
             )
         _wait_graph(node, executor, procs, workdir)
         client = node.create_client(Trigger, '/haptic_device/start')
@@ -430,6 +435,8 @@ def run_processes(point: RunPoint, bag: Path, realtime: bool = False,
         executor.shutdown()
         node.destroy_node()
         rclpy.shutdown(context=ctx)
+        lease.close()
+    info['domain_id'] = lease.domain_id
     info['returncodes'] = {n: p.returncode for n, p in procs.items()}
     info['wall_s'] = time.monotonic() - wall0
     info['params_dir'] = str(workdir)
