@@ -1,7 +1,8 @@
 """Run every test of the workspace in one pytest session and print a summary.
 
 Collects the packages' tests (src/*/test) and the workspace's integration tests (test/). Fails on
-any failure and when no test was collected. Extra arguments are passed to pytest.
+any failure and when no test was collected. Extra arguments are passed to pytest; test files or
+folders among them (`make test PYTEST_ARGS=test/test_x.py`) replace the default collection.
 """
 
 from __future__ import annotations
@@ -34,8 +35,13 @@ def main(argv: list[str]) -> int:
     os.environ.update(process_environ(lease.domain_id))
     print(f'make test: ROS domain {lease.domain_id}, discovery '
           f'{os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"]}')
-    paths = sorted(str(p) for p in ROOT.glob('src/*/test') if p.is_dir())
-    paths.append(str(ROOT / 'test'))
+    # Test files or folders among the arguments: run only those; otherwise every test.
+    chosen = [a for a in argv if not a.startswith('-') and Path(a.split('::')[0]).exists()]
+    if chosen:
+        paths, argv = [], list(argv)
+    else:
+        paths = sorted(str(p) for p in ROOT.glob('src/*/test') if p.is_dir())
+        paths.append(str(ROOT / 'test'))
     counter = _Counter()
     code = pytest.main(
         ['--import-mode=importlib', '-p', 'no:cacheprovider', '-q', '-rfEs', *paths, *argv],
