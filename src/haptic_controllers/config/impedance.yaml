@@ -6,7 +6,7 @@
     sample_rate: 1000.0              # loop rate [Hz]
 impedance_controller:
   ros__parameters:
-    variant: open_loop               # open_loop | model_feedforward | force_feedback | model_based | positive_feedback
+    variant: open_loop               # open_loop | model_feedforward | force_feedback | model_based | positive_feedback | isotropic_force | siso_force
     K_F: 0.0                         # force-feedback gain (>= 0)
     force_feedback_feedforward: false  # force_feedback plus the model feed-forward
     inertia_compensation: 0.5        # fraction of I(q) qdd_hat fed forward (0..1); >= 0.9 breaks with the 20 Hz estimate
@@ -23,3 +23,11 @@ impedance_controller:
     scale_environment: true          # environment scaled by 1 + K_f (seed 004, Fig 7)
     singularity_sigma_min: 0.01      # [m]
     singularity_damping: 0.01        # [m]
+    # Force loops isotropic_force | siso_force (Lee et al. 2004, docs/isotropic_force.md)
+    isotropic_model_file: ''         # identified models (haptic_experiment isotropic identify)
+    force_loop_gain: 1.0             # isotropic_force: gain K of g(z)
+    force_loop_lag_zero_hz: 0.0      # lag stage zero [Hz]; 0 and 0 = no lag stage
+    force_loop_lag_pole_hz: 0.0      # lag stage pole [Hz] (< zero)
+    force_loop_lowpass_hz: 0.0       # corner of the first-order low-pass stages [Hz]; 0 = none
+    force_loop_lowpass_order: 1      # number of low-pass stages (0..4)
+    siso_gains: [1.0, 1.0]           # siso_force: gain per Cartesian axis

@@ -1,6 +1,6 @@
 """Impedance control laws of the haptic workstation (ROS-free core of ``impedance_node``).
 
-One controller, five variants (parameter ``variant``), all giving joint torques for the planar
+One controller, seven variants (parameter ``variant``), all giving joint torques for the planar
 2-link arm of thesis 001 from its joint state and the virtual environment (VE):
 
 - ``open_loop``: ``tau = J^T F_e`` (thesis eq 3.9). The hand feels ``Z_d + Z_h`` (seed 000).
@@ -17,6 +17,9 @@ One controller, five variants (parameter ``variant``), all giving joint torques 
   estimated tool acceleration, ``tau = J^T (F_e + m_c xdd_hat)`` (``Z_c = m_c s^2``, stable only
   for ``m_c < m_m + m_h``), or by its feed-forward alternative with the force-sensor gain ``K_f``
   and the environment scaled by ``1 + K_f``: ``tau = J^T ((1 + K_f) F_e + K_f F_hand)``.
+- ``isotropic_force`` / ``siso_force``: force loops from ``F_e - F_meas`` to the commanded force,
+  ``tau = J^T F_cmd``: the MIMO inverse-model loop ``G = g(z) Z_T_hat Z_H_hat^-1`` of Lee et al.
+  2004 and a diagonal SISO baseline (:mod:`haptic_controllers.isotropic`).
 
 Forces follow the project's convention: ``F_e`` (``/virtual_env/wrench``) and ``F_meas``
 (``/force_sensor/wrench``) are forces the device applies to the operator's hand, in base_link;
@@ -52,6 +55,7 @@ from haptic_controllers.estimators import (
     FilteredDerivative,
     HapticControllerError,
 )
+from haptic_controllers.isotropic import FORCE_LOOP_VARIANTS, ForceLoopError, build_force_loop
 from haptic_device_sim.arm import ArmModel, damped_pseudo_inverse
 
 __all__ = [
@@ -66,7 +70,8 @@ __all__ = [
     'required_inputs',
 ]
 
-VARIANTS = ('open_loop', 'model_feedforward', 'force_feedback', 'model_based', 'positive_feedback')
+VARIANTS = ('open_loop', 'model_feedforward', 'force_feedback', 'model_based', 'positive_feedback',
+            *FORCE_LOOP_VARIANTS)
 INERTIA_REDUCTION_MODES = ('feedback', 'feedforward')
 
 # Inputs of one sample, by name: joint state, VE force, measured force, VE state.
@@ -128,6 +133,10 @@ class ImpedanceParams:
         torque_limits: motor torque limits [N m] for the saturation prediction.
         singularity_sigma_min: smallest singular value of J below which J^-1 is damped [m].
         singularity_damping: damping of the pseudo-inverse at the singularity [m].
+        isotropic_model_file, force_loop_gain, force_loop_lag_zero_hz, force_loop_lag_pole_hz,
+            force_loop_lowpass_hz, force_loop_lowpass_order, siso_gains: the force loops
+            ``isotropic_force`` and ``siso_force`` (Lee et al. 2004;
+            :func:`haptic_controllers.isotropic.build_force_loop`).
     """
 
     variant: str = 'open_loop'
@@ -149,6 +158,13 @@ class ImpedanceParams:
     torque_limits: np.ndarray = field(default_factory=lambda: np.array([88.2, 9.8]))
     singularity_sigma_min: float = 0.01
     singularity_damping: float = 0.01
+    isotropic_model_file: str = ''
+    force_loop_gain: float = 1.0
+    force_loop_lag_zero_hz: float = 0.0
+    force_loop_lag_pole_hz: float = 0.0
+    force_loop_lowpass_hz: float = 0.0
+    force_loop_lowpass_order: int = 1
+    siso_gains: np.ndarray = field(default_factory=lambda: np.ones(2))
 
     def replace(self, **changes) -> ImpedanceParams:
         """Copy with some fields changed (not validated; see ImpedanceController.check)."""
@@ -204,7 +220,7 @@ def required_inputs(params: ImpedanceParams) -> tuple[str, ...]:
     v = params.variant
     if v in ('open_loop', 'model_feedforward'):
         return (JOINT_STATES, VE_WRENCH)
-    if v == 'force_feedback':
+    if v == 'force_feedback' or v in FORCE_LOOP_VARIANTS:
         return (JOINT_STATES, VE_WRENCH, SENSOR_WRENCH)
     if v == 'model_based':
         return (JOINT_STATES, VE_STATE, SENSOR_WRENCH)
@@ -278,6 +294,7 @@ class ImpedanceController:
         """Validate ``params``; returns a normalised copy or raises :class:`ImpedanceError`."""
         p = params.replace(
             viscous_friction=_pair(params.viscous_friction, 'viscous_friction'),
+            siso_gains=_pair(params.siso_gains, 'siso_gains'),
             coulomb_friction=_pair(params.coulomb_friction, 'coulomb_friction'),
             torque_limits=_pair(params.torque_limits, 'torque_limits'),
         )
@@ -319,6 +336,11 @@ class ImpedanceController:
                 )
         except EstimatorError as exc:
             raise ImpedanceError(f'acceleration filter: {exc}') from exc
+        if p.variant in FORCE_LOOP_VARIANTS:
+            try:
+                build_force_loop(p)
+            except ForceLoopError as exc:
+                raise ImpedanceError(f'{p.variant}: {exc}') from exc
         return p
 
     def set_params(self, params: ImpedanceParams) -> None:
@@ -348,6 +370,7 @@ class ImpedanceController:
             old.inertia_reduction != p.inertia_reduction
         ):
             self.reset()
+        self._force_loop = build_force_loop(p) if p.variant in FORCE_LOOP_VARIANTS else None
 
     def reset(self) -> None:
         """Forget the filter states (acceleration estimate, desired-acceleration low-pass)."""
@@ -423,6 +446,10 @@ class ImpedanceController:
                 terms.update(self._model_feedforward_terms(q, dq, ddq_hat))
             else:
                 force_command = f_env + p.K_F * (f_env - f_meas)
+        elif v in FORCE_LOOP_VARIANTS:
+            force_command = self._force_loop.update(q, self._need(inputs.f_env, 'f_env', v),
+                                                    self._need(inputs.f_meas, 'f_meas', v))
+            terms['force_loop'] = jac.T @ force_command
         elif v == 'model_based':
             xdd_d = self._need(inputs.xdd_desired, 'xdd_desired', v)
             f_hand = -self._need(inputs.f_meas, 'f_meas', v)

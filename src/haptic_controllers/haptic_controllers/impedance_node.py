@@ -86,6 +86,17 @@ _PARAMS: dict[str, tuple[object, str, dict]] = {
         0.01, 'smallest singular value of J below which J^-1 is damped [m] (> 0)', {}),
     'singularity_damping': (0.01, 'damping of the pseudo-inverse at the singularity [m] (> 0)',
                             {}),
+    # Force loops isotropic_force / siso_force (Lee et al. 2004; haptic_controllers.isotropic).
+    'isotropic_model_file': ('', 'isotropic_force: identified models (YAML of haptic_experiment '
+                             'isotropic identify)', {}),
+    'force_loop_gain': (1.0, 'isotropic_force: gain K of g(z) [-] (> 0)', {}),
+    'force_loop_lag_zero_hz': (0.0, 'force loops: lag-stage zero [Hz]; 0 and 0 = no lag', {}),
+    'force_loop_lag_pole_hz': (0.0, 'force loops: lag-stage pole [Hz] (< zero)', {}),
+    'force_loop_lowpass_hz': (0.0, 'force loops: corner of the low-pass stages [Hz]; 0 = none',
+                              {}),
+    'force_loop_lowpass_order': (1, 'force loops: first-order low-pass stages [-] (0..4)',
+                                 {'int_range': (0, 4)}),
+    'siso_gains': ([1.0, 1.0], 'siso_force: gain per Cartesian axis [K_x, K_y] (> 0)', {}),
 }
 # Read-only parameters (structure and safety): name -> (default, description).
 _READ_ONLY = {
@@ -150,7 +161,7 @@ class ImpedanceNode(Node):
             values.update({name: getattr(base, name) for name in _PARAMS})
         values.update(changes)
         values['torque_limits'] = list(self.get_parameter('torque_limits').value)
-        for name in ('viscous_friction', 'coulomb_friction', 'torque_limits'):
+        for name in ('viscous_friction', 'coulomb_friction', 'torque_limits', 'siso_gains'):
             values[name] = np.asarray(values[name], dtype=float)
         return ImpedanceParams(**values)
 
@@ -163,7 +174,7 @@ class ImpedanceNode(Node):
                 changes[p.name] = p.value
         if not changes:
             return SetParametersResult(successful=True)
-        for name in ('viscous_friction', 'coulomb_friction'):
+        for name in ('viscous_friction', 'coulomb_friction', 'siso_gains'):
             if name in changes and len(changes[name]) != 2:
                 return SetParametersResult(
                     successful=False,
