@@ -117,7 +117,7 @@ class Multisine:
 
     def signals(self, directions: np.ndarray = DEFAULT_DIRECTIONS, periods: int = 1
                 ) -> np.ndarray:
-        """The experiments' excitations: ``directions[:, c] * r(t)``, shape (n_exp, N periods, n_axes).
+        """Excitations ``directions[:, c] * r(t)``, shape (n_exp, N periods, n_axes).
 
         Raises:
             IdentificationError: for a singular direction matrix or fewer than one period.
@@ -407,9 +407,11 @@ def _has_rhp(M, B, K) -> bool:
 
 
 def make_physical(M: np.ndarray, B: np.ndarray, K: np.ndarray) -> PhysicalModel:
-    """Section 5.1 of Lee et al. 2004: fit as it is if its roots are in the OLHP, else positize
-    M, B and K, and if right-half-plane roots remain, symmetrise then positize (positive definite
-    M, B, K: OLHP roots, Bellman 1970).
+    """A model with OLHP roots from a fit (Lee et al. 2004, section 5.1).
+
+    The fit as it is if its roots are in the OLHP, else M, B and K positized, and if
+    right-half-plane roots remain, symmetrised then positized (positive definite M, B, K: OLHP
+    roots, Bellman 1970).
 
     Raises:
         IdentificationError: when even the symmetrised model has a singular mass matrix.
@@ -432,7 +434,7 @@ def make_physical(M: np.ndarray, B: np.ndarray, K: np.ndarray) -> PhysicalModel:
     return PhysicalModel(*sym, 'symmetrised and positized', _all_roots(*sym), before)
 
 
-# --- the isotropic force-tracking metric (Lee et al. 2004, section 3.1) ---------------------------
+# --- the isotropic force-tracking metric (Lee et al. 2004, section 3.1) ---
 
 def tracking_frf(measured: np.ndarray, desired: np.ndarray) -> np.ndarray:
     """``T(jw) = R_I(jw) R_D(jw)^-1`` from (n_freq, n, n_exp) spectra (eq 10 applied to T)."""

@@ -191,7 +191,7 @@ def load_models(path: str | Path) -> ModelSchedule:
 
 
 class _Filter:
-    """A SISO discrete transfer function ``b(z) / a(z)`` run on ``n`` channels (DF-II transposed)."""
+    """A discrete transfer function ``b(z) / a(z)`` on ``n`` channels (DF-II transposed)."""
 
     def __init__(self, b: np.ndarray, a: np.ndarray, channels: int = 2) -> None:
         a = np.atleast_1d(np.asarray(a, dtype=float))

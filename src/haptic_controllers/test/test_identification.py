@@ -1,4 +1,4 @@
-"""Identification core of Lee et al. 2004 (multisine, FRF, WLS, positizing, metric) on known data."""
+"""Identification core of Lee et al. 2004 (multisine, FRF, WLS, positizing, metric), known data."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""MIMO force loop of Lee et al. 2004 (inverse model, compensator, schedule) and its SISO baseline."""
+"""MIMO force loop of Lee et al. 2004 (inverse model, compensator, schedule), SISO baseline."""
 
 import math
 

@@ -5,6 +5,7 @@ Commands::
     haptic_experiment list
     haptic_experiment run SCENARIO [--processes] [--realtime] [--short] [--out DIR]
     haptic_experiment demo [--out DIR] [--short]
+    haptic_experiment isotropic [--short] [--out DIR]    (hil_bridge.isotropic_study)
 
 In-process (default) every node (device, force_sensor, virtual_env, the controller, torque_guard,
 recorder) lives in one process and is spun by one EventsExecutor in lockstep
@@ -731,6 +732,9 @@ def _parser() -> argparse.ArgumentParser:
     demo.add_argument('--out', default='results')
     demo.add_argument('--short', action='store_true')
     demo.add_argument('--processes', action='store_true')
+    sub.add_parser('isotropic', add_help=False,
+                   help='isotropic force control study (Lee et al. 2004): identification, '
+                   'MIMO and SISO force loops, isotropic bandwidth (isotropic --help)')
     return parser
 
 
@@ -741,7 +745,12 @@ def main(argv: list[str] | None = None) -> int:
     matplotlib.use('Agg')
     from hil_bridge import report
 
-    args = _parser().parse_args(sys.argv[1:] if argv is None else argv)
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ['isotropic']:
+        from hil_bridge.isotropic_study import main as isotropic_main
+
+        return isotropic_main(argv[1:])
+    args = _parser().parse_args(argv)
     try:
         if args.command == 'list':
             for path in list_scenarios():

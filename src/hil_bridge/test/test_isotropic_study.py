@@ -1,0 +1,74 @@
+"""Short form of the isotropic force study: identification and one metric run on the simulated rig.
+
+Lee et al. 2004: identification (eqs 9-11) recovers the simulator's Lambda(q) + m_h and k_h, and
+the MIMO loop tracks force isotropically to a higher frequency than the per-axis SISO loops.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from haptic_controllers.identification import fit_second_order
+from haptic_controllers.impedance import ImpedanceParams
+from haptic_controllers.isotropic import ImpedanceModel, ModelSchedule, save_models
+from hil_bridge.isotropic_study import WEIGHT_CORNER_HZ, StudyConfig, identify_pose, metric_run
+
+# Coulomb friction off (the identification targets); the default hand (b_h = 10 N s/m, its
+# resonance at 2.8 Hz lightly damped, where the per-axis loops lose the force).
+DEVICE = {'coulomb_friction': (0.0, 0.0)}
+POSE = (0.0, 1.5707963267948966)
+
+
+@pytest.fixture(scope='module')
+def ident():
+    # 2 s periods (lines from 0.5 Hz: the y mode, k_h with 7.8 kg, is at 1 Hz and K needs lines
+    # below it), 6 periods, 4 of them discarded (that mode decays slowly in open loop).
+    cfg = dataclasses.replace(StudyConfig(), periods=6, skip=4)
+    return identify_pose(POSE, cfg, filter_order=2, device=DEVICE)
+
+
+def test_identification_recovers_the_simulator(ident):
+    truth = ident['truth']
+    est, true = ident['total'], truth['total']
+    assert ident['saturated_samples'] == 0
+    assert est.method == 'as fitted' and np.all(est.roots.real < 0)
+    # Targets of the study: mass and stiffness within 3 % (diagonal; off-diagonal within 3 % of
+    # the diagonal), damping diagonal within 15 %.
+    for name, tol in (('M', 0.03), ('K', 0.03)):
+        e, t = getattr(est, name), getattr(true, name)
+        scale = np.sqrt(np.outer(np.diag(t), np.diag(t)))
+        assert np.all(np.abs(e - t) <= tol * scale), (name, e, t)
+    np.testing.assert_allclose(np.diag(est.B), np.diag(true.B), rtol=0.15)
+    hand, th = ident['hand'], truth['hand']
+    np.testing.assert_allclose(np.diag(hand.M), np.diag(th.M), rtol=0.03)
+    np.testing.assert_allclose(np.diag(hand.K), np.diag(th.K), rtol=0.03)
+    # The device's interaction force takes the acceleration averaged over the last substep, half
+    # a sample late: m_h s^2 e^{-sT/2} reads as extra damping m_h w^2 T / 2. The same WLS fit of
+    # that model predicts the identified hand damping to 3 %.
+    f = ident['frequencies_hz']
+    s = 2j * np.pi * f
+    z = 1.0 * s**2 * np.exp(-s * 0.5e-3) + 10.0 * s + 300.0
+    b_pred = fit_second_order(f, z[:, None, None] * np.eye(2), a=2 * np.pi * WEIGHT_CORNER_HZ).B
+    assert b_pred[0, 0] > 1.2 * th.B[0, 0]
+    np.testing.assert_allclose(np.diag(hand.B), np.diag(b_pred), rtol=0.03)
+
+
+def test_mimo_metric_beats_siso(ident, tmp_path):
+    cfg = StudyConfig.short()
+    hand = ImpedanceModel(ident['hand'].M, ident['hand'].B, ident['hand'].K)
+    total = ImpedanceModel(ident['total'].M, ident['total'].B, ident['total'].K)
+    path = save_models(tmp_path / 'models.yaml', ModelSchedule([POSE], [total], hand), 1000.0)
+    common = dict(sample_rate=1000.0, force_loop_lag_zero_hz=14.0, force_loop_lag_pole_hz=2.0,
+                  force_loop_lowpass_hz=150.0, force_loop_lowpass_order=1)
+    mimo = metric_run(POSE, ImpedanceParams(variant='isotropic_force', force_loop_gain=7.0,
+                                            isotropic_model_file=str(path), **common),
+                      cfg, filter_order=2, device=DEVICE)
+    siso = metric_run(POSE, ImpedanceParams(variant='siso_force',
+                                            siso_gains=np.array([10.0, 43.0]), **common),
+                      cfg, filter_order=2, device=DEVICE)
+    assert mimo['saturated_samples'] == 0 and siso['saturated_samples'] == 0
+    assert mimo['bw_meas'] is not None and mimo['bw_meas'] >= 3.0
+    assert siso['bw_meas'] is None or siso['bw_meas'] < mimo['bw_meas']
+    # The true interaction force tracks at least as far as the measured (filtered) one.
+    assert mimo['bw_true'] >= mimo['bw_meas']
