@@ -228,11 +228,13 @@ def frf_matrix(outputs: np.ndarray, inputs: np.ndarray) -> np.ndarray:
 
 def known_lags(frequencies_hz: np.ndarray, sample_rate: float,
                motor_bandwidth_hz: float | None = None, hold: bool = True,
-               filter_order: int = 0, filter_cutoff_hz: float = 0.0) -> dict[str, np.ndarray]:
+               filter_order: int = 0, filter_cutoff_hz: float = 0.0,
+               delay_samples: int = 0) -> dict[str, np.ndarray]:
     """Frequency responses of the rig's known scalar lags.
 
     Returns a dict with ``'actuation'`` (command to the force on the arm: first-order torque loop
-    ``1 / (1 + s / (2 pi f_m))`` times the zero-order hold ``(1 - e^{-sT}) / (sT)``) and
+    ``1 / (1 + s / (2 pi f_m))`` times the zero-order hold ``(1 - e^{-sT}) / (sT)`` times
+    ``e^{-s d T}`` for a transport delay of ``d`` samples) and
     ``'sensor'`` (the force sensor's digital Butterworth low-pass, ``scipy.signal.butter`` as
     the force_sensor node designs it; 1 when ``filter_order`` is 0).
     """
@@ -244,6 +246,9 @@ def known_lags(frequencies_hz: np.ndarray, sample_rate: float,
         act = act / (1.0 + s / (2.0 * np.pi * float(motor_bandwidth_hz)))
     if hold:
         act = act * (1.0 - np.exp(-s * ts)) / (s * ts)
+    if int(delay_samples) != delay_samples or delay_samples < 0:
+        raise IdentificationError(f'delay_samples must be an integer >= 0, got {delay_samples}')
+    act = act * np.exp(-s * ts * int(delay_samples))
     sensor = np.ones_like(s)
     if filter_order:
         b, a = signal.butter(int(filter_order), float(filter_cutoff_hz), fs=float(sample_rate))

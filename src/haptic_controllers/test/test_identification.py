@@ -126,6 +126,9 @@ def test_lag_division_removes_the_negative_damping():
     # The sensor filter is scipy's Butterworth: unity at DC, -3 dB at the cut-off.
     sens = known_lags([1e-3, 20.0], FS, filter_order=2, filter_cutoff_hz=20.0)['sensor']
     np.testing.assert_allclose(np.abs(sens), [1.0, 1 / math.sqrt(2)], rtol=1e-6)
+    # A transport delay of d samples: e^{-j w d T}.
+    d = known_lags([10.0], FS, hold=False, delay_samples=3)['actuation']
+    np.testing.assert_allclose(d, np.exp(-2j * math.pi * 10.0 * 3 / FS))
 
 
 def test_positize_section_5_1():

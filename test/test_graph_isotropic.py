@@ -1,0 +1,117 @@
+"""The isotropic MIMO force loop (Lee et al. 2004) on the whole simulated rig, lockstep.
+
+Graph: haptic_device -> force_sensor -> virtual_env (an M-B-K spring) -> impedance_controller
+(variant ``isotropic_force``, models from a file) -> torque_guard -> haptic_device; the hand moves
+the tool sinusoidally along the arm's heavy direction. The MIMO loop must track the VE force far
+better than open-loop impedance control and run every sample without a missed command.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from geometry_msgs.msg import WrenchStamped
+from haptic_msgs.msg import ControllerState, GuardStatus
+from rclpy.parameter import Parameter
+
+from haptic_controllers.impedance_node import ImpedanceNode
+from haptic_controllers.isotropic import ImpedanceModel, ModelSchedule, save_models
+from haptic_device_sim.arm import ArmModel
+from haptic_device_sim.device_node import DeviceNode
+from haptic_device_sim.isolation import isolated_context
+from haptic_device_sim.lockstep import LockstepGraph
+from haptic_device_sim.ros_util import load_params_file
+from hil_bridge.force_sensor_node import ForceSensorNode
+from hil_bridge.torque_guard_node import TorqueGuardNode
+from virtual_env.ve_node import VirtualEnvNode
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = {
+    'haptic_device': ROOT / 'src/haptic_device_sim/config/device.yaml',
+    'force_sensor': ROOT / 'src/hil_bridge/config/force_sensor.yaml',
+    'torque_guard': ROOT / 'src/hil_bridge/config/torque_guard.yaml',
+    'virtual_env': ROOT / 'src/virtual_env/config/ve.yaml',
+    'impedance_controller': ROOT / 'src/haptic_controllers/config/impedance.yaml',
+}
+N = 1500
+SETTLE = 500
+Q0 = (0.0, np.pi / 2)
+# A gain and compensator of the kind the study designs for the 20 Hz force filter.
+LOOP = {'force_loop_gain': 7.0, 'force_loop_lag_zero_hz': 14.0, 'force_loop_lag_pole_hz': 2.0,
+        'force_loop_lowpass_hz': 150.0, 'force_loop_lowpass_order': 1}
+
+
+def _params(node, extra=None, sim_time=True):
+    out = load_params_file(CONFIG[node], node)
+    if sim_time:
+        out.append(Parameter('use_sim_time', value=True))
+    return out + [Parameter(k, value=v) for k, v in (extra or {}).items()]
+
+
+def _run(controller, device):
+    with isolated_context() as ctx:
+        nodes = []
+        try:
+            nodes = [
+                DeviceNode(context=ctx, parameter_overrides=_params('haptic_device', device,
+                                                                    sim_time=False)),
+                ForceSensorNode(context=ctx, parameter_overrides=_params('force_sensor')),
+                VirtualEnvNode(context=ctx, parameter_overrides=_params(
+                    'virtual_env', {'model': 'mbk', 'M': 0.1, 'B': 0.0, 'K': 300.0})),
+                ImpedanceNode(context=ctx, parameter_overrides=_params(
+                    'impedance_controller', controller)),
+                TorqueGuardNode(context=ctx, parameter_overrides=_params('torque_guard')),
+            ]
+            with LockstepGraph(nodes, context=ctx) as graph:
+                rec = {'sensor': graph.probe('/force_sensor/wrench', WrenchStamped),
+                       've': graph.probe('/virtual_env/wrench', WrenchStamped),
+                       'state': graph.probe('/impedance_controller/state', ControllerState),
+                       'guard': graph.probe('/torque_guard/status', GuardStatus)}
+                graph.wait_for_matched(timeout=20.0)
+                graph.run(N, timeout=300.0)
+                missed = nodes[0].missed_commands
+            return {k: dict(v) for k, v in rec.items()}, missed
+        finally:
+            for node in nodes:
+                node.destroy_node()
+
+
+def _forces(rec):
+    stamps = sorted(set(rec['sensor']) & set(rec['ve']))[SETTLE:]
+    f = np.array([[rec['sensor'][s].wrench.force.x, rec['sensor'][s].wrench.force.y]
+                  for s in stamps])
+    fe = np.array([[rec['ve'][s].wrench.force.x, rec['ve'][s].wrench.force.y] for s in stamps])
+    return f, fe
+
+
+def test_isotropic_force_variant_on_the_graph_tracks_the_ve_force(tmp_path):
+    arm = ArmModel()
+    arm.set_tool_payload(1.0)
+    q = np.array(Q0)
+    jinv = np.linalg.inv(arm.jacobian(q))
+    eye = np.eye(2)
+    # The simulator's own linearised models at q0 (device.yaml: m_h 1, b_h 10, k_h 300).
+    hand = ImpedanceModel(eye, 10 * eye, 300 * eye)
+    total = ImpedanceModel(arm.cartesian_inertia(q),
+                           jinv.T @ np.diag([0.05, 0.005]) @ jinv + 10 * eye, 300 * eye)
+    path = save_models(tmp_path / 'models.yaml', ModelSchedule([Q0], [total], hand), 1000.0)
+    w, u = np.linalg.eigh(arm.cartesian_inertia(q))
+    device = {'operator.profile': 'sinusoid', 'operator.sinusoid_frequency': 1.5,
+              'operator.sinusoid_amplitude': 0.01,
+              'operator.sinusoid_direction': u[:, 1].tolist()}
+    errors = {}
+    for variant, extra in (('open_loop', {}), ('isotropic_force', {
+            **LOOP, 'isotropic_model_file': str(path)})):
+        rec, missed = _run({'variant': variant, **extra}, device)
+        assert missed == 0, (variant, missed)
+        last = rec['guard'][max(rec['guard'])]
+        assert last.count_nan == last.count_inf == last.count_clip == 0
+        assert all(s.variant == variant for s in rec['state'].values())
+        f, fe = _forces(rec)
+        errors[variant] = float(np.sqrt(np.mean(np.sum((f - fe) ** 2, axis=1))))
+        print(f'{variant}: rms force error {errors[variant]:.3f} N, VE force rms '
+              f'{np.sqrt(np.mean(np.sum(fe**2, axis=1))):.3f} N')
+    # At 1.5 Hz along the 7.8 kg direction the open loop shows the arm's inertia and friction;
+    # the MIMO loop (isotropic bandwidth about 4 Hz with the 20 Hz filter) removes most of it.
+    assert errors['isotropic_force'] < 0.3 * errors['open_loop']
