@@ -519,6 +519,8 @@ def run_study(out: Path, cfg: StudyConfig | None = None, plots: bool = True,
             f'excursion {r["excursion_m"] * 1000:.1f} mm, saturated {r["saturated_samples"]}')
     summary['metric'] = [{k: v for k, v in r.items() if not k.startswith('sigma')
                           and k != 'frequencies_hz'} for r in runs]
+    np.savez(out / 'sigma.npz', **{f'{i}_{key}': r[key] for i, r in enumerate(runs)
+                                   for key in ('frequencies_hz', 'sigma_meas', 'sigma_true')})
     summary['wall_s'] = time.monotonic() - t0
     figures = []
     if plots:
@@ -615,6 +617,9 @@ def _plots(out: Path, idents: list, runs: list, cfg: StudyConfig) -> list[Path]:
                     ax.semilogx(r['frequencies_hz'], s[:, 1], ':', color=color)
                 ax.axhline(ISOTROPIC_THRESHOLD, color='gray', lw=0.8)
                 ax.set_ylim(0, 2.0)
+                ticks = [t for t in (0.5, 1, 2, 5, 10, 20) if t <= r['frequencies_hz'][-1]]
+                ax.set_xticks(ticks, [f'{t:g}' for t in ticks])
+                ax.minorticks_off()
                 ax.set_title(f'q={np.round(q, 2).tolist()} {"measured" if row == 0 else "true"}',
                              fontsize=8)
                 ax.set_xlabel('frequency [Hz]')
