@@ -41,8 +41,14 @@ def test_static_holds_cover_table_5_2_and_mb_sweep_table_5_3():
             (4.0, 24.0), (4.0, 30.0), (4.0, 32.0), (4.0, 40.0), (4.0, 60.0)} <= pairs
     for r in runs:  # zeta = B / (2 sqrt(K M)), K = 200 N/m
         assert r.extra['zeta'] == pytest.approx(r.extra['B'] / (2 * math.sqrt(200 * r.extra['M'])))
-    rates = sorted(r.sample_rate for r in run_points(load_scenario('sampling_rate')))
+    rates = sorted({r.sample_rate for r in run_points(load_scenario('sampling_rate'))})
     assert rates == [200.0, 500.0, 800.0, 1000.0]
+    # chapter 5 scenarios run the thesis' law (no friction compensation), the project's law
+    # (friction compensated) as runs named so
+    for name in ('mb_sweep', 'noise_filter', 'sampling_rate', 'extremes'):
+        for r in run_points(load_scenario(name)):
+            comp = r.params['impedance_controller']['coulomb_friction']
+            assert (comp != [0.0, 0.0]) == ('project law' in r.label or 'fc=' in r.label), r.label
 
 
 def test_bad_scenarios_are_refused(tmp_path):
@@ -89,6 +95,15 @@ def test_scenario_short_form_runs_and_produces_its_metrics(name, tmp_path):
         for p in points:
             assert math.isfinite(p['motion_error_percent'])
             assert p['acc_raw_peak'] and p['acc_filtered_peak']
+    if scenario.theory == 'mbk':  # the three errors of docs/chapter5.md, side by side
+        for p in points:
+            for key in ('error_project_percent', 'error_thesis_percent',
+                        'error_magnitude_percent'):
+                assert math.isfinite(p[key]), (p['label'], key)
+        assert 'thesis-style' in (tmp_path / 'report.md').read_text()
+    if scenario.report == 'mb_sweep':
+        for p in points:  # the linear model of the law predicts the rendered force
+            assert p['model_force_error_percent'] < 10.0, p['label']
     if scenario.report == 'noise':
         by = {p['label']: p for p in points}
         assert max(by['unfiltered']['torque_computed_peak']) > max(

@@ -588,6 +588,12 @@ def analyse_point(point: RunPoint, bag: Path, params: dict[str, dict[str, Any]]
     metrics['f_meas_peak_n'] = float(np.max(np.linalg.norm(f_meas, axis=1)))
     metrics['motion_peak_m'] = float(np.max(np.linalg.norm(x - x[0], axis=1)))
     metrics['stable'] = bool(np.all(np.isfinite(f_meas)) and metrics['f_meas_peak_n'] < 1e4)
+    if point.theory == 'mbk':  # chapter 5: three errors side by side, the law's linear model
+        from hil_bridge.chapter5 import chapter5_metrics
+
+        more, more_series = chapter5_metrics(point, rec, common, series, params)
+        metrics.update(more)
+        series.update(more_series)
     return metrics, series
 
 

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hil_bridge.chapter5 import chapter5_plots, chapter5_report_lines
+
 __all__ = [
     'THESIS_TABLE_5_3',
     'THESIS_TABLE_5_4',
@@ -294,14 +296,17 @@ def plot(scenario, results: list[dict], series: list[dict], out: Path) -> list[P
     if kind == 'noise':
         return _plot_noise(results, series, out)
     if kind == 'mb_sweep':
-        return _plot_mb(results, out, scenario.title) + _plot_motion(
-            results[:1], series[:1], out, scenario.title)
+        return _plot_mb(results, out, scenario.title) + chapter5_plots(
+            kind, results, out) + _plot_motion(results[:1], series[:1], out, scenario.title)
     if kind == 'rates':
         return _plot_rates(results, out) + _plot_motion(results[-1:], series[-1:], out,
                                                         scenario.title)
     if kind == 'extremes':
         return _plot_motion(results, series, out, scenario.title) + _plot_noise(
-            results, series, out)
+            results, series, out) + chapter5_plots(kind, results, out)
+    if kind == 'mechanism':
+        return chapter5_plots(kind, results, out) + _plot_motion(results[:1], series[:1], out,
+                                                                  scenario.title)
     return _plot_motion(results, series, out, scenario.title)
 
 
@@ -354,6 +359,7 @@ def write_report(scenario, summary: dict, figures: list[Path], out: Path) -> Pat
                   _table(['run', 'acc raw [rad/s^2]', 'acc 20 Hz [rad/s^2]',
                           'law qdd_d [rad/s^2]', 'peak tc [Nm]', 'saturated [samples]',
                           'guard clips'], rows), '']
+    lines += chapter5_report_lines(pts)  # three errors side by side, the law's linear model
     fits = [p for p in pts if 'fit' in p]
     dynamic = [p for p in fits if p['fit'].get('dynamic_stiffness_hz')]
     if dynamic:

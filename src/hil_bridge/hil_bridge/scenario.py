@@ -19,7 +19,8 @@ A scenario (shipped ones in ``share/hil_bridge/scenarios/``) is::
     theory: ve_wrench                  # reference force: ve_wrench | mbk (adds -M a of the tool)
     sweep:                             # optional: one run per entry, merged over the above
       - {label: 'M=2 B=16', params: {virtual_env: {M: 2.0, B: 16.0}}}
-    report: holds                      # holds | motion | noise | mb_sweep | rates | extremes
+    report: holds                      # holds | motion | noise | mb_sweep | rates | extremes |
+                                       #   mechanism
     short: {duration: 1.0, points: 3, sweep: [0, -1]}   # the test suite's short form
 
 :func:`load_scenario` validates it; :func:`run_points` expands it into :class:`RunPoint` s.
@@ -63,7 +64,7 @@ NODES = {
     'recorder': ('hil_bridge', 'recorder_node', 'recorder.yaml'),
 }
 CONTROLLERS = {'impedance': 'impedance_controller', 'admittance': 'admittance_controller'}
-REPORTS = ('holds', 'motion', 'noise', 'mb_sweep', 'rates', 'extremes')
+REPORTS = ('holds', 'motion', 'noise', 'mb_sweep', 'rates', 'extremes', 'mechanism')
 PROFILES = ('hold', 'sinusoid', 'waypoints')
 THEORIES = ('ve_wrench', 'mbk')
 
