@@ -102,6 +102,17 @@ def _scalar(value, default: float = 0.0) -> float:
     return float(a[0]) if a.size else default
 
 
+def _lowpass(y: np.ndarray, cutoff_hz: float, order: int, rate: float) -> np.ndarray:
+    """The force sensor's causal Butterworth on ``y`` (N x 2), started at steady state."""
+    from scipy.signal import butter, lfilter, lfilter_zi
+
+    if not order:
+        return np.array(y, dtype=float)
+    b, a = butter(order, cutoff_hz / (0.5 * rate))
+    out, _ = lfilter(b, a, y, axis=0, zi=lfilter_zi(b, a)[:, None] * y[0][None, :])
+    return out
+
+
 def chapter5_metrics(point, rec, common: np.ndarray, series: dict, params: dict
                      ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """Three errors and, for model-based impedance, the linear model's prediction, of one run.
@@ -185,39 +196,46 @@ def chapter5_metrics(point, rec, common: np.ndarray, series: dict, params: dict
     # the VE's spring rest x0: its parameter, else the tool's first position
     kwargs = dict(M=M, B=B, K=K, cutoff_hz=f_cut if f_order else 0.0,
                   sample_rate=point.sample_rate, order=f_order, x0=x0)
-    f_model = predict_force(series['x'], series['v'], series['a'], lam, disturbance=d, **kwargs)
-    f_model_nf = predict_force(series['x'], series['v'], series['a'], lam, **kwargs)
     f_true = series['f_true']
+    # the sensor's error beyond its filter (noise, quantization): F_meas - H F_true
+    e = series['f_meas'] - _lowpass(f_true, f_cut, f_order, point.sample_rate)
+    f_model = predict_force(series['x'], series['v'], series['a'], lam, disturbance=d,
+                            sensor_error=e, **kwargs)
+    f_model_nf = predict_force(series['x'], series['v'], series['a'], lam, sensor_error=e,
+                               **kwargs)
     sel = moving
     out['model_force_error_percent'] = motion_error(f_model[sel], f_true[sel])['nrmse_percent']
     out['model_force_error_no_friction_percent'] = motion_error(
         f_model_nf[sel], f_true[sel])['nrmse_percent']
     out['residual_friction_rms_n'] = float(np.sqrt(np.mean(np.sum(d[sel] ** 2, axis=1))))
     lam_mean = lam[sel].mean(axis=0)
-    out['lambda_xx_kg'] = float(lam_mean[0, 0])
-    out['M_over_lambda'] = M / float(lam_mean[0, 0])
-    freq = point.operator.get('frequency_hz') if point.operator.get('profile') == 'sinusoid' \
-        else None
+    sinusoid = point.operator.get('profile') == 'sinusoid'
+    freq = point.operator.get('frequency_hz') if sinusoid else None
+    # the axis the hand moves along (x unless the sinusoid's direction is nearer y)
+    j = int(np.argmax(np.abs(point.operator.get('direction', [1.0, 0.0])))) if sinusoid else 0
+    lam_j = float(lam_mean[j, j])
+    out['motion_axis'] = 'xy'[j]
+    out['lambda_axis_kg'] = lam_j
+    out['M_over_lambda'] = M / lam_j
     if freq:
         out['f_over_fc'] = float(freq) / f_cut if f_order else 0.0
         out['filter_error_predicted_percent'] = 100.0 * float(filter_error(
-            freq, M, float(lam_mean[0, 0]), f_cut if f_order else 0.0, point.sample_rate,
-            f_order)[0])
+            freq, M, lam_j, f_cut if f_order else 0.0, point.sample_rate, f_order)[0])
         out['filter_error_approx_percent'] = (
             100.0 * np.sqrt(2.0) * out['f_over_fc'] * out['M_over_lambda'] if f_order == 2
             else None)
-        # rendered impedance along x at the drive frequency: simulated (fundamentals of the
-        # interaction force and the tool motion) and the linear model's, with the residual
+        # rendered impedance along the motion at the drive frequency: simulated (fundamentals of
+        # the interaction force and the tool motion) and the linear model's, with the residual
         # friction as the damping it amounts to at this motion
         periods = np.floor((t[-1] - point.settle_s) * float(freq))
         whole = t > t[-1] - periods / float(freq)  # whole periods at the end of the run
         ts = t[whole]
-        X = fundamental(ts, series['x'][whole, 0], freq)
-        V = fundamental(ts, series['v'][whole, 0], freq)
+        X = fundamental(ts, series['x'][whole, j], freq)
+        V = fundamental(ts, series['v'][whole, j], freq)
         if periods >= 1 and abs(X) > 1e-6:
-            z_sim = -fundamental(ts, f_true[whole, 0], freq) / X
-            b_eq = float(-np.real(fundamental(ts, d[whole, 0], freq) / V))
-            z_mod = rendered_impedance(freq, M, B, K, float(lam_mean[0, 0]),
+            z_sim = -fundamental(ts, f_true[whole, j], freq) / X
+            b_eq = float(-np.real(fundamental(ts, d[whole, j], freq) / V))
+            z_mod = rendered_impedance(freq, M, B, K, lam_j,
                                        f_cut if f_order else 0.0, point.sample_rate, f_order,
                                        friction_damping=b_eq)[0]
             out['tool_amplitude_m'] = float(abs(X))
@@ -226,14 +244,8 @@ def chapter5_metrics(point, rec, common: np.ndarray, series: dict, params: dict
             out['z_model'] = [float(z_mod.real), float(z_mod.imag)]
             out['z_model_error_percent'] = 100.0 * float(abs(z_mod - z_sim) / abs(z_sim))
     # the measured force the model predicts: the sensor's filter on the model's force
-    from scipy.signal import butter, lfilter, lfilter_zi
-
-    if f_order:
-        bb, aa = butter(f_order, f_cut / (0.5 * point.sample_rate))
-        zi = lfilter_zi(bb, aa)[:, None] * f_model[0][None, :]
-        f_model_meas, _ = lfilter(bb, aa, f_model, axis=0, zi=zi)
-    else:
-        f_model_meas = f_model
+    f_model_meas = _lowpass(f_model, f_cut, f_order, point.sample_rate) + e
+    out['sensor_error_rms_n'] = float(np.sqrt(np.mean(np.sum(e[sel] ** 2, axis=1))))
     out['model_error_project_percent'] = motion_error(
         f_model_meas[sel], series['f_theory'][sel])['nrmse_percent']
     extra['f_model'] = f_model
@@ -277,7 +289,8 @@ def chapter5_report_lines(points: list[dict]) -> list[str]:
     header = ['run', 'project', 'thesis-style', 'magnitude']
     if model:
         header += ['model vs sim. force', 'model, no friction', 'model: project error',
-                   'filter alone |H/D-1|', 'M/Lambda', 'f/f_c', 'residual friction [N]']
+                   'filter alone |H/D-1|', 'M/Lambda', 'f/f_c', 'residual friction [N]',
+                   'sensor error [N]']
     rows = []
     for p in pts:
         row = [p['label'], p['error_project_percent'], p['error_thesis_percent'],
@@ -286,15 +299,19 @@ def chapter5_report_lines(points: list[dict]) -> list[str]:
             row += [p.get('model_force_error_percent'),
                     p.get('model_force_error_no_friction_percent'),
                     p.get('model_error_project_percent'),
-                    p.get('filter_error_predicted_percent'), p.get('M_over_lambda'),
-                    p.get('f_over_fc'), p.get('residual_friction_rms_n')]
+                    p.get('filter_error_predicted_percent'),
+                    _fmt(p.get('M_over_lambda'), 2), _fmt(p.get('f_over_fc'), 3),
+                    _fmt(p.get('residual_friction_rms_n'), 2),
+                    _fmt(p.get('sensor_error_rms_n'), 2)]
         rows.append(row)
     lines += _table(header, rows) + ['']
     if model:
         lines += ['*model vs sim. force*: 100 rms(F_model - F_true) / rms(F_true), F_model the '
                   'linear model\'s force on the hand (rendered_impedance.predict_force) from the '
-                  "recorded tool motion, the arm's Lambda(q), the force sensor's filter and the "
-                  'residual joint friction (the rig\'s friction less the law\'s compensation); '
+                  "recorded tool motion, the arm's Lambda(q), the force sensor's filter, the "
+                  'residual joint friction (the rig\'s friction less the law\'s compensation) '
+                  'and the sensor error beyond its filter (F_meas - H F_true: noise, '
+                  'quantization); '
                   '*no friction*: the same without the friction input; *model: project error*: '
                   'the project error the model predicts; *filter alone*: |H/D - 1| at the drive '
                   'frequency, ~ sqrt(2) (f/f_c) M/Lambda, the error with no friction, for '
@@ -308,13 +325,15 @@ def chapter5_report_lines(points: list[dict]) -> list[str]:
             a_m, ph_m = _z_abs_phase(p['z_model'])
             rows.append([p['label'], 1000.0 * p['tool_amplitude_m'], a_s, ph_s, a_m, ph_m,
                          p['z_model_error_percent'], p['friction_damping_eq']])
-        lines += ['Rendered impedance along x at the drive frequency, Z = -F/X (fundamentals '
-                  'over whole periods): simulated, and the linear model Z = (Z_d + (M/Lambda) '
-                  'b_f j w) / [1 + (M/Lambda - 1)(1 - H)] with b_f the residual friction as the '
-                  'damping it amounts to at this motion:', '']
+        lines += ['Rendered impedance along the motion at the drive frequency, Z = -F/X '
+                  '(fundamentals over whole periods): simulated, and the linear model '
+                  'Z = (Z_d + (M/Lambda) b_f j w) / [1 + (M/Lambda - 1)(1 - H)] with b_f the '
+                  'residual friction as the damping it amounts to at this motion:', '']
         lines += _table(['run', 'tool amplitude [mm]', '|Z| sim [N/m]', 'phase sim [deg]',
                          '|Z| model [N/m]', 'phase model [deg]', '|Z_model - Z_sim|/|Z_sim| [%]',
                          'b_f [Ns/m]'], rows) + ['']
+        worst = max(p['z_model_error_percent'] for p in zs)
+        lines += [f'Largest |Z_model - Z_sim| / |Z_sim|: {worst:.1f} %.', '']
     return lines
 
 

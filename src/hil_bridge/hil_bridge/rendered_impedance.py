@@ -153,11 +153,11 @@ def tool_motion(f_hz, z_rendered, m_h: float, b_h: float, k_h: float) -> np.ndar
 
 def predict_force(x: np.ndarray, v: np.ndarray, a: np.ndarray, Lambda: np.ndarray, M: float,
                   B, K, cutoff_hz: float, sample_rate: float, order: int = 2,
-                  disturbance: np.ndarray | None = None, x0: np.ndarray | None = None
-                  ) -> np.ndarray:
+                  disturbance: np.ndarray | None = None, x0: np.ndarray | None = None,
+                  sensor_error: np.ndarray | None = None) -> np.ndarray:
     """Force of the device on the hand the linear model predicts for a recorded motion [N].
 
-    Solves, sample by sample, ``M Lambda^-1 F + (1 - M Lambda^-1) H F = u`` with
+    Solves, sample by sample, ``M Lambda^-1 F + (1 - M Lambda^-1) (H F + e) = u`` with
     ``u = -(M a + B v + K (x - x0)) + M Lambda^-1 d`` (module docstring in matrix form), ``H``
     the causal discrete Butterworth, started at steady state.
 
@@ -175,6 +175,8 @@ def predict_force(x: np.ndarray, v: np.ndarray, a: np.ndarray, Lambda: np.ndarra
         disturbance: residual friction force at the tool ``d`` (N x 2) [N], the force the rig's
             friction exerts on the arm less what the law cancels; None = 0.
         x0: rest position of the spring [m]; default ``x[0]``.
+        sensor_error: what the measured force carries beyond ``H F`` (noise and quantization
+            after the filter) ``e`` (N x 2) [N]; it enters the law like the force; None = 0.
     """
     x = np.asarray(x, dtype=float)
     v = np.asarray(v, dtype=float)
@@ -191,6 +193,9 @@ def predict_force(x: np.ndarray, v: np.ndarray, a: np.ndarray, Lambda: np.ndarra
     d = np.zeros_like(x) if disturbance is None else np.asarray(disturbance, dtype=float)
     if d.shape != x.shape:
         raise RenderedImpedanceError('disturbance must have the shape of x')
+    e = np.zeros_like(x) if sensor_error is None else np.asarray(sensor_error, dtype=float)
+    if d.shape != x.shape or e.shape != x.shape:
+        raise RenderedImpedanceError('disturbance and sensor_error must have the shape of x')
     rest = x[0] if x0 is None else np.asarray(x0, dtype=float)
     b, aa = _butter(cutoff_hz, sample_rate, order)
     b = b / aa[0]
@@ -206,9 +211,9 @@ def predict_force(x: np.ndarray, v: np.ndarray, a: np.ndarray, Lambda: np.ndarra
     for k in range(n):
         g = M * lam_inv[k]
         s = z[0] if nz else np.zeros(2)
-        # F_m = b0 F + s;  g F + (1 - g) F_m = u
+        # F_m = b0 F + s + e;  g F + (1 - g) F_m = u
         lhs = g + (eye - g) * b[0]
-        f = np.linalg.solve(lhs, u[k] - (eye - g) @ s)
+        f = np.linalg.solve(lhs, u[k] - (eye - g) @ (s + e[k]))
         fm = b[0] * f + s
         for i in range(nz):
             nxt = z[i + 1] if i + 1 < nz else 0.0

@@ -86,6 +86,11 @@ def headline(scenario, summary: dict) -> str:
         return 'peak law acceleration [rad/s^2] / torque [Nm]: ' + '; '.join(
             f'{p["label"]} {max(p.get("acc_law_peak", [0])):.0f} / '
             f'{max(p.get("torque_computed_peak", [0])):.1f}' for p in pts)
+    if kind == 'mechanism':
+        zs = [p['z_model_error_percent'] for p in pts if 'z_model_error_percent' in p]
+        fs = [p['model_force_error_percent'] for p in pts if 'model_force_error_percent' in p]
+        return (f'linear model vs simulated: rendered impedance within {max(zs):.1f} %, '
+                f'force within {max(fs):.1f} % over {len(pts)} run(s)') if zs and fs else ''
     if kind == 'extremes':
         return '; '.join(
             f'{p["label"]}: peak {p["f_meas_peak_n"]:.3g} N at {1000 * p["motion_peak_m"]:.0f} mm,'
@@ -364,12 +369,13 @@ def write_report(scenario, summary: dict, figures: list[Path], out: Path) -> Pat
     dynamic = [p for p in fits if p['fit'].get('dynamic_stiffness_hz')]
     if dynamic:
         hz = dynamic[0]['fit']['dynamic_stiffness_hz']
-        w2 = (2 * np.pi * hz) ** 2
         rows = [[p['label'], p['fit']['B'], p['fit']['K'],
-                 p['K'] - p['M'] * w2 if isinstance(p.get('K'), float | int)
+                 p['K'] - p['M'] * (2 * np.pi * p['fit']['dynamic_stiffness_hz']) ** 2
+                 if isinstance(p.get('K'), float | int)
                  and isinstance(p.get('M'), float | int) else '-'] for p in dynamic]
         lines += [f'Rendered impedance, least squares F = -(B v + K_dyn x) + c on the ground '
-                  f'truth (per axis x, y). The hand moves at one frequency ({hz:g} Hz), where '
+                  f'truth (per axis x, y). The hand moves at one frequency ({hz:g} Hz in the '
+                  'first run), where '
                   'a = -w^2 x: M and K cannot be separated, only the dynamic stiffness '
                   'K_dyn = K - M w^2 can.', '',
                   _table(['run', 'B [Ns/m]', 'K_dyn [N/m]', 'set K - M w^2 [N/m]'], rows), '']

@@ -146,3 +146,15 @@ def test_bad_input_is_refused_with_the_allowed_range():
         predict_force(x[:, :1], v, a, np.eye(2), 2.0, 30.0, 200.0, 20.0, FS)
     with pytest.raises(RenderedImpedanceError, match='M must be'):
         predict_force(x, v, a, np.eye(2), -1.0, 30.0, 200.0, 20.0, FS)
+
+
+def test_predict_force_takes_the_sensor_error_into_the_law():
+    # No filter: g F + (1 - g)(F + e) = u, g = M Lambda^-1, so F = u - (1 - g) e: the error the
+    # law feeds back as if it were force; at M = Lambda (g = 1) it has no effect.
+    t, x, v, a = _sinusoid(1.0, n=50)
+    lam = np.diag([LAMBDA_X, 6.79])
+    e = np.tile([0.1, 0.2], (len(t), 1))
+    f = predict_force(x, v, a, lam, 2.0, 30.0, 200.0, 0.0, FS, x0=np.zeros(2), sensor_error=e)
+    u = -(2.0 * a + 30.0 * v + 200.0 * x)
+    g = 2.0 / np.array([LAMBDA_X, 6.79])
+    assert np.allclose(f, u - (1 - g) * e, atol=1e-12)
