@@ -402,6 +402,9 @@ def chapter5_plots(kind: str, results: list[dict], out) -> list:
             line, = ax.plot([r['f_over_fc'] for r in rows],
                             [r['error_project_percent'] for r in rows], 'o',
                             label=f'M = {m:g} kg (M/Lambda = {ratio:.2f}), simulated')
+            ax.plot([r['f_over_fc'] for r in rows],
+                    [r['model_error_project_percent'] for r in rows], 'x',
+                    color=line.get_color(), label='linear model on the recorded motion')
             fc = np.geomspace(5.0, 200.0, 60)
             ax.plot(1.0 / fc, 100.0 * np.array([fe(1.0, m, lam, c, 1000.0)[0] for c in fc]),
                     '-', color=line.get_color(), label='|H/D - 1| (linear model)')
@@ -455,12 +458,14 @@ def chapter5_plots(kind: str, results: list[dict], out) -> list:
                     label=name)
         from hil_bridge.report import THESIS_TABLE_5_3
 
-        th = sorted((b, v) for (mm, b), v in THESIS_TABLE_5_3.items() if mm == 2.0)
-        ax.plot([b for b, _ in th], [v for _, v in th], 'k:', marker='x',
-                label='thesis Table 5.3, M = 2')
+        for m, style in ((2.0, 'k:'), (4.0, 'k--')):
+            th = sorted((b, v) for (mm, b), v in THESIS_TABLE_5_3.items() if mm == m)
+            ax.plot([b for b, _ in th], [v for _, v in th], style, marker='x', alpha=0.6,
+                    label=f'thesis Table 5.3, M = {m:g}')
         ax.set_xlabel('B [Ns/m]')
         ax.set_ylabel('thesis-style force error [%]')
-        ax.set_title('M = 2 kg, thesis law: error against B per additive-error level')
+        ax.set_title('Thesis law, M = 2 kg unless named: error against B per additive error',
+                     fontsize=10)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
         figs.append(save(fig, 'error_vs_B_levels.png'))

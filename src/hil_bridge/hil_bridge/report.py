@@ -301,7 +301,8 @@ def plot(scenario, results: list[dict], series: list[dict], out: Path) -> list[P
     if kind == 'noise':
         return _plot_noise(results, series, out)
     if kind == 'mb_sweep':
-        return _plot_mb(results, out, scenario.title) + chapter5_plots(
+        grid = [r for r in results if 'project law' not in r['label'] and 'fc=' not in r['label']]
+        return _plot_mb(grid, out, scenario.title) + chapter5_plots(
             kind, results, out) + _plot_motion(results[:1], series[:1], out, scenario.title)
     if kind == 'rates':
         return _plot_rates(results, out) + _plot_motion(results[-1:], series[-1:], out,
@@ -345,12 +346,13 @@ def write_report(scenario, summary: dict, figures: list[Path], out: Path) -> Pat
         rows = []
         for p in pts:
             key = (float(p.get('M', np.nan)), float(p.get('B', np.nan)))
-            rows.append([p.get('M'), p.get('B'), p.get('zeta'),
+            rows.append([p['label'], p.get('M'), p.get('B'), p.get('zeta'),
                          p.get('motion_error_percent'), THESIS_TABLE_5_3.get(key, '-')])
         lines += ['Error per (M, B) with the damping ratio zeta = B / (2 sqrt(K M)). The thesis '
                   'calls M = 2, B = 30 and M = 4, B = 44 "critically damped"; zeta = 1 needs '
                   'B = 40 (M = 2) and B = 56.6 (M = 4) at K = 200 N/m.', '',
-                  _table(['M [kg]', 'B [Ns/m]', 'zeta', 'error [%]', 'thesis [%]'], rows), '']
+                  _table(['run', 'M [kg]', 'B [Ns/m]', 'zeta', 'error [%]', 'thesis [%]'], rows),
+                  '']
     if scenario.report == 'rates':
         lines += ['Butterworth 2nd order, 20 Hz, redesigned per rate (force sensor and '
                   'acceleration estimate), against thesis Table 5.4:', '', _butter_rows(pts), '']

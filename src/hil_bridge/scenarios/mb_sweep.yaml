@@ -28,7 +28,7 @@ duration: 1.5
 settle_s: 0.3
 theory: mbk
 report: mb_sweep
-short: {duration: 0.6, settle_s: 0.2, sweep: [0, 15, 23]}
+short: {duration: 0.6, settle_s: 0.2, sweep: [14, 0, 23]}
 demo: {duration: 1.0, settle_s: 0.3, sweep: [0, 3, 5, 6, 11, 12, 15, 18, 22, 25]}
 sweep:
   - {label: 'M=2 B=16', params: {virtual_env: {M: 2.0, B: 16.0}}}   # zeta 0.40
