@@ -27,6 +27,7 @@ import numpy as np
 
 from hil_bridge.analysis import AnalysisError, acceleration_estimate, motion_error
 from hil_bridge.rendered_impedance import (
+    RenderedImpedanceError,
     filter_error,
     fundamental,
     predict_force,
@@ -194,19 +195,27 @@ def chapter5_metrics(point, rec, common: np.ndarray, series: dict, params: dict
     x0 = ve.get('x0') or None
     x0 = np.asarray(x0, dtype=float) if x0 is not None and len(x0) == 2 else None
     # the VE's spring rest x0: its parameter, else the tool's first position
+    g_cut = float(ctrl.get('desired_acceleration_cutoff_hz', 0.0) or 0.0)
     kwargs = dict(M=M, B=B, K=K, cutoff_hz=f_cut if f_order else 0.0,
-                  sample_rate=point.sample_rate, order=f_order, x0=x0)
+                  sample_rate=point.sample_rate, order=f_order, x0=x0, desired_cutoff_hz=g_cut,
+                  desired_order=order)
     f_true = series['f_true']
     # the sensor's error beyond its filter (noise, quantization): F_meas - H F_true
     e = series['f_meas'] - _lowpass(f_true, f_cut, f_order, point.sample_rate)
-    f_model = predict_force(series['x'], series['v'], series['a'], lam, disturbance=d,
-                            sensor_error=e, **kwargs)
-    f_model_nf = predict_force(series['x'], series['v'], series['a'], lam, sensor_error=e,
-                               **kwargs)
+    try:
+        f_model = predict_force(series['x'], series['v'], series['a'], lam, disturbance=d,
+                                sensor_error=e, **kwargs)
+        f_model_nf = predict_force(series['x'], series['v'], series['a'], lam, sensor_error=e,
+                                   **kwargs)
+    except RenderedImpedanceError as exc:  # only the frequency response then
+        out['model_note'] = str(exc)
+        f_model = f_model_nf = None
     sel = moving
-    out['model_force_error_percent'] = motion_error(f_model[sel], f_true[sel])['nrmse_percent']
-    out['model_force_error_no_friction_percent'] = motion_error(
-        f_model_nf[sel], f_true[sel])['nrmse_percent']
+    if f_model is not None:
+        out['model_force_error_percent'] = motion_error(f_model[sel],
+                                                        f_true[sel])['nrmse_percent']
+        out['model_force_error_no_friction_percent'] = motion_error(
+            f_model_nf[sel], f_true[sel])['nrmse_percent']
     out['residual_friction_rms_n'] = float(np.sqrt(np.mean(np.sum(d[sel] ** 2, axis=1))))
     lam_mean = lam[sel].mean(axis=0)
     sinusoid = point.operator.get('profile') == 'sinusoid'
@@ -230,25 +239,28 @@ def chapter5_metrics(point, rec, common: np.ndarray, series: dict, params: dict
         periods = np.floor((t[-1] - point.settle_s) * float(freq))
         whole = t > t[-1] - periods / float(freq)  # whole periods at the end of the run
         ts = t[whole]
-        X = fundamental(ts, series['x'][whole, j], freq)
-        V = fundamental(ts, series['v'][whole, j], freq)
-        if periods >= 1 and abs(X) > 1e-6:
+        enough = periods >= 1 and np.sum(whole) >= 4
+        X = fundamental(ts, series['x'][whole, j], freq) if enough else 0.0
+        V = fundamental(ts, series['v'][whole, j], freq) if enough else 0.0
+        if enough and abs(X) > 1e-6 and abs(V) > 0.0:
             z_sim = -fundamental(ts, f_true[whole, j], freq) / X
             b_eq = float(-np.real(fundamental(ts, d[whole, j], freq) / V))
             z_mod = rendered_impedance(freq, M, B, K, lam_j,
                                        f_cut if f_order else 0.0, point.sample_rate, f_order,
-                                       friction_damping=b_eq)[0]
+                                       friction_damping=b_eq, desired_cutoff_hz=g_cut,
+                                       desired_order=order)[0]
             out['tool_amplitude_m'] = float(abs(X))
             out['friction_damping_eq'] = b_eq
             out['z_sim'] = [float(z_sim.real), float(z_sim.imag)]
             out['z_model'] = [float(z_mod.real), float(z_mod.imag)]
             out['z_model_error_percent'] = 100.0 * float(abs(z_mod - z_sim) / abs(z_sim))
-    # the measured force the model predicts: the sensor's filter on the model's force
-    f_model_meas = _lowpass(f_model, f_cut, f_order, point.sample_rate) + e
     out['sensor_error_rms_n'] = float(np.sqrt(np.mean(np.sum(e[sel] ** 2, axis=1))))
-    out['model_error_project_percent'] = motion_error(
-        f_model_meas[sel], series['f_theory'][sel])['nrmse_percent']
-    extra['f_model'] = f_model
+    if f_model is not None:
+        # the measured force the model predicts: the sensor's filter on the model's force
+        f_model_meas = _lowpass(f_model, f_cut, f_order, point.sample_rate) + e
+        out['model_error_project_percent'] = motion_error(
+            f_model_meas[sel], series['f_theory'][sel])['nrmse_percent']
+        extra['f_model'] = f_model
     return out, extra
 
 
@@ -317,6 +329,10 @@ def chapter5_report_lines(points: list[dict]) -> list[str]:
                   'frequency, ~ sqrt(2) (f/f_c) M/Lambda, the error with no friction, for '
                   'every B.',
                   '']
+    notes = [p for p in pts if p.get('model_note')]
+    if notes:
+        lines += ['No time-domain prediction for ' + ', '.join(p['label'] for p in notes)
+                  + ': ' + notes[0]['model_note'] + '.', '']
     zs = [p for p in pts if p.get('z_sim')]
     if zs:
         rows = []

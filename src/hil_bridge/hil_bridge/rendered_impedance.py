@@ -114,19 +114,24 @@ def coulomb_damping(coulomb_force: float, velocity_amplitude: float) -> float:
 
 
 def rendered_impedance(f_hz, M: float, B: float, K: float, Lambda: float, cutoff_hz: float,
-                       sample_rate: float, order: int = 2, friction_damping: float = 0.0
-                       ) -> np.ndarray:
+                       sample_rate: float, order: int = 2, friction_damping: float = 0.0,
+                       desired_cutoff_hz: float = 0.0, desired_order: int = 2) -> np.ndarray:
     """Impedance ``Z_r = F_h / X`` the model-based law renders, per axis (module docstring).
 
     ``Z_r = (Z_d + (M / Lambda) b_f j w) / D``: ``friction_damping`` ``b_f`` [Ns/m] is the
     uncompensated friction at the tool as a damping (viscous plus :func:`coulomb_damping`), 0 for
-    the project's law, which cancels the rig's friction.
+    the project's law, which cancels the rig's friction. With the desired acceleration low-passed
+    by ``G`` (``desired_cutoff_hz`` > 0, Butterworth of ``desired_order``), ``Z_r = (M s^2 +
+    G (B s + K) + (M / Lambda) b_f s) / (G H + (M / Lambda)(1 - H))``; ``G = 1`` gives the former.
     """
     w = 2.0 * np.pi * np.atleast_1d(np.asarray(f_hz, dtype=float))
     h = filter_response(f_hz, cutoff_hz, sample_rate, order)
+    g = (filter_response(f_hz, desired_cutoff_hz, sample_rate, desired_order)
+         if desired_cutoff_hz else np.ones_like(h))
     ratio = float(M) / _positive(Lambda, 'Lambda')
-    z = desired_impedance(f_hz, M, B, K) + ratio * float(friction_damping) * 1j * w
-    return z / model_factor(M, Lambda, h)
+    z = (-float(M) * w**2 + g * (float(K) + 1j * w * float(B))
+         + ratio * float(friction_damping) * 1j * w)
+    return z / (g * h + ratio * (1.0 - h))
 
 
 def filter_error(f_hz, M: float, Lambda: float, cutoff_hz: float, sample_rate: float,
@@ -154,12 +159,16 @@ def tool_motion(f_hz, z_rendered, m_h: float, b_h: float, k_h: float) -> np.ndar
 def predict_force(x: np.ndarray, v: np.ndarray, a: np.ndarray, Lambda: np.ndarray, M: float,
                   B, K, cutoff_hz: float, sample_rate: float, order: int = 2,
                   disturbance: np.ndarray | None = None, x0: np.ndarray | None = None,
-                  sensor_error: np.ndarray | None = None) -> np.ndarray:
+                  sensor_error: np.ndarray | None = None, desired_cutoff_hz: float = 0.0,
+                  desired_order: int = 2) -> np.ndarray:
     """Force of the device on the hand the linear model predicts for a recorded motion [N].
 
-    Solves, sample by sample, ``M Lambda^-1 F + (1 - M Lambda^-1) (H F + e) = u`` with
-    ``u = -(M a + B v + K (x - x0)) + M Lambda^-1 d`` (module docstring in matrix form), ``H``
-    the causal discrete Butterworth, started at steady state.
+    Solves, sample by sample, the law and the arm for the force ``F`` on the hand (project
+    convention) at the recorded motion: ``F_meas = H F + e``, ``xdd_d = M^-1 (-F_meas - B v -
+    K (x - x0))`` low-passed by ``G`` (``desired_cutoff_hz``, 0 = none), and
+    ``Lambda a = Lambda G xdd_d + F_meas - F + d``; ``H`` and ``G`` causal discrete
+    Butterworths started at steady state. With ``G = 1`` this is ``M Lambda^-1 F +
+    (1 - M Lambda^-1)(H F + e) = -(M a + B v + K (x - x0)) + M Lambda^-1 d`` (module docstring).
 
     Args:
         x: tool position [m] (N x 2).
@@ -171,12 +180,15 @@ def predict_force(x: np.ndarray, v: np.ndarray, a: np.ndarray, Lambda: np.ndarra
         K: the VE's stiffness [N/m], a number or per axis.
         cutoff_hz: the force sensor's filter cut-off [Hz] (0: no filter).
         sample_rate: the loop's rate [Hz].
-        order: the filter's order (0: no filter).
+        order: the force filter's order (0: no filter).
         disturbance: residual friction force at the tool ``d`` (N x 2) [N], the force the rig's
             friction exerts on the arm less what the law cancels; None = 0.
         x0: rest position of the spring [m]; default ``x[0]``.
         sensor_error: what the measured force carries beyond ``H F`` (noise and quantization
             after the filter) ``e`` (N x 2) [N]; it enters the law like the force; None = 0.
+        desired_cutoff_hz: low-pass ``G`` of the desired acceleration [Hz] (the controller's
+            ``desired_acceleration_cutoff_hz``), 0 = none.
+        desired_order: the order of ``G`` (the controller's ``acceleration_filter_order``).
     """
     x = np.asarray(x, dtype=float)
     v = np.asarray(v, dtype=float)
@@ -191,35 +203,61 @@ def predict_force(x: np.ndarray, v: np.ndarray, a: np.ndarray, Lambda: np.ndarra
         raise RenderedImpedanceError(f'Lambda must be (2, 2) or ({n}, 2, 2), got {lam.shape}')
     M = _positive(M, 'M')
     d = np.zeros_like(x) if disturbance is None else np.asarray(disturbance, dtype=float)
-    if d.shape != x.shape:
-        raise RenderedImpedanceError('disturbance must have the shape of x')
     e = np.zeros_like(x) if sensor_error is None else np.asarray(sensor_error, dtype=float)
     if d.shape != x.shape or e.shape != x.shape:
         raise RenderedImpedanceError('disturbance and sensor_error must have the shape of x')
     rest = x[0] if x0 is None else np.asarray(x0, dtype=float)
-    b, aa = _butter(cutoff_hz, sample_rate, order)
-    b = b / aa[0]
-    aa = aa / aa[0]
-    lam_inv = np.linalg.inv(lam)
-    u = -(M * a + np.asarray(B, float) * v + np.asarray(K, float) * (x - rest))
-    u = u + M * np.einsum('nij,nj->ni', lam_inv, d)
-    nz = len(b) - 1
-    # direct-form II transposed state per axis, at steady state for the input u[0]
-    z = (signal.lfilter_zi(b, aa)[:, None] * u[0][None, :]) if nz else np.zeros((0, 2))
+    zx = np.asarray(B, float) * v + np.asarray(K, float) * (x - rest)
+    hb, ha = _butter(cutoff_hz, sample_rate, order)
+    gb, ga = _butter(desired_cutoff_hz, sample_rate, desired_order if desired_cutoff_hz else 0)
+    hb, ha, gb, ga = hb / ha[0], ha / ha[0], gb / ga[0], ga / ga[0]
+    # The recursion's poles are the zeros of G H + r (1 - H), r = eigenvalues of M Lambda^-1: a
+    # rendered impedance with a pole outside the unit circle cannot be computed causally from X.
+    for r in np.linalg.eigvals(M * np.linalg.inv(lam[n // 2])).real:
+        num = np.polyadd(np.polymul(gb, hb), r * np.polymul(ga, np.polysub(ha, hb)))
+        if len(num) > 1 and np.max(np.abs(np.roots(num))) >= 1.0:
+            raise RenderedImpedanceError(
+                f'the rendered impedance has a pole outside the unit circle (M / Lambda = {r:.3g},'
+                f' desired_cutoff_hz = {desired_cutoff_hz:g}): the force cannot be predicted '
+                'causally from the motion; use rendered_impedance() at the drive frequency')
+    # steady-state starts: F at the force of the first sample, xdd_d at the first acceleration
+    f_first = -(M * a[0] + zx[0]) + M * np.linalg.solve(lam[0], d[0])
+    zh = _steady_state(hb, ha, f_first)
+    zg = _steady_state(gb, ga, a[0])
     eye = np.eye(2)
     out = np.empty_like(x)
     for k in range(n):
-        g = M * lam_inv[k]
-        s = z[0] if nz else np.zeros(2)
-        # F_m = b0 F + s + e;  g F + (1 - g) F_m = u
-        lhs = g + (eye - g) * b[0]
-        f = np.linalg.solve(lhs, u[k] - (eye - g) @ (s + e[k]))
-        fm = b[0] * f + s
-        for i in range(nz):
-            nxt = z[i + 1] if i + 1 < nz else 0.0
-            z[i] = b[i + 1] * f - aa[i + 1] * fm + nxt
+        lk = lam[k]
+        sh = zh[0] if len(zh) else np.zeros(2)
+        sg = zg[0] if len(zg) else np.zeros(2)
+        g0 = gb[0]
+        # [(g0 b0 / M) Lambda + (1 - b0)] F = -Lambda a - Lambda g0 (sH + e + Zx) / M
+        #                                      + Lambda sG + sH + e + d
+        lhs = (g0 * hb[0] / M) * lk + (1.0 - hb[0]) * eye
+        rhs = (-lk @ a[k] - lk @ (g0 * (sh + e[k] + zx[k]) / M) + lk @ sg + sh + e[k] + d[k])
+        f = np.linalg.solve(lhs, rhs)
+        y_h = hb[0] * f + sh
+        xdd = (-(y_h + e[k]) - zx[k]) / M
+        y_g = g0 * xdd + sg
+        _advance(zh, hb, ha, f, y_h)
+        _advance(zg, gb, ga, xdd, y_g)
         out[k] = f
     return out
+
+
+def _steady_state(b: np.ndarray, a: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Direct-form II transposed state (order x 2) of a filter at rest at the input ``u``."""
+    if len(b) == 1:
+        return np.zeros((0, 2))
+    return signal.lfilter_zi(b, a)[:, None] * np.asarray(u, dtype=float)[None, :]
+
+
+def _advance(z: np.ndarray, b: np.ndarray, a: np.ndarray, u: np.ndarray, y: np.ndarray) -> None:
+    """One step of a direct-form II transposed state, input ``u``, output ``y`` (in place)."""
+    nz = len(z)
+    for i in range(nz):
+        nxt = z[i + 1] if i + 1 < nz else 0.0
+        z[i] = b[i + 1] * u - a[i + 1] * y + nxt
 
 
 def fundamental(t: np.ndarray, y: np.ndarray, f_hz: float) -> np.ndarray:

@@ -158,3 +158,22 @@ def test_predict_force_takes_the_sensor_error_into_the_law():
     u = -(2.0 * a + 30.0 * v + 200.0 * x)
     g = 2.0 / np.array([LAMBDA_X, 6.79])
     assert np.allclose(f, u - (1 - g) * e, atol=1e-12)
+
+
+def test_desired_acceleration_low_pass_in_time_agrees_with_its_frequency_response():
+    # Z_r = (M s^2 + G (B s + K)) / (G H + (M / Lambda)(1 - H)), G the 20 Hz low-pass of xdd_d
+    # (the controller's desired_acceleration_cutoff_hz); G = 1 gives Z_d / D.
+    # With G the recursion's poles are the zeros of G H + (M / Lambda)(1 - H): inside the unit
+    # circle for M / Lambda = 2.4 and 2.2 (both axes here), outside for M / Lambda < 1.
+    f_hz = 2.0
+    t, x, v, a = _sinusoid(f_hz, n=4000)
+    lam = np.diag([LAMBDA_X, 0.9])
+    f = predict_force(x, v, a, lam, 2.0, 40.0, 200.0, 20.0, FS, x0=np.zeros(2),
+                      desired_cutoff_hz=20.0)
+    sel = t > 1.0
+    z = rendered_impedance(f_hz, 2.0, 40.0, 200.0, LAMBDA_X, 20.0, FS, desired_cutoff_hz=20.0)[0]
+    assert fundamental(t[sel], f[sel, 0], f_hz) == pytest.approx(-z * (-0.01j), rel=2e-3)
+    assert abs(z - rendered_impedance(f_hz, 2.0, 40.0, 200.0, LAMBDA_X, 20.0, FS)[0]) > 1.0
+    with pytest.raises(RenderedImpedanceError, match='outside the unit circle'):
+        predict_force(x, v, a, np.diag([LAMBDA_X, 6.79]), 2.0, 40.0, 200.0, 20.0, FS,
+                      desired_cutoff_hz=20.0)
