@@ -329,6 +329,10 @@ def chapter5_report_lines(points: list[dict]) -> list[str]:
                   'frequency, ~ sqrt(2) (f/f_c) M/Lambda, the error with no friction, for '
                   'every B.',
                   '']
+    saturated = [p['label'] for p in pts if model and sum(p.get('saturation_samples') or [0])]
+    if saturated:
+        lines += ['The linear model does not hold where the torque saturates (' +
+                  ', '.join(saturated) + '): its figures there are not predictions.', '']
     notes = [p for p in pts if p.get('model_note')]
     if notes:
         lines += ['No time-domain prediction for ' + ', '.join(p['label'] for p in notes)
