@@ -101,8 +101,8 @@ def test_scenario_short_form_runs_and_produces_its_metrics(name, tmp_path):
                         'error_magnitude_percent'):
                 assert math.isfinite(p[key]), (p['label'], key)
         assert 'thesis-style' in (tmp_path / 'report.md').read_text()
-    if scenario.report == 'mb_sweep':
-        for p in points:  # the linear model of the law predicts the rendered force
+    if scenario.report == 'mb_sweep' and scenario.controller == 'impedance':
+        for p in points:  # the linear model of the model-based law predicts the rendered force
             assert p['model_force_error_percent'] < 10.0, p['label']
     if scenario.report == 'noise':
         by = {p['label']: p for p in points}
