@@ -1,9 +1,10 @@
 """UDP frames between the graph and a rig's real-time I/O target, and their conversions (ROS-free).
 
-Version 1 of the protocol; every field big-endian (network order); one frame per datagram; fixed
-layout for the 2-joint arm with 2 force channels. The state frame (target -> host) carries the
-sample the target took; the command frame (host -> target) the torque to apply until the next one.
-The last field of both is the CRC-32 (IEEE 802.3, as ``zlib.crc32``) of all the bytes before it.
+Versions 1 and 2 of the protocol; every field big-endian (network order); one frame per
+datagram; fixed layout for the 2-joint arm with 2 force channels. The state frame (target ->
+host) carries the sample the target took; the command frame (host -> target) the torque to apply
+until the next one. In version 1 the last field of both is the CRC-32 (IEEE 802.3, as
+``zlib.crc32``) of all the bytes before it.
 
 State frame, 48 bytes (``STATE_FORMAT``)::
 
@@ -38,6 +39,15 @@ Command frame, 36 bytes (``COMMAND_FORMAT``)::
     28     4    int32    D/A code, joint2 [counts]
     32     4    uint32   CRC-32 of bytes 0-31
 
+Version 2 (authenticated) has the same fields with version = 2, and in place of the CRC-32 the
+HMAC-SHA256 (RFC 2104, ``hmac`` of the standard library) of all the bytes before it under a key
+both ends share: a state frame is 44 + 32 = 76 bytes (``STATE_SIZE_V2``), a command frame 32 + 32
+= 64 bytes (``COMMAND_SIZE_V2``). An end given a key accepts version 2 frames with a valid tag
+only; an end without a key accepts version 1 only. The CRC-32 protects against noise; only the tag
+protects against a sender that does not hold the key. Replayed frames are caught by the sequence
+numbers within a session (late or duplicate), not across restarts of the target: change the key
+when a recording of the link could have been made.
+
 Sequence numbers compare in serial-number arithmetic (RFC 1982): a frame ``d = (s - s_last) mod
 2^32`` ahead is new when ``0 < d < 2^31`` (``d - 1`` frames were lost), a duplicate when ``d = 0``,
 and late (reordered) otherwise; late and duplicate frames are discarded and counted.
@@ -45,7 +55,11 @@ and late (reordered) otherwise; late and duplicate frames are discarded and coun
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import math
+import os
+import stat
 import struct
 import zlib
 from collections.abc import Sequence
@@ -67,6 +81,12 @@ __all__ = [
     'encode_command',
     'decode_command',
     'PROTOCOL_VERSION',
+    'PROTOCOL_VERSION_AUTH',
+    'STATE_SIZE_V2',
+    'COMMAND_SIZE_V2',
+    'TAG_SIZE',
+    'MIN_KEY_BYTES',
+    'load_key',
     'MAGIC',
     'KIND_STATE',
     'KIND_COMMAND',
@@ -83,6 +103,7 @@ __all__ = [
 
 MAGIC = b'HAPT'
 PROTOCOL_VERSION = 1
+PROTOCOL_VERSION_AUTH = 2
 KIND_STATE = 1
 KIND_COMMAND = 2
 NO_SEQUENCE = 0xFFFFFFFF
@@ -101,6 +122,10 @@ _STATE = struct.Struct(STATE_FORMAT)
 _COMMAND = struct.Struct(COMMAND_FORMAT)
 STATE_SIZE = _STATE.size + _CRC.size
 COMMAND_SIZE = _COMMAND.size + _CRC.size
+TAG_SIZE = hashlib.sha256().digest_size
+STATE_SIZE_V2 = _STATE.size + TAG_SIZE
+COMMAND_SIZE_V2 = _COMMAND.size + TAG_SIZE
+MIN_KEY_BYTES = 16
 N_JOINTS = 2
 N_CHANNELS = 2
 
@@ -138,60 +163,104 @@ class CommandFrame:
         return bool(self.flags & FLAG_ENABLE)
 
 
-def _with_crc(body: bytes) -> bytes:
-    return body + _CRC.pack(zlib.crc32(body))
+def load_key(path: str) -> bytes:
+    """Shared key of protocol version 2 from a file: its bytes, without trailing white space.
+
+    Raises :class:`FrameError` when the file cannot be read or holds fewer than
+    ``MIN_KEY_BYTES`` bytes. A file that group or others may read is refused too: the key is what
+    tells the rig's frames from anybody else's (``chmod 600``).
+    """
+    try:
+        mode = os.stat(path).st_mode
+        with open(path, 'rb') as f:
+            key = f.read().rstrip()
+    except OSError as exc:
+        raise FrameError(f'cannot read the key file {path!r}: {exc.strerror}') from exc
+    if mode & (stat.S_IRWXG | stat.S_IRWXO):
+        raise FrameError(f'key file {path!r} is readable by group or others '
+                         f'(mode {stat.S_IMODE(mode):o}): chmod 600 it')
+    if len(key) < MIN_KEY_BYTES:
+        raise FrameError(f'key file {path!r} holds {len(key)} bytes, at least {MIN_KEY_BYTES} '
+                         'are needed (e.g. `head -c 32 /dev/urandom | base64 > FILE`)')
+    return key
 
 
-def _check(data: bytes, size: int, kind: int) -> None:
+def _tag(key: bytes, body: bytes) -> bytes:
+    return hmac.new(key, body, hashlib.sha256).digest()
+
+
+def _seal(body: bytes, key: bytes | None) -> bytes:
+    if key is None:
+        return body + _CRC.pack(zlib.crc32(body))
+    return body + _tag(key, body)
+
+
+def _check(data: bytes, layout: struct.Struct, kind: int, key: bytes | None) -> None:
+    version = PROTOCOL_VERSION if key is None else PROTOCOL_VERSION_AUTH
+    size = layout.size + (_CRC.size if key is None else TAG_SIZE)
+    if len(data) > 4 and data[:4] == MAGIC and data[4] != version:
+        hint = {PROTOCOL_VERSION: ' (unauthenticated: the other end has no key)',
+                PROTOCOL_VERSION_AUTH: ' (authenticated: give this end the shared key)'}
+        raise FrameError(f'protocol version {data[4]}{hint.get(data[4], "")}, '
+                         f'this end speaks {version}')
     if len(data) != size:
-        raise FrameError(f'frame of {len(data)} bytes, expected {size}')
-    body, (crc,) = data[:-_CRC.size], _CRC.unpack(data[-_CRC.size:])
-    if zlib.crc32(body) != crc:
-        raise FrameError('CRC-32 mismatch: corrupted frame')
+        raise FrameError(f'frame of {len(data)} bytes, expected {size} (version {version})')
+    body, seal = data[:layout.size], data[layout.size:]
+    if key is None:
+        if zlib.crc32(body) != _CRC.unpack(seal)[0]:
+            raise FrameError('CRC-32 mismatch: corrupted frame')
+    elif not hmac.compare_digest(_tag(key, body), seal):
+        raise FrameError('HMAC-SHA256 mismatch: frame corrupted or not signed with the shared key')
     if data[:4] != MAGIC:
         raise FrameError(f'bad magic {data[:4]!r}, expected {MAGIC!r}')
-    if data[4] != PROTOCOL_VERSION:
-        raise FrameError(f'protocol version {data[4]}, this end speaks {PROTOCOL_VERSION}')
     if data[5] != kind:
         raise FrameError(f'frame kind {data[5]}, expected {kind}')
 
 
-def encode_state(frame: StateFrame) -> bytes:
-    """State frame -> datagram bytes."""
+def encode_state(frame: StateFrame, key: bytes | None = None) -> bytes:
+    """State frame -> datagram bytes (version 2, signed with ``key``, when a key is given)."""
+    version = PROTOCOL_VERSION if key is None else PROTOCOL_VERSION_AUTH
     try:
         body = _STATE.pack(
-            MAGIC, PROTOCOL_VERSION, KIND_STATE, frame.flags, frame.sequence % SEQUENCE_MODULUS,
+            MAGIC, version, KIND_STATE, frame.flags, frame.sequence % SEQUENCE_MODULUS,
             frame.time_ns, *frame.encoder_counts, *frame.adc_counts,
             frame.applied_sequence, frame.missed_commands % SEQUENCE_MODULUS,
         )
-    except struct.error as exc:
+    except (struct.error, TypeError) as exc:
         raise FrameError(f'cannot encode {frame}: {exc}') from exc
-    return _with_crc(body)
+    return _seal(body, key)
 
 
-def decode_state(data: bytes) -> StateFrame:
-    """Datagram bytes -> state frame; raises :class:`FrameError` when invalid."""
-    _check(data, STATE_SIZE, KIND_STATE)
+def decode_state(data: bytes, key: bytes | None = None) -> StateFrame:
+    """Datagram bytes -> state frame; raises :class:`FrameError` when invalid.
+
+    With ``key``, only a version 2 frame with a valid HMAC-SHA256 tag is accepted.
+    """
+    _check(data, _STATE, KIND_STATE, key)
     _, _, _, flags, seq, t, e1, e2, a1, a2, applied, missed = _STATE.unpack(data[:_STATE.size])
     return StateFrame(seq, t, (e1, e2), (a1, a2), applied, missed, flags)
 
 
-def encode_command(frame: CommandFrame) -> bytes:
-    """Command frame -> datagram bytes."""
+def encode_command(frame: CommandFrame, key: bytes | None = None) -> bytes:
+    """Command frame -> datagram bytes (version 2, signed with ``key``, when a key is given)."""
+    version = PROTOCOL_VERSION if key is None else PROTOCOL_VERSION_AUTH
     try:
         body = _COMMAND.pack(
-            MAGIC, PROTOCOL_VERSION, KIND_COMMAND, frame.flags,
+            MAGIC, version, KIND_COMMAND, frame.flags,
             frame.sequence % SEQUENCE_MODULUS, frame.state_sequence, frame.time_ns,
             *frame.dac_counts,
         )
-    except struct.error as exc:
+    except (struct.error, TypeError) as exc:
         raise FrameError(f'cannot encode {frame}: {exc}') from exc
-    return _with_crc(body)
+    return _seal(body, key)
 
 
-def decode_command(data: bytes) -> CommandFrame:
-    """Datagram bytes -> command frame; raises :class:`FrameError` when invalid."""
-    _check(data, COMMAND_SIZE, KIND_COMMAND)
+def decode_command(data: bytes, key: bytes | None = None) -> CommandFrame:
+    """Datagram bytes -> command frame; raises :class:`FrameError` when invalid.
+
+    With ``key``, only a version 2 frame with a valid HMAC-SHA256 tag is accepted.
+    """
+    _check(data, _COMMAND, KIND_COMMAND, key)
     _, _, _, flags, seq, state_seq, t, d1, d2 = _COMMAND.unpack(data[:_COMMAND.size])
     return CommandFrame(seq, state_seq, t, (d1, d2), flags)
 

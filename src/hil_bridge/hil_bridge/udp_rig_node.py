@@ -12,8 +12,13 @@ topics, so that the rest of the graph cannot tell which one runs. For every new 
   refused here, age of the applied command), all stamped with the target's time t_k;
 - each ``/device/torque_cmd`` stamped t_k is converted to D/A codes and sent back at once.
 
-Frames lost, duplicated, reordered or corrupted are detected by sequence number and CRC, counted,
-and reported on ``/udp_rig/status`` (diagnostic_msgs/DiagnosticArray) every
+Only datagrams from the configured target (``target_address``:``target_port``) are taken; others
+are counted (``frames_foreign``) and logged with their sender. With ``auth_key_file`` the link
+speaks protocol version 2: every frame carries an HMAC-SHA256 tag under the shared key, and frames
+without a valid one are refused and counted (``frames_unauthenticated``). The socket binds by
+default to the local address of the route to the target (``local_address`` empty), not to every
+interface. Frames lost, duplicated, reordered or corrupted are detected by sequence number and CRC
+(or tag), counted, and reported on ``/udp_rig/status`` (diagnostic_msgs/DiagnosticArray) every
 ``status_period_samples`` samples. When the target stays silent for ``target_timeout`` seconds
 while it owes a frame (a realtime target always; a lockstep target once its newest state has been
 answered, counted from that answer) the loop stops safely: a disabling command (enable = 0,
@@ -56,9 +61,10 @@ from hil_bridge.udp_protocol import (
     SequenceTracker,
     decode_state,
     encode_command,
+    load_key,
 )
 
-__all__ = ['UdpRigNode', 'main', 'DEFAULT_TARGET_PORT', 'DEFAULT_HOST_PORT']
+__all__ = ['UdpRigNode', 'main', 'route_address', 'DEFAULT_TARGET_PORT', 'DEFAULT_HOST_PORT']
 
 NODE_NAME = 'udp_rig'
 CHANNEL_NAMES = ('fx', 'fy')
@@ -90,9 +96,11 @@ class UdpRigNode(Node):
             )
             self._unwrap = [EncoderUnwrapper(int(p('resolver.counter_bits').value))
                             for _ in JOINT_NAMES]
+            key_file = str(p('auth_key_file').value)
+            self.key = load_key(key_file) if key_file else None
         except FrameError as exc:
             raise SignalLayerError(f'{NODE_NAME}: invalid parameters: {exc}') from exc
-        self.target = (str(p('target_address').value), int(p('target_port').value))
+        self.target = (_resolve(str(p('target_address').value)), int(p('target_port').value))
         self.target_timeout = float(p('target_timeout').value)
         self.status_period = int(p('status_period_samples').value)
 
@@ -107,6 +115,8 @@ class UdpRigNode(Node):
         self._lock = threading.RLock()
         self.tracker = SequenceTracker()
         self.corrupt_frames = 0
+        self.foreign_frames = 0
+        self.unauthenticated_frames = 0
         self.refused_commands = 0
         self.commands_sent = 0
         self.target_missed_commands = 0
@@ -128,10 +138,17 @@ class UdpRigNode(Node):
         self._last_cmd_time = 0.0
         self._lockstep = False
 
+        local = str(p('local_address').value) or route_address(self.target)
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._sock.bind((str(p('local_address').value), int(p('local_port').value)))
+        try:
+            self._sock.bind((local, int(p('local_port').value)))
+        except OSError as exc:
+            self._sock.close()
+            raise SignalLayerError(
+                f'{NODE_NAME}: cannot bind {local}:{p("local_port").value}: {exc.strerror} '
+                '(local_address must be an address of this host, local_port a free port)') from exc
         self._sock.settimeout(RECV_POLL_S)
-        self.local_port = self._sock.getsockname()[1]
+        self.local_address, self.local_port = self._sock.getsockname()[:2]
         self._running = True
         self._thread = threading.Thread(target=self._receive_loop, name='udp_rig_rx', daemon=True)
         self._thread.start()
@@ -147,8 +164,12 @@ class UdpRigNode(Node):
                                                       read_only=True))
         d('target_port', DEFAULT_TARGET_PORT, descriptor('UDP port of the I/O target',
                                                          read_only=True, int_range=(1, 65535)))
-        d('local_address', '0.0.0.0', descriptor('Local address the state frames arrive at',
-                                                  read_only=True))
+        d('local_address', '', descriptor(
+            'Local address the state frames arrive at (empty = the address of the route to '
+            'the target; 0.0.0.0 = every interface)', read_only=True))
+        d('auth_key_file', '', descriptor(
+            'File of the key shared with the target (protocol version 2, HMAC-SHA256; mode '
+            '600, >= 16 bytes); empty = version 1, unauthenticated', read_only=True))
         d('local_port', DEFAULT_HOST_PORT, descriptor(
             'Local UDP port the state frames arrive at (0 = any free port)', read_only=True,
             int_range=(0, 65535)))
@@ -221,14 +242,16 @@ class UdpRigNode(Node):
         return {
             'frames_received': t.received, 'frames_lost': t.lost,
             'frames_duplicated': t.duplicated, 'frames_reordered': t.reordered,
-            'frames_corrupt': self.corrupt_frames, 'commands_sent': self.commands_sent,
+            'frames_corrupt': self.corrupt_frames, 'frames_foreign': self.foreign_frames,
+            'frames_unauthenticated': self.unauthenticated_frames,
+            'commands_sent': self.commands_sent,
             'commands_refused': self.refused_commands,
             'target_missed_commands': self.target_missed_commands, 'silences': self.silences,
         }
 
     def _send(self, frame: CommandFrame) -> None:
         try:
-            self._sock.sendto(encode_command(frame), self.target)
+            self._sock.sendto(encode_command(frame, self.key), self.target)
         except OSError as exc:
             self.get_logger().error(f'cannot send to {self.target}: {exc}',
                                     throttle_duration_sec=1.0)
@@ -249,7 +272,7 @@ class UdpRigNode(Node):
     def _receive_loop(self) -> None:
         while self._running:
             try:
-                data, _ = self._sock.recvfrom(MAX_DATAGRAM)
+                data, sender = self._sock.recvfrom(MAX_DATAGRAM)
             except TimeoutError:
                 self._check_silence()
                 continue
@@ -258,10 +281,19 @@ class UdpRigNode(Node):
                     return
                 time.sleep(RECV_POLL_S)
                 continue
+            if sender[:2] != self.target:
+                self.foreign_frames += 1
+                self.get_logger().warning(
+                    f'datagram from {sender[0]}:{sender[1]} refused: only the target '
+                    f'{self.target[0]}:{self.target[1]} is heard', throttle_duration_sec=1.0)
+                continue
             try:
-                frame = decode_state(data)
+                frame = decode_state(data, self.key)
             except FrameError as exc:
-                self.corrupt_frames += 1
+                if self.key is not None:  # the tag cannot tell noise from a forger
+                    self.unauthenticated_frames += 1
+                else:
+                    self.corrupt_frames += 1
                 self.get_logger().warning(f'frame refused: {exc}', throttle_duration_sec=1.0)
                 continue
             with self._lock:
@@ -418,6 +450,27 @@ class UdpRigNode(Node):
         if self._running:
             self.stop()
         super().destroy_node()
+
+
+def _resolve(host: str) -> str:
+    try:
+        return socket.gethostbyname(host)
+    except OSError as exc:
+        raise SignalLayerError(f'{NODE_NAME}: target_address {host!r} does not resolve: '
+                               f'{exc}') from exc
+
+
+def route_address(target: tuple[str, int]) -> str:
+    """Local IPv4 address of the route to ``target`` (what the kernel would send from)."""
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        probe.connect(target)  # UDP connect sends nothing: it only picks the route
+        return probe.getsockname()[0]
+    except OSError as exc:
+        raise SignalLayerError(f'{NODE_NAME}: no route to the target {target[0]}:{target[1]}: '
+                               f'{exc.strerror}') from exc
+    finally:
+        probe.close()
 
 
 def main(args: list[str] | None = None) -> None:

@@ -12,7 +12,10 @@ lab's target. It sends its state frames to the address of the newest command fra
   and counted as missed, as ``device_node`` does.
 - ``realtime``: steps on the wall clock at ``sample_rate``, applying the newest command.
 
-For tests it can drop and duplicate frames at given rates (seeded), in both directions.
+It speaks protocol version 1, or version 2 (HMAC-SHA256 under a shared key) when given a key
+(``--auth-key-file``): then command frames without a valid tag are refused and counted
+(``corrupt_frames``) and never move the motors. For tests it can drop and duplicate frames at
+given rates (seeded), in both directions.
 
 Usage::
 
@@ -42,6 +45,7 @@ from hil_bridge.udp_protocol import (
     StateFrame,
     decode_command,
     encode_state,
+    load_key,
 )
 
 __all__ = ['DeviceTargetModel', 'SimTarget', 'TargetSample', 'LinkFaults', 'main',
@@ -117,6 +121,7 @@ class SimTarget:
         counter_bits: width of the encoder counters sent [bits].
         faults: injected drops and duplicates.
         address: local address to bind.
+        key: shared key of protocol version 2 (None: version 1).
     """
 
     def __init__(
@@ -129,12 +134,14 @@ class SimTarget:
         counter_bits: int = 24,
         faults: LinkFaults | None = None,
         address: str = '127.0.0.1',
+        key: bytes | None = None,
     ) -> None:
         if mode not in MODES:
             raise ValueError(f'mode must be one of {MODES}, got {mode!r}')
         if not command_timeout > 0.0:
             raise ValueError(f'command_timeout must be > 0 s, got {command_timeout}')
         self.model = model
+        self.key = key
         self.mode = mode
         self.period_s = 1.0 / float(sample_rate)
         self.command_timeout = float(command_timeout)
@@ -173,7 +180,7 @@ class SimTarget:
         data = encode_state(StateFrame(
             self.sequence, s.time_ns, (self.wrap(s.encoder_counts[0]),
                                        self.wrap(s.encoder_counts[1])),
-            s.adc_counts, self.applied, self.missed_commands, flags))
+            s.adc_counts, self.applied, self.missed_commands, flags), self.key)
         if self.faults.drop_rate and self._rng.random() < self.faults.drop_rate:
             self.frames_dropped += 1
             return
@@ -197,7 +204,7 @@ class SimTarget:
         except OSError:
             return None
         try:
-            frame = decode_command(data)
+            frame = decode_command(data, self.key)
         except FrameError:
             self.corrupt_frames += 1
             return None
@@ -324,6 +331,8 @@ def _parse(argv: Sequence[str]) -> argparse.Namespace:
     ap.add_argument('--drop-rate', type=float, default=0.0, help='probability per frame')
     ap.add_argument('--duplicate-rate', type=float, default=0.0, help='probability per frame')
     ap.add_argument('--seed', type=int, default=0, help='seed of the injected faults')
+    ap.add_argument('--auth-key-file', default='',
+                    help='shared key file: protocol version 2 (HMAC-SHA256); default version 1')
     args = ap.parse_args(list(argv))
     for name in ('drop_rate', 'duplicate_rate'):
         if not 0.0 <= getattr(args, name) < 1.0 or math.isnan(getattr(args, name)):
@@ -338,14 +347,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     from haptic_device_sim.device import DeviceSimulator
 
     args = _parse(sys.argv[1:] if argv is None else argv)
+    try:
+        key = load_key(args.auth_key_file) if args.auth_key_file else None
+    except FrameError as exc:
+        print(f'udp_sim_target: {exc}', file=sys.stderr)
+        return 1
     config, rate = device_config_from_params_file(args.params_file)
     rate = args.sample_rate or rate
     target = SimTarget(
         DeviceTargetModel(DeviceSimulator(config), rate), args.port, args.mode, rate,
         args.command_timeout, args.counter_bits,
-        LinkFaults(args.drop_rate, args.duplicate_rate, args.seed), args.address)
+        LinkFaults(args.drop_rate, args.duplicate_rate, args.seed), args.address, key)
     signal.signal(signal.SIGTERM, lambda *_: target._stop.set())
-    print(f'udp_sim_target: {args.mode} at {rate:g} Hz on {args.address}:{target.port}',
+    version = 1 if key is None else 2
+    print(f'udp_sim_target: {args.mode} at {rate:g} Hz on {args.address}:{target.port}, '
+          f'protocol version {version}',
           flush=True)
     try:
         target.run()

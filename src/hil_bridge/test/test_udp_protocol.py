@@ -140,3 +140,74 @@ def test_invalid_conversion_parameters():
 def test_no_sequence_marker_round_trips():
     f = CommandFrame(0, NO_SEQUENCE, 0, (0, 0))
     assert decode_command(encode_command(f)).state_sequence == NO_SEQUENCE
+
+
+# --- protocol version 2: HMAC-SHA256 under a shared key ------------------------------------------
+KEY = b'0123456789abcdef-shared'
+
+
+def test_authenticated_state_layout_by_hand():
+    import hashlib
+    import hmac
+
+    from hil_bridge.udp_protocol import STATE_SIZE_V2
+
+    frame = StateFrame(7, 123_000_000, (0xABCDEF, 5), (-3, 32767), 6, 2, FLAG_LOCKSTEP)
+    data = encode_state(frame, KEY)
+    assert len(data) == STATE_SIZE_V2 == 76
+    assert data[4] == 2  # version 2
+    # the body is version 1's but for the version byte; the tag is RFC 2104 HMAC-SHA256 of it
+    v1 = encode_state(frame)
+    assert data[:4] + data[5:44] == v1[:4] + v1[5:44]
+    assert data[44:] == hmac.new(KEY, data[:44], hashlib.sha256).digest()
+    assert decode_state(data, KEY) == frame
+
+
+def test_authenticated_command_round_trip():
+    from hil_bridge.udp_protocol import COMMAND_SIZE_V2
+
+    frame = CommandFrame(9, 8, 8_000_000, (-2048, 2047), FLAG_ENABLE)
+    data = encode_command(frame, KEY)
+    assert len(data) == COMMAND_SIZE_V2 == 64
+    assert decode_command(data, KEY) == frame
+
+
+@pytest.mark.parametrize(
+    ('data', 'key', 'word'),
+    [
+        (encode_state(StateFrame(1, 2, (3, 4), (5, 6))), KEY, 'unauthenticated'),
+        (encode_state(StateFrame(1, 2, (3, 4), (5, 6)), b'another key, 16+ bytes'), KEY, 'HMAC'),
+        (encode_state(StateFrame(1, 2, (3, 4), (5, 6)), KEY), None, 'shared key'),
+        (encode_state(StateFrame(1, 2, (3, 4), (5, 6)), KEY)[:-1], KEY, 'bytes'),
+    ],
+)
+def test_frames_without_a_valid_tag_refused(data, key, word):
+    with pytest.raises(FrameError, match=word):
+        decode_state(data, key)
+
+
+def test_a_flipped_bit_anywhere_breaks_the_tag():
+    data = encode_state(StateFrame(1, 2, (3, 4), (5, 6)), KEY)
+    for i in range(6, len(data)):  # past magic and version, which are checked first
+        for bit in (0, 7):
+            bad = data[:i] + bytes([data[i] ^ (1 << bit)]) + data[i + 1:]
+            with pytest.raises(FrameError, match='HMAC'):
+                decode_state(bad, KEY)
+
+
+def test_load_key(tmp_path):
+    from hil_bridge.udp_protocol import load_key
+
+    path = tmp_path / 'key'
+    path.write_bytes(KEY + b'\n')
+    path.chmod(0o600)
+    assert load_key(str(path)) == KEY
+    path.chmod(0o644)
+    with pytest.raises(FrameError, match='chmod 600'):
+        load_key(str(path))
+    path.write_bytes(b'short\n')
+    path.chmod(0o600)
+    with pytest.raises(FrameError, match='at least 16'):
+        load_key(str(path))
+    with pytest.raises(FrameError, match='cannot read'):
+        load_key(str(tmp_path / 'missing'))

@@ -15,11 +15,14 @@ from sensor_msgs.msg import JointState
 from haptic_device_sim.ros_util import ns_to_stamp, stamp_to_ns
 from haptic_device_sim.testing import NodeHarness
 from hil_bridge.udp_protocol import (
+    FLAG_ENABLE,
     FLAG_LOCKSTEP,
     NO_SEQUENCE,
+    CommandFrame,
     RigConversion,
     StateFrame,
     decode_command,
+    encode_command,
     encode_state,
 )
 from hil_bridge.udp_rig_node import UdpRigNode
@@ -286,6 +289,82 @@ def test_lockstep_target_waiting_for_the_graph_is_not_silence():
         assert not decode_command(h.recv(sock)[0]).enable
         assert 0.2 <= time.monotonic() - t0 < 0.4
         assert h.node.silent
+    finally:
+        h.close()
+        sock.close()
+
+
+def test_binds_to_the_route_to_the_target_and_hears_only_the_target():
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(('127.0.0.1', 0))
+    foreign = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    foreign.bind(('127.0.0.1', 0))
+    h = Harness(sock.getsockname()[1])
+    h.answer = False
+    try:
+        # default local_address: the route's address (loopback here), not every interface
+        assert h.node.local_address == '127.0.0.1'
+        h.node.start()
+        _, host = h.recv(sock)
+        # a valid frame (right CRC, next sequence) from another port of the same host is refused
+        foreign.sendto(encode_state(StateFrame(0, MS, (100, 0), (0, 0))), host)
+        h.spin_until(lambda: h.node.link_counts()['frames_foreign'] == 1)
+        assert not h.js
+        sock.sendto(encode_state(StateFrame(0, MS, (0, 0), (0, 0))), host)
+        h.spin_until(lambda: len(h.js) == 1)
+        assert h.js[0].position[0] == 0.0
+        assert h.node.link_counts()['frames_received'] == 1
+    finally:
+        h.close()
+        sock.close()
+        foreign.close()
+
+
+def test_authenticated_link_with_the_sim_target(tmp_path):
+    key_file = tmp_path / 'rig.key'
+    key_file.write_bytes(b'a key both ends share, 32 bytes!')
+    key_file.chmod(0o600)
+    key = key_file.read_bytes()
+    model = CountingModel()
+    target = SimTarget(model, port=0, counter_bits=BITS, key=key).start()
+    h = Harness(target.port, auth_key_file=str(key_file))
+    try:
+        h.node.start()
+        h.spin_until(lambda: len(h.js) >= 20)
+        assert target.corrupt_frames == 0 and target.commands_received >= 20
+        # the target's side: a command not signed with the key never moves the motors
+        forger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        n = target.steps
+        forger.sendto(encode_command(CommandFrame(1, target.sequence, 0, (2047, 2047),
+                                                  FLAG_ENABLE)), ('127.0.0.1', target.port))
+        forger.close()
+        h.spin_until(lambda: target.corrupt_frames == 1)
+        assert target.steps >= n
+        assert h.node.link_counts()['frames_unauthenticated'] == 0
+    finally:
+        h.close()
+        target.stop()
+
+
+def test_unsigned_frames_refused_by_a_keyed_rig(tmp_path):
+    key_file = tmp_path / 'rig.key'
+    key_file.write_bytes(b'a key both ends share, 32 bytes!')
+    key_file.chmod(0o600)
+    key = key_file.read_bytes()
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(('127.0.0.1', 0))
+    h = Harness(sock.getsockname()[1], auth_key_file=str(key_file))
+    h.answer = False
+    try:
+        h.node.start()
+        hello, host = h.recv(sock)
+        assert decode_command(hello, key).state_sequence == NO_SEQUENCE
+        sock.sendto(encode_state(StateFrame(0, MS, (9, 0), (0, 0))), host)  # version 1
+        sock.sendto(encode_state(StateFrame(0, MS, (9, 0), (0, 0)), b'x' * 32), host)  # wrong key
+        h.spin_until(lambda: h.node.link_counts()['frames_unauthenticated'] == 2)
+        assert not h.js
+        sock.sendto(encode_state(StateFrame(0, MS, (0, 0), (0, 0)), key), host)
+        h.spin_until(lambda: len(h.js) == 1)
     finally:
         h.close()
         sock.close()
