@@ -16,6 +16,12 @@ from rcl_interfaces.msg import (
     IntegerRange,
     ParameterDescriptor,
 )
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.exceptions import (
+    InvalidParameterValueException,
+    NameValidationException,
+    ParameterException,
+)
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -32,6 +38,8 @@ __all__ = [
     'ns_to_stamp',
     'descriptor',
     'run_node',
+    'start_error_line',
+    'START_ERRORS',
 ]
 
 
@@ -83,6 +91,24 @@ def _raise_interrupt(signum, frame):  # noqa: ARG001
     raise KeyboardInterrupt
 
 
+# What a node raises at start on a bad parameter or argument: the project's errors (ValueError
+# subclasses), rclpy's refusals of a declared value (range, type, read-only) and of a name, and
+# rcl's of the command line (e.g. a params file that does not parse).
+START_ERRORS = (ValueError, TypeError, ParameterException, NameValidationException, RCLError)
+
+
+def start_error_line(program: str, exc: BaseException) -> str:
+    """One line saying what was refused at start and what is allowed (no traceback)."""
+    line = str(exc) or type(exc).__name__
+    if isinstance(exc, ParameterException) and ': ' in line:
+        body, name = line.rsplit(': ', 1)  # rclpy appends the parameter's name
+        line = f'parameter {name}: {body}'
+        if isinstance(exc, InvalidParameterValueException) and 'Reason: ' in body:
+            value = body.split('(', 1)[-1].split(') for parameter', 1)[0]
+            line = f'parameter {name} = {value} refused: {body.split("Reason: ", 1)[1]}'
+    return f'{program}: {" ".join(line.split())}'
+
+
 def run_node(
     node_factory: Callable[[], Node],
     args: Sequence[str] | None = None,
@@ -93,16 +119,27 @@ def run_node(
     rclpy's own signal handlers are not installed: SIGINT and SIGTERM both raise
     KeyboardInterrupt here, so that ``on_shutdown`` (e.g. the torque guard's zero-torque command)
     runs while the context is still valid and can still publish.
+
+    A bad parameter or argument at start (``START_ERRORS``) ends the process with one line on
+    stderr saying what was refused and what is allowed, and exit status 1 (no traceback).
     """
-    rclpy.init(
-        args=args if args is not None else sys.argv,
-        signal_handler_options=SignalHandlerOptions.NO,
-    )
+    argv = list(args if args is not None else sys.argv)
+    program = Path(argv[0]).name if argv else 'node'
+    try:
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except START_ERRORS as exc:
+        print(start_error_line(program, exc), file=sys.stderr, flush=True)
+        raise SystemExit(1) from None
     node = None
+    failed = None
     signal.signal(signal.SIGINT, _raise_interrupt)
     signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
-        node = node_factory()
+        try:
+            node = node_factory()
+        except START_ERRORS as exc:
+            failed = start_error_line(program, exc)
+            return
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         while rclpy.ok():
@@ -117,6 +154,9 @@ def run_node(
                 on_shutdown(node)
             node.destroy_node()
         rclpy.try_shutdown()
+        if failed is not None:
+            print(failed, file=sys.stderr, flush=True)
+            raise SystemExit(1)
 
 
 def _flatten(prefix: str, tree: dict[str, Any], out: dict[str, Any]) -> None:
