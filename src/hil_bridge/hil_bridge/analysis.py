@@ -139,16 +139,34 @@ def load_bag(
     Returns:
         The :class:`Recording`; each topic's arrays are sorted by header stamp (bag timestamp for
         messages without a header).
-    """
-    from rosbags.highlevel import AnyReader
 
+    Raises:
+        AnalysisError: not a bag, or a damaged one (whatever the reader met: a truncated or
+            overwritten file, metadata that does not parse); a bag whose recorder was killed is
+            made readable by ``haptic_experiment recover BAG``.
+    """
     path = Path(path)
     if not (path / 'metadata.yaml').is_file():
         raise AnalysisError(f'{path} is not a rosbag2 bag (no metadata.yaml)')
+    try:
+        return _load_bag(path, topics, keep_messages)
+    except AnalysisError:
+        raise
+    except Exception as exc:  # noqa: BLE001 (a damaged file fails the reader in many ways)
+        raise AnalysisError(
+            f'{path}: damaged or unreadable bag ({type(exc).__name__}: {exc}); a bag whose '
+            'recorder was killed is made readable by `haptic_experiment recover BAG`') from exc
+
+
+def _load_bag(path: Path, topics: Iterable[str] | None, keep_messages: bool) -> Recording:
+    from rosbags.highlevel import AnyReader
+
     wanted = set(topics) if topics is not None else None
     rec = Recording(path=path)
     rows: dict[str, list[dict]] = {}
     info = yaml.safe_load((path / 'metadata.yaml').read_text()) or {}
+    if not isinstance(info, dict):
+        raise AnalysisError(f'{path}/metadata.yaml is not a rosbag2 metadata mapping')
     custom = (info.get('rosbag2_bagfile_information') or {}).get('custom_data')
     rec.custom_data = dict(custom or {})
     with AnyReader([path]) as reader:
