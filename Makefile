@@ -10,7 +10,7 @@ ENV := source $(ROOT)/tools/env.sh
 PYTEST_ARGS ?=
 RESULTS ?= $(ROOT)/results
 
-.PHONY: setup build lint test bench demo clean
+.PHONY: setup build lint test fuzz bench demo clean
 
 setup:
 	@bash $(ROOT)/tools/setup_env.sh
@@ -25,6 +25,13 @@ lint: setup
 
 test: lint build
 	@$(ENV) && python $(ROOT)/tools/run_tests.py $(PYTEST_ARGS)
+
+# Property-based fuzzing at length: 10,000 generated cases per target (`make test` runs a few
+# dozen of each); Hypothesis prints the counts per target.
+FUZZ_TESTS := $(ROOT)/test/test_fuzz_inputs.py $(ROOT)/test/test_fuzz_nodes.py
+fuzz: build
+	@$(ENV) && HYPOTHESIS_PROFILE=fuzz python $(ROOT)/tools/run_tests.py $(FUZZ_TESTS) \
+	  --hypothesis-show-statistics $(PYTEST_ARGS)
 
 bench: build
 	@$(ENV) && python $(ROOT)/tools/bench.py

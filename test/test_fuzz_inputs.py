@@ -151,10 +151,11 @@ def test_bag_reader_on_damaged_bags(small_bag, data, tmp_path_factory):
         return
     finally:
         pass
-    # read: what was read is what was written (a damaged message is refused, never altered)
     n = rec.counts.get('/joint_states', 0)
     assert 0 <= n <= 50
-    if n:
+    # a cut bag gives what was written, in order, or is refused; overwritten message bytes cannot
+    # be told from the data (the reader checks no checksum of the messages)
+    if n and how == 'truncate':
         position = rec.topics['/joint_states']['position']
         stamps = rec.topics['/joint_states']['stamp']
         assert np.all(np.isfinite(position))

@@ -39,6 +39,7 @@ from haptic_device_sim.ros_util import (
     descriptor,
     joint_effort_msg,
     ns_to_stamp,
+    refuse_unnamed_parameters,
     run_node,
     stamp_to_ns,
 )
@@ -111,6 +112,7 @@ class AdmittanceNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
+        refuse_unnamed_parameters(self)
         for name, (default, text, extra) in {**_LAW, **_OTHER}.items():
             self.declare_parameter(name, default, descriptor(text, **extra))
         for name, (default, text) in _READ_ONLY.items():

@@ -47,6 +47,9 @@ from haptic_device_sim.sensors import (
 __all__ = ['DeviceConfig', 'DeviceSample', 'DeviceSimulator']
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+# Largest extra operator force accepted [N]: far above what a hand exerts on a handle (and above
+# the force sensor's range), far below what would overflow the integration.
+MAX_OPERATOR_FORCE_N = 1000.0
 
 
 @dataclass
@@ -293,8 +296,10 @@ class DeviceSimulator:
     def set_operator_force(self, f: Sequence[float]) -> None:
         """Extra force of the operator on the handle, base_link [N]."""
         f = np.asarray(f, dtype=float).reshape(-1)[:2]
-        if f.shape != (2,) or not np.all(np.isfinite(f)):
-            raise DeviceSimError(f'operator force must be a finite [x, y] in N, got {f!r}')
+        if f.shape != (2,) or not np.all(np.isfinite(f)) or np.any(
+                np.abs(f) > MAX_OPERATOR_FORCE_N):
+            raise DeviceSimError(f'operator force must be a finite [x, y] in N, each within '
+                                 f'+-{MAX_OPERATOR_FORCE_N:g} N, got {f!r}')
         self.hand.external_force = f
 
     def update(

@@ -39,7 +39,13 @@ from haptic_device_sim.arm import JOINT_NAMES, TOOL_FRAME, ArmModel
 from haptic_device_sim.device import DeviceConfig, DeviceSimulator
 from haptic_device_sim.errors import DeviceSimError
 from haptic_device_sim.operator import PROFILES
-from haptic_device_sim.ros_util import descriptor, ns_to_stamp, run_node, stamp_to_ns
+from haptic_device_sim.ros_util import (
+    descriptor,
+    ns_to_stamp,
+    refuse_unnamed_parameters,
+    run_node,
+    stamp_to_ns,
+)
 from haptic_device_sim.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, period_ns
 
 __all__ = ['DeviceNode', 'main']
@@ -130,6 +136,7 @@ class DeviceNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
+        refuse_unnamed_parameters(self)
         arm = ArmModel(None)
         base = DeviceConfig(torque_limits=tuple(arm.torque_limits.tolist()))
         self._declare_node_params()
@@ -455,6 +462,9 @@ class DeviceNode(Node):
         effort = msg.effort
         if len(effort) != 2 or len(names) != 2:
             self.refused_commands += 1
+            return None
+        if not all(math.isfinite(e) for e in effort):
+            self.refused_commands += 1  # a NaN or an infinity would poison the arm's state
             return None
         if names == JOINT_NAMES:
             return np.array(effort, dtype=float)

@@ -46,6 +46,8 @@ __all__ = [
 ]
 
 PROFILES = ('hold', 'waypoints', 'sinusoid', 'follow')
+# Farthest target of the 'follow' profile from the base accepted [m]: the arm reaches 0.38 m.
+MAX_TARGET_DISTANCE_M = 1.0
 
 
 class OperatorError(DeviceSimError):
@@ -208,8 +210,9 @@ class FollowProfile(_Profile):
     def set_target(self, x: Sequence[float]) -> None:
         """New voluntary position in base_link [m]."""
         p = np.asarray(x, dtype=float).reshape(-1)[:2]
-        if p.shape != (2,) or not np.all(np.isfinite(p)):
-            raise OperatorError(f'operator target must be a finite [x, y] in m, got {x!r}')
+        if p.shape != (2,) or not np.all(np.isfinite(p)) or np.hypot(*p) > MAX_TARGET_DISTANCE_M:
+            raise OperatorError(f'operator target must be a finite [x, y] in m within '
+                                f'{MAX_TARGET_DISTANCE_M:g} m of the base, got {x!r}')
         self.point = p
         self._state = (float(p[0]), float(p[1]), 0.0, 0.0)
 

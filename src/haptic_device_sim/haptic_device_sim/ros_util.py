@@ -15,6 +15,7 @@ from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
     ParameterDescriptor,
+    SetParametersResult,
 )
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import (
@@ -37,6 +38,7 @@ __all__ = [
     'stamp_to_ns',
     'ns_to_stamp',
     'descriptor',
+    'refuse_unnamed_parameters',
     'run_node',
     'start_error_line',
     'START_ERRORS',
@@ -85,6 +87,23 @@ def descriptor(
             IntegerRange(from_value=int(int_range[0]), to_value=int(int_range[1]), step=1)
         ]
     return d
+
+
+def refuse_unnamed_parameters(node: Node) -> None:
+    """Refuse a parameter with an empty name (call right after ``Node.__init__``).
+
+    rclpy's check of undeclared names tests ``any(names)``, so an empty name passes it and
+    ``ros2 param set NODE '' VALUE`` would declare a parameter named ''. Every other undeclared
+    name is refused by rclpy itself.
+    """
+
+    def check(params: list[Parameter]) -> SetParametersResult:
+        if any(not p.name for p in params):
+            return SetParametersResult(successful=False,
+                                       reason='a parameter needs a name (empty name given)')
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(check)
 
 
 def _raise_interrupt(signum, frame):  # noqa: ARG001

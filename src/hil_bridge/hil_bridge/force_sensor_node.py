@@ -35,7 +35,13 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from haptic_device_sim.arm import BASE_FRAME, JOINT_NAMES
-from haptic_device_sim.ros_util import descriptor, ns_to_stamp, run_node, stamp_to_ns
+from haptic_device_sim.ros_util import (
+    descriptor,
+    ns_to_stamp,
+    refuse_unnamed_parameters,
+    run_node,
+    stamp_to_ns,
+)
 from haptic_device_sim.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, ExactTimeSync
 from hil_bridge.butterworth import (
     MAX_FILTER_ORDER,
@@ -66,6 +72,7 @@ class ForceSensorNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
+        refuse_unnamed_parameters(self)
         self.declare_parameter(
             'sample_rate', 1000.0,
             descriptor('Sample rate of the loop [Hz]; the filter is designed for it',

@@ -33,7 +33,7 @@ from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
-from haptic_device_sim.ros_util import descriptor, run_node
+from haptic_device_sim.ros_util import descriptor, refuse_unnamed_parameters, run_node
 from hil_bridge.recorder import (
     DEFAULT_TOPICS,
     STAMPED_TYPES,
@@ -66,6 +66,7 @@ class RecorderNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('recorder', **kwargs)
+        refuse_unnamed_parameters(self)
         p = self.declare_parameter(
             'topics',
             list(DEFAULT_TOPICS),

@@ -23,7 +23,13 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 
 from haptic_device_sim.arm import JOINT_NAMES
-from haptic_device_sim.ros_util import descriptor, ns_to_stamp, run_node, stamp_to_ns
+from haptic_device_sim.ros_util import (
+    descriptor,
+    ns_to_stamp,
+    refuse_unnamed_parameters,
+    run_node,
+    stamp_to_ns,
+)
 from haptic_device_sim.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE
 from hil_bridge.butterworth import SignalLayerError
 from hil_bridge.torque_guard import (
@@ -47,6 +53,7 @@ class TorqueGuardNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
+        refuse_unnamed_parameters(self)
         self.declare_parameter(
             'sample_rate', 1000.0,
             descriptor('Sample rate of the loop [Hz] (the watchdog counts /joint_states samples)',

@@ -47,7 +47,13 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from haptic_device_sim.arm import JOINT_NAMES, TOOL_FRAME
-from haptic_device_sim.ros_util import descriptor, ns_to_stamp, run_node, stamp_to_ns
+from haptic_device_sim.ros_util import (
+    descriptor,
+    ns_to_stamp,
+    refuse_unnamed_parameters,
+    run_node,
+    stamp_to_ns,
+)
 from haptic_device_sim.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE
 from hil_bridge.butterworth import SignalLayerError
 from hil_bridge.udp_protocol import (
@@ -84,6 +90,7 @@ class UdpRigNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
+        refuse_unnamed_parameters(self)
         self._declare_params()
         p = self.get_parameter
         try:

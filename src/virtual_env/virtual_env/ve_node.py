@@ -36,7 +36,13 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from haptic_device_sim.arm import BASE_FRAME, JOINT_NAMES, ArmModel
-from haptic_device_sim.ros_util import descriptor, ns_to_stamp, run_node, stamp_to_ns
+from haptic_device_sim.ros_util import (
+    descriptor,
+    ns_to_stamp,
+    refuse_unnamed_parameters,
+    run_node,
+    stamp_to_ns,
+)
 from haptic_device_sim.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, ExactTimeSync
 from virtual_env.environment import ToolSample, VirtualEnvironment
 from virtual_env.models import colgate_passivity_damping
@@ -94,6 +100,7 @@ class VirtualEnvNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
+        refuse_unnamed_parameters(self)
         dyn = {'dynamic_typing': True}
         self.declare_parameter(
             'model', 'mbk',
