@@ -44,6 +44,7 @@ from hil_bridge.analysis import (
     saturation_count,
     signal_range,
 )
+from hil_bridge.bag_recovery import RecoveryError, recover_bag
 from hil_bridge.scenario import (
     NODES,
     RunPoint,
@@ -734,6 +735,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument('--short', action='store_true', help="the scenario's short form")
     run.add_argument('--out', default=None, help='output folder (default results/<scenario>)')
     run.add_argument('--no-plots', action='store_true', help='metrics and report only')
+    recover = sub.add_parser('recover', help='make the bag of a killed recorder readable')
+    recover.add_argument('bag', help='bag folder (or its .mcap file)')
+    recover.add_argument('--out', default=None, help='new bag folder (default <bag>.recovered)')
     demo = sub.add_parser('demo', help='run the default selection and print a summary')
     demo.add_argument('--out', default='results')
     demo.add_argument('--short', action='store_true')
@@ -774,9 +778,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f'\n{summary["headline"]}\nwall {summary["wall_s"]:.1f} s. '
                   f'Report: {out / "report.md"}')
             return 0
+        if args.command == 'recover':
+            print(recover_bag(args.bag, args.out).summary())
+            return 0
         run_demo(Path(args.out), short=args.short, processes=args.processes)
         return 0
-    except ScenarioError as exc:
+    except (ScenarioError, RecoveryError) as exc:
         print(f'haptic_experiment: {exc}', file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -10,6 +10,14 @@ The loop never waits for the disk: :meth:`BagRecorder.put` only appends to a bou
 writer thread empties it. When the queue is full the message is dropped and counted per topic; the
 counts are reported by :meth:`BagRecorder.stats` and stored in the bag's custom metadata.
 
+A recording survives its recorder: the writer closes the MCAP chunk it fills and flushes it to the
+file every ``chunk_period_s`` (0.25 s), so a recorder killed with SIGKILL (no ``metadata.yaml``,
+no MCAP summary) leaves every message but those of the last ``chunk_period_s`` and of the queue in
+complete chunks, which :func:`hil_bridge.bag_recovery.recover_bag` (``haptic_experiment recover
+BAG``) writes into a readable bag. A write that fails for lack of space (or any other ``OSError``)
+stops the recording: :attr:`BagRecorder.failed` says why, every later message is dropped and
+counted, and the loop is not affected.
+
 Usage::
 
     typestore = haptic_typestore()
@@ -22,6 +30,7 @@ Usage::
 
 from __future__ import annotations
 
+import errno
 import struct
 import threading
 import time
@@ -53,6 +62,10 @@ BAG_VERSION = 9
 # Period at which the writer thread empties the queue [s]. Polling (instead of a condition
 # variable) keeps put() free of locks and thread wake-ups: the loop's thread never waits for it.
 WRITER_POLL_S = 0.01
+# Longest time a written message stays in the storage's pending MCAP chunk (memory) before the
+# chunk is closed and flushed to the file [s]: what a SIGKILL of the recorder can lose, besides
+# the queue.
+CHUNK_PERIOD_S = 0.25
 
 # The loop's topics (ARCHITECTURE.md) and the analysis topics, with their types: the recorder's
 # default selection. The type of a topic that is not listed here is looked up in the ROS graph.
@@ -244,6 +257,7 @@ class BagRecorder:
         typestore: typestore that knows every type of ``topics`` (for its definition and hash).
         queue_size: messages held at most between :meth:`put` and the disk; more are dropped.
         storage: ``'mcap'`` (default) or ``'sqlite3'``.
+        chunk_period_s: MCAP: longest time between two chunks closed and flushed to the file [s].
     """
 
     def __init__(
@@ -253,7 +267,10 @@ class BagRecorder:
         typestore: Typestore,
         queue_size: int = 100_000,
         storage: str = 'mcap',
+        chunk_period_s: float = CHUNK_PERIOD_S,
     ) -> None:
+        if not chunk_period_s > 0.0:
+            raise RecordingError(f'chunk_period_s must be > 0 s, got {chunk_period_s}')
         if queue_size < 1:
             raise RecordingError(f'queue_size must be >= 1 message, got {queue_size}')
         try:
@@ -276,6 +293,9 @@ class BagRecorder:
         self.written: dict[str, int] = {}
         self.dropped: dict[str, int] = {}
         self.write_error: str = ''
+        self.failed: str = ''
+        self.chunk_period_s = float(chunk_period_s)
+        self.chunks_flushed = 0
         self.closed = False
         self._pending_topics = dict(topics)
 
@@ -337,7 +357,7 @@ class BagRecorder:
             False when the message was dropped (queue full, or the bag is closed).
         """
         self.received[topic] += 1
-        if self.closed or len(self._queue) >= self.queue_size:
+        if self.closed or self.failed or len(self._queue) >= self.queue_size:
             self.dropped[topic] += 1
             return False
         self._queue.append((topic, timestamp_ns, data))
@@ -347,20 +367,53 @@ class BagRecorder:
         """Store ``key: value`` (text) in the bag's ``custom_data`` metadata at close."""
         self._custom[str(key)] = str(value)
 
+    def _fail(self, exc: OSError) -> None:
+        """Stop the recording after a failed write: drop (and count) what is queued."""
+        reason = 'disk full' if exc.errno == errno.ENOSPC else 'write failed'
+        self.failed = f'{reason}: {exc.strerror or exc} ({self.path})'
+        self.write_error = f'{type(exc).__name__}: {exc}'
+        while self._queue:
+            topic, _, _ = self._queue.popleft()
+            self.dropped[topic] += 1
+
+    def _flush_chunk(self) -> None:
+        """Close the storage's pending MCAP chunk and push it to the file."""
+        storage = getattr(self._writer, 'storage', None)
+        if storage is None or not hasattr(storage, 'close_chunk'):
+            return  # sqlite3 commits by itself
+        with self._lock:
+            if storage.chunk.bio.tell():
+                storage.close_chunk()
+                self.chunks_flushed += 1
+            storage.bio.flush()
+
     def _run(self) -> None:
         pop = self._queue.popleft
+        last_flush = time.monotonic()
+        dirty = False
         while True:
             stopping = self._stop.is_set()
             self._busy = True
-            while self._queue:
+            while self._queue and not self.failed:
                 topic, stamp, data = pop()
                 try:
                     with self._lock:
                         self._writer.write(self._connections[topic], int(stamp), data)
                     self.written[topic] += 1
+                    dirty = True
+                except OSError as exc:
+                    self.dropped[topic] += 1
+                    self._fail(exc)
                 except Exception as exc:  # noqa: BLE001 (keep recording the other messages)
                     self.write_error = f'{type(exc).__name__}: {exc}'
                     self.dropped[topic] += 1
+            if dirty and not self.failed and not stopping and (
+                    time.monotonic() - last_flush >= self.chunk_period_s):
+                try:
+                    self._flush_chunk()
+                except OSError as exc:
+                    self._fail(exc)
+                last_flush, dirty = time.monotonic(), False
             self._busy = False
             if stopping:
                 return
@@ -389,6 +442,7 @@ class BagRecorder:
             'total_written': sum(self.written.values()),
             'total_dropped': sum(self.dropped.values()),
             'write_error': self.write_error,
+            'failed': self.failed,
         }
 
     def close(self) -> dict:
@@ -411,7 +465,12 @@ class BagRecorder:
             self._writer.set_custom_data(
                 'recorder_stats', yaml.safe_dump(stats, sort_keys=True, default_flow_style=False)
             )
-            self._writer.close()
+            try:
+                self._writer.close()
+            except OSError as exc:
+                if not self.failed:
+                    self._fail(exc)
+                stats = self.stats()  # the complete chunks stay recoverable
         return stats
 
     def __enter__(self) -> BagRecorder:

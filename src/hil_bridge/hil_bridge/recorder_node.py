@@ -131,6 +131,7 @@ class RecorderNode(Node):
 
         self.typestore = haptic_typestore()
         self.bag = BagRecorder(self.output, {}, self.typestore, queue_size, storage)
+        self._failure_logged = False
         self.bag.open()
         self.bag.add_topic(PARAMETERS_TOPIC, 'rcl_interfaces/msg/ParameterEvent')
         self.parameters: dict[str, dict] = {}
@@ -247,8 +248,13 @@ class RecorderNode(Node):
                 if name in missing and _type_name(types):
                     self._subscribe(name, _type_name(types))
         self.request_snapshots()
+        if self.bag.failed and not self._failure_logged:
+            self._failure_logged = True
+            self.get_logger().error(
+                f'recording stopped, {self.bag.failed}; the loop goes on unrecorded (messages '
+                'counted as dropped); the chunks written so far: haptic_experiment recover BAG')
         dropped = self.bag.stats()['total_dropped']
-        if dropped > self._last_dropped:
+        if dropped > self._last_dropped and not self.bag.failed:
             self.get_logger().warning(
                 f'{dropped - self._last_dropped} messages dropped (queue full); '
                 f'{dropped} in total'

@@ -1,0 +1,118 @@
+"""A recording survives its recorder: SIGKILL, then `haptic_experiment recover`; a full disk."""
+
+import errno
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+
+from haptic_device_sim.ros_util import ns_to_stamp
+from haptic_device_sim.testing import NodeHarness, RosProcess, installed
+from hil_bridge.analysis import AnalysisError, load_bag
+from hil_bridge.bag_recovery import RecoveryError, recover_bag
+from hil_bridge.recorder import CHUNK_PERIOD_S, BagRecorder, haptic_typestore
+
+MS = 1_000_000
+RATE_HZ = 500.0
+
+
+def _cdr(store, k):
+    js = store.types['sensor_msgs/msg/JointState']
+    header = store.types['std_msgs/msg/Header']
+    time_ = store.types['builtin_interfaces/msg/Time']
+    msg = js(header=header(stamp=time_(sec=0, nanosec=k * MS), frame_id=''),
+             name=['joint1', 'joint2'], position=np.array([float(k), 0.0]),
+             velocity=np.zeros(2), effort=np.zeros(2))
+    return bytes(store.serialize_cdr(msg, 'sensor_msgs/msg/JointState'))
+
+
+def test_recorder_killed_bag_recovered_with_bounded_loss(tmp_path):
+    exe, = installed('hil_bridge', 'recorder_node', on_missing=pytest.fail)
+    tool, = installed('hil_bridge', 'haptic_experiment', on_missing=pytest.fail)
+    bag = tmp_path / 'run'
+    with RosProcess(exe, ros_args=['-p', f'output:={bag}', '-p', 'topics:=[/joint_states]',
+                                   '-p', 'discovery_period:=0.05']) as proc:
+        with NodeHarness(io_name='recovery_probe') as h:
+            pub = h.publisher(JointState, '/joint_states')
+            h.spin_until(lambda: pub.get_subscription_count() > 0, timeout=60.0,
+                         message='recorder did not subscribe', process=proc)
+            k, t0 = 0, time.monotonic()
+            while time.monotonic() - t0 < 1.5:  # 750 samples at 500 Hz
+                k += 1
+                msg = JointState(name=['joint1', 'joint2'], position=[float(k), 0.0])
+                msg.header.stamp = ns_to_stamp(k * MS)
+                pub.publish(msg)
+                h.spin_for(1.0 / RATE_HZ, step=1.0 / RATE_HZ)
+            proc.popen.send_signal(signal.SIGKILL)
+            proc.popen.wait(timeout=10.0)
+    assert not (bag / 'metadata.yaml').exists()
+    with pytest.raises(AnalysisError, match='not a rosbag2 bag'):
+        load_bag(bag)
+    # the documented command
+    done = subprocess.run([str(tool), 'recover', str(bag)], capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert 'recovered' in done.stdout
+    rec = load_bag(tmp_path / 'run.recovered')
+    got = rec.topics['/joint_states']['position'][:, 0].astype(int)
+    # a prefix of what was published, in order, nothing altered
+    assert got.size > 0
+    np.testing.assert_array_equal(got, np.arange(1, got.size + 1))
+    lost = k - got.size
+    lost_s = lost / RATE_HZ
+    print(f'recorder SIGKILL: {k} published, {got.size} recovered, {lost} lost '
+          f'({lost_s:.3f} s of the loop; bound chunk period {CHUNK_PERIOD_S} s + queue)')
+    assert lost_s <= CHUNK_PERIOD_S + 0.35  # chunk period, writer poll, DDS delivery, the kill
+    # a second recovery into the same folder is refused with a clear error
+    again = subprocess.run([str(tool), 'recover', str(bag)], capture_output=True, text=True,
+                           timeout=60)
+    assert again.returncode == 2 and 'exists already' in again.stderr
+
+
+def test_full_disk_stops_the_recording_with_a_clear_error(tmp_path):
+    store = haptic_typestore()
+    bag = tmp_path / 'run'
+    rec = BagRecorder(bag, {'/joint_states': 'sensor_msgs/msg/JointState'}, store,
+                      chunk_period_s=0.02)
+    rec.open()
+    for k in range(1, 101):
+        rec.put('/joint_states', k * MS, _cdr(store, k))
+    assert rec.flush()
+    time.sleep(0.1)  # a chunk period: the first 100 are in the file
+    bio = rec._writer.storage.bio
+    real_write = bio.write
+
+    def full(data):
+        raise OSError(errno.ENOSPC, 'No space left on device')
+
+    bio.write = full
+    for k in range(101, 301):
+        rec.put('/joint_states', k * MS, _cdr(store, k))
+        time.sleep(0.0005)
+    deadline = time.monotonic() + 5.0
+    while not rec.failed and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert rec.failed.startswith('disk full') and str(bag) in rec.failed
+    assert not rec.put('/joint_states', 301 * MS, _cdr(store, 301))  # dropped, counted
+    stats = rec.close()  # no exception: the loop never sees the disk
+    assert stats['failed'] == rec.failed
+    assert stats['total_received'] == 301
+    assert stats['total_written'] + stats['total_dropped'] == 301
+    assert stats['total_dropped'] >= 1
+    bio.write = real_write
+    # what reached the file before the disk filled up is recoverable
+    report = recover_bag(bag)
+    assert report.messages['/joint_states'] >= 100
+    got = load_bag(report.output).topics['/joint_states']['position'][:, 0].astype(int)
+    np.testing.assert_array_equal(got, np.arange(1, got.size + 1))
+
+
+def test_recover_refuses_what_is_not_a_bag(tmp_path):
+    with pytest.raises(RecoveryError, match='no .mcap'):
+        recover_bag(tmp_path)
+    (tmp_path / 'x.mcap').write_bytes(b'not mcap')
+    with pytest.raises(RecoveryError, match='not an MCAP'):
+        recover_bag(tmp_path)
