@@ -6,6 +6,8 @@ Commands::
     haptic_experiment run SCENARIO [--processes] [--realtime] [--short] [--out DIR]
     haptic_experiment demo [--out DIR] [--short]
     haptic_experiment isotropic [--short] [--out DIR]    (hil_bridge.isotropic_study)
+    haptic_experiment faults [--out DIR] [--short] [--only NAME,...]
+    haptic_experiment recover BAG [--out DIR]
 
 In-process (default) every node (device, force_sensor, virtual_env, the controller, torque_guard,
 recorder) lives in one process and is spun by one EventsExecutor in lockstep
@@ -735,6 +737,11 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument('--short', action='store_true', help="the scenario's short form")
     run.add_argument('--out', default=None, help='output folder (default results/<scenario>)')
     run.add_argument('--no-plots', action='store_true', help='metrics and report only')
+    faults = sub.add_parser('faults', help='inject the faults one at a time; table and plots')
+    faults.add_argument('--out', default='results/faults')
+    faults.add_argument('--short', action='store_true', help='shorter runs, one fault per kind')
+    faults.add_argument('--only', default='', help='comma-separated fault names')
+    faults.add_argument('--no-plots', action='store_true')
     recover = sub.add_parser('recover', help='make the bag of a killed recorder readable')
     recover.add_argument('bag', help='bag folder (or its .mcap file)')
     recover.add_argument('--out', default=None, help='new bag folder (default <bag>.recovered)')
@@ -778,6 +785,15 @@ def main(argv: list[str] | None = None) -> int:
             print(f'\n{summary["headline"]}\nwall {summary["wall_s"]:.1f} s. '
                   f'Report: {out / "report.md"}')
             return 0
+        if args.command == 'faults':
+            from hil_bridge.faults import fault_table, run_faults
+
+            only = tuple(n for n in args.only.split(',') if n) or None
+            results = run_faults(Path(args.out), only, short=args.short,
+                                 plots=not args.no_plots)
+            print(fault_table(results))
+            print(f'\nReport: {Path(args.out) / "report.md"}')
+            return 0 if all(r['within_limits'] for r in results) else 1
         if args.command == 'recover':
             print(recover_bag(args.bag, args.out).summary())
             return 0

@@ -1,0 +1,478 @@
+"""Fault injection on the running graph: ``haptic_experiment faults`` and the ``faults`` family.
+
+The graph of a scenario point (by default the first hold of ``static_holds``, where the virtual
+springs ask the motors for a steady torque) runs in process, in lockstep, with a
+``fault_injector`` node interposed on three topics: the controller's ``/torque_cmd``, the force
+sensor's ``/force_sensor/wrench`` and the device's ``/force_sensor/raw`` (each publisher remapped
+to ``/faults/<topic>``, the injector forwards it). Outside the fault window it forwards every
+message unchanged, so that a run without fault is the scenario's own run. Each fault of
+:data:`FAULTS` is injected alone over samples ``[k0, k1)``:
+
+- in the controller's torque: a NaN, an infinity, efforts of the wrong length, names that are not
+  the joints', a torque beyond the limits;
+- the e-stop: ``torque_guard/enable`` false at ``k0``, true again at ``k1``;
+- a node killed at ``k0`` (destroyed without its shutdown, as SIGKILL leaves it) and started
+  afresh at ``k1``: the controller, the virtual environment, the force sensor, the guard;
+- the force sensor silent (its wrench dropped); NaN volts and a saturated A/D code on
+  ``/force_sensor/raw``;
+- a burst of parameter changes, valid and invalid, on every node at every sample (1000 per
+  second at 1 kHz);
+- the recorder's disk full (ENOSPC from its file from ``k0`` on).
+
+What the motors receive at sample k is the device's ``/device/torque_cmd`` stamped k, or zero
+when none came within the device's ``command_timeout`` (the device steps with zero torque then).
+Per fault the run reports the samples from ``k0`` until the motors received the safe torque (zero,
+or the clipped torque for an over-limit command), the largest ``|tau|`` applied during the fault,
+whether the loop recovered after ``k1`` (every sample reached, the guard passing commands again)
+and the largest torque step then, the counters of the guard, the device and the recorder, and
+the messages the recorder lost. A run without fault is the baseline every plot shows.
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ['FAULTS', 'SHORT_FAULTS', 'FaultCase', 'run_fault', 'run_faults', 'fault_table']
+
+# Topics the injector sits on: topic -> (publishing node, message type name).
+INTERPOSED = {
+    '/torque_cmd': ('controller', 'sensor_msgs/msg/JointState'),
+    '/force_sensor/wrench': ('force_sensor', 'geometry_msgs/msg/WrenchStamped'),
+    '/force_sensor/raw': ('haptic_device', 'haptic_msgs/msg/AnalogReading'),
+}
+# Lockstep: wall time the device waits for a command before it steps with zero torque [s].
+COMMAND_TIMEOUT_S = 0.05
+# Samples after the end of a fault over which recovery is judged.
+RECOVERY_SAMPLES = 30
+
+
+@dataclass(frozen=True)
+class FaultCase:
+    """One fault: its name, what it does, and what the motors must then receive."""
+
+    name: str
+    description: str
+    expect: str  # 'zero', 'clip' or 'unaffected' (the loop goes on as it would)
+
+
+FAULTS: tuple[FaultCase, ...] = (
+    FaultCase('torque_nan', 'NaN in the controller torque (joint1)', 'zero'),
+    FaultCase('torque_inf', '+Inf in the controller torque (joint2)', 'zero'),
+    FaultCase('torque_length', 'controller effort of length 1', 'zero'),
+    FaultCase('torque_names', 'controller names [joint1, elbow]', 'zero'),
+    FaultCase('torque_over_limit', 'controller torque 10x the limits', 'clip'),
+    FaultCase('estop', 'torque_guard/enable false, then true', 'zero'),
+    FaultCase('kill_controller', 'controller killed, started afresh', 'zero'),
+    FaultCase('kill_virtual_env', 'virtual_env killed, started afresh', 'zero'),
+    FaultCase('kill_force_sensor', 'force_sensor killed, started afresh', 'unaffected'),
+    FaultCase('kill_guard', 'torque_guard killed, started afresh', 'zero'),
+    FaultCase('sensor_silent', 'force sensor wrench dropped', 'unaffected'),
+    FaultCase('raw_nan', 'NaN volts on /force_sensor/raw', 'unaffected'),
+    FaultCase('raw_saturated', 'saturated A/D code on /force_sensor/raw', 'unaffected'),
+    FaultCase('param_burst', '1 parameter change per node per sample, valid and invalid',
+              'unaffected'),
+    FaultCase('disk_full', "recorder's disk full (ENOSPC)", 'unaffected'),
+)
+FAULT_NAMES = tuple(f.name for f in FAULTS)
+# The short form run by the test suite: one of each kind.
+SHORT_FAULTS = ('torque_nan', 'torque_over_limit', 'estop', 'kill_controller', 'raw_nan',
+                'param_burst', 'disk_full')
+
+
+@dataclass
+class _Window:
+    k0: int
+    k1: int
+    period_ns: int
+    transforms: dict[str, Callable[[Any], Any | None]] = field(default_factory=dict)
+    per_sample: Callable[[int], None] | None = None
+
+    def active(self, stamp_ns: int) -> bool:
+        k = stamp_ns // self.period_ns
+        return self.k0 <= k < self.k1
+
+
+def _make_injector(ctx):
+    """The fault_injector node (created lazily: rclpy imports)."""
+    from geometry_msgs.msg import WrenchStamped
+    from haptic_msgs.msg import AnalogReading
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+
+    from haptic_device_sim.ros_util import stamp_to_ns
+
+    types = {'sensor_msgs/msg/JointState': JointState,
+             'geometry_msgs/msg/WrenchStamped': WrenchStamped,
+             'haptic_msgs/msg/AnalogReading': AnalogReading}
+
+    class FaultInjector(Node):
+        def __init__(self):
+            super().__init__('fault_injector', context=ctx)
+            self.window: _Window | None = None
+            self.injected = 0
+            for topic, (_, type_name) in INTERPOSED.items():
+                pub = self.create_publisher(types[type_name], topic, 10)
+                self.create_subscription(types[type_name], '/faults' + topic,
+                                         self._forward(topic, pub), 10)
+            self.create_subscription(JointState, '/joint_states', self._on_sample, 10)
+
+        def _forward(self, topic, pub):
+            def forward(msg):
+                w = self.window
+                if w is not None and topic in w.transforms and w.active(
+                        stamp_to_ns(msg.header.stamp)):
+                    msg = w.transforms[topic](msg)
+                    self.injected += 1
+                    if msg is None:
+                        return
+                pub.publish(msg)
+            return forward
+
+        def _on_sample(self, msg):
+            w = self.window
+            if w is not None and w.per_sample is not None and w.active(
+                    stamp_to_ns(msg.header.stamp)):
+                w.per_sample(stamp_to_ns(msg.header.stamp) // w.period_ns)
+
+    return FaultInjector()
+
+
+def _point(scenario: str = 'static_holds'):
+    from hil_bridge.scenario import load_scenario, run_points
+
+    return run_points(load_scenario(scenario), form='short')[0]
+
+
+def _burst_values() -> list[tuple[str, str, Any]]:
+    """(node, parameter, value): valid and invalid changes, applied in turn."""
+    return [
+        ('impedance_controller', 'K_F', 0.0), ('impedance_controller', 'K_F', -1.0),
+        ('impedance_controller', 'inertia_compensation', 0.5),
+        ('impedance_controller', 'inertia_compensation', math.nan),
+        ('impedance_controller', 'variant', 'no_such_law'),
+        ('virtual_env', 'B', 0.0), ('virtual_env', 'B', -5.0), ('virtual_env', 'model', 'x'),
+        ('force_sensor', 'cutoff_hz', 20.0), ('force_sensor', 'cutoff_hz', 1e9),
+        ('force_sensor', 'filter_order', 0),
+        ('torque_guard', 'watchdog_timeout_samples', 10),
+        ('torque_guard', 'watchdog_timeout_samples', 0),
+        ('torque_guard', 'torque_limits', [1e9, 1e9]),
+        ('haptic_device', 'command_timeout', COMMAND_TIMEOUT_S),
+        ('haptic_device', 'command_timeout', -1.0),
+        ('haptic_device', 'motor.torque_limits', [1e9, 1e9]),
+        ('recorder', 'discovery_period', 0.5), ('recorder', 'discovery_period', 0.0),
+    ]
+
+
+def run_fault(fault: str | None, out: Path | None = None, n_samples: int = 400,
+              k0: int = 200, length: int = 40, scenario: str = 'static_holds') -> dict[str, Any]:
+    """Run the graph with one fault (None: the baseline) over samples ``[k0, k0 + length)``.
+
+    Returns:
+        The fault's metrics (module docstring) and its series: ``k`` and ``tau`` (applied torque
+        per sample, [n, 2] Nm) and ``tau_controller`` (what the controller asked, NaN if nothing).
+    """
+    from haptic_msgs.msg import GuardStatus, LoopTiming
+    from rcl_interfaces.msg import ParameterEvent  # noqa: F401 (types the recorder needs)
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+    from std_srvs.srv import SetBool
+
+    from haptic_device_sim.isolation import isolated_context
+    from haptic_device_sim.lockstep import LockstepGraph
+    from hil_bridge.experiment import _node_classes, _overrides, _recorder_params, graph_params
+
+    case = next((f for f in FAULTS if f.name == fault), None)
+    if fault is not None and case is None:
+        raise ValueError(f'unknown fault {fault!r}; one of {", ".join(FAULT_NAMES)}')
+    point = _point(scenario)
+    params = graph_params(point)
+    controller = f'{point.controller}_controller'
+    params['haptic_device']['command_timeout'] = COMMAND_TIMEOUT_S
+    bag = (out or Path('results/faults')) / 'bags' / (fault or 'baseline')
+    if bag.exists():
+        import shutil
+
+        shutil.rmtree(bag)
+    bag.parent.mkdir(parents=True, exist_ok=True)
+    params['recorder'] = _recorder_params(bag, False)
+    classes = _node_classes()
+    remaps = {}
+    for topic, (owner, _) in INTERPOSED.items():
+        who = controller if owner == 'controller' else owner
+        remaps.setdefault(who, []).extend(['-r', f'{topic}:=/faults{topic}'])
+    period_ns = int(round(1e9 / point.sample_rate))
+    k1 = k0 + length
+    limits = np.asarray(params['torque_guard'].get('torque_limits', [88.2, 9.8]), dtype=float)
+    result: dict[str, Any] = {'fault': fault or 'baseline', 'k0': k0, 'k1': k1,
+                              'samples': n_samples}
+    wall0 = time.monotonic()
+
+    def make(name, ctx):
+        args = ['--ros-args', *remaps[name]] if name in remaps else None
+        return classes[name](context=ctx, parameter_overrides=_overrides(params[name]),
+                             cli_args=args)
+
+    with isolated_context() as ctx:
+        nodes = {name: make(name, ctx) for name in params}
+        injector = _make_injector(ctx)
+        graph = LockstepGraph([*nodes.values(), injector], context=ctx)
+        try:
+            cmds = graph.probe('/device/torque_cmd', JointState)
+            asked = graph.probe('/faults/torque_cmd', JointState)
+            status = graph.probe('/torque_guard/status', GuardStatus)
+            timing = graph.probe('/device/timing', LoopTiming)
+            graph.wait_for_matched(timeout=30.0)
+            recorder = nodes['recorder']
+            names = ['/' + n for n in params if n != 'recorder']
+            deadline = time.monotonic() + 10.0
+            while not recorder.snapshot_complete(names) and time.monotonic() < deadline:
+                recorder.request_snapshots()
+                graph.spin_for(0.02)
+            window = _Window(k0, k1, period_ns)
+            injector.window = window
+            burst = {'accepted': 0, 'refused': 0, 'raised': 0}
+            kill = {'kill_controller': controller, 'kill_virtual_env': 'virtual_env',
+                    'kill_force_sensor': 'force_sensor', 'kill_guard': 'torque_guard'}
+            _configure(fault, window, nodes, burst, limits)
+            graph.run(k0 - 1, timeout=120.0)
+            if fault == 'estop':
+                nodes['torque_guard']._on_enable(SetBool.Request(data=False),
+                                                 SetBool.Response())
+            elif fault in kill:
+                victim = nodes.pop(kill[fault])
+                graph.executor.remove_node(victim)
+                graph.nodes.remove(victim)
+                victim.destroy_node()  # no shutdown handler runs, as after SIGKILL
+            elif fault == 'disk_full':
+                _fill_disk(recorder)
+            graph.run(length, timeout=120.0)
+            if fault == 'estop':
+                nodes['torque_guard']._on_enable(SetBool.Request(data=True),
+                                                 SetBool.Response())
+            elif fault in kill:
+                nodes[kill[fault]] = graph.add(make(kill[fault], ctx))
+                graph.wait_for_matched(timeout=30.0)
+            graph.run(n_samples - k1 + 1, timeout=120.0)
+            device = nodes['haptic_device']
+            result['samples_reached'] = int(device.k)
+            result['device_missed_commands'] = int(device.missed_commands)
+            result['device_refused_commands'] = int(device.refused_commands)
+            result['injected_messages'] = injector.injected
+            result['parameter_changes'] = burst
+            rstats = recorder.close_bag()
+            result['recorder'] = {'written': rstats['total_written'],
+                                  'dropped': rstats['total_dropped'],
+                                  'failed': rstats.get('failed', '')}
+        finally:
+            graph.close()
+            for node in [*nodes.values(), injector]:
+                node.destroy_node()
+        _ = Parameter
+    result['wall_s'] = time.monotonic() - wall0
+    k = np.arange(1, n_samples + 1)
+    tau = np.zeros((n_samples, 2))
+    for stamp, msg in cmds:
+        i = stamp // period_ns - 1
+        if 0 <= i < n_samples and len(msg.effort) == 2:
+            tau[i] = msg.effort
+    tau_c = np.full((n_samples, 2), np.nan)
+    for stamp, msg in asked:
+        i = stamp // period_ns - 1
+        if 0 <= i < n_samples and len(msg.effort) == 2:
+            tau_c[i] = msg.effort
+    result['series'] = {'k': k, 'tau': tau, 'tau_controller': tau_c}
+    result['guard_counts'] = _guard_counts(status, k0 * period_ns)
+    result['guard_intervention_end'] = status[-1][1].intervention if status else ''
+    missed = [int(m.missed_commands) for _, m in timing]
+    result['device_timing_missed'] = missed[-1] if missed else 0
+    _judge(result, case, tau, limits, k0, k1)
+    return result
+
+
+def _configure(fault, window: _Window, nodes, burst, limits) -> None:
+    import array
+
+    from rclpy.parameter import Parameter
+
+    def torque(fn):
+        def transform(msg):
+            fn(msg)
+            return msg
+        window.transforms['/torque_cmd'] = transform
+
+    if fault == 'torque_nan':
+        torque(lambda m: setattr(m, 'effort', [math.nan, m.effort[1]]))
+    elif fault == 'torque_inf':
+        torque(lambda m: setattr(m, 'effort', [m.effort[0], math.inf]))
+    elif fault == 'torque_length':
+        torque(lambda m: (setattr(m, 'effort', [m.effort[0]]), setattr(m, 'name', ['joint1'])))
+    elif fault == 'torque_names':
+        torque(lambda m: setattr(m, 'name', ['joint1', 'elbow']))
+    elif fault == 'torque_over_limit':
+        torque(lambda m: setattr(m, 'effort', list(10.0 * limits * np.sign(
+            np.asarray(m.effort) + 1e-12))))
+    elif fault == 'sensor_silent':
+        window.transforms['/force_sensor/wrench'] = lambda m: None
+    elif fault in ('raw_nan', 'raw_saturated'):
+        def raw(msg):
+            if fault == 'raw_nan':
+                msg.voltage = array.array('d', [math.nan] * len(msg.voltage))
+            else:
+                top = 2 ** (int(msg.resolution_bits) - 1) - 1
+                msg.counts = array.array('i', [top] * len(msg.counts))
+                msg.voltage = array.array('d', [float(msg.full_scale_v)] * len(msg.counts))
+            return msg
+        window.transforms['/force_sensor/raw'] = raw
+    elif fault == 'param_burst':
+        changes = _burst_values()
+
+        def per_sample(k):
+            for i, name in enumerate(sorted(nodes)):
+                todo = [c for c in changes if c[0] == name] or [(name, 'use_sim_time', True)]
+                node_name, pname, value = todo[(k + i) % len(todo)]
+                node = nodes.get(node_name)
+                if node is None:
+                    continue
+                try:
+                    r = node.set_parameters_atomically([Parameter(pname, value=value)])
+                    burst['accepted' if r.successful else 'refused'] += 1
+                except Exception:  # noqa: BLE001 (counted: a node that raises is a finding)
+                    burst['raised'] += 1
+        window.per_sample = per_sample
+
+
+def _fill_disk(recorder) -> None:
+    storage = getattr(recorder.bag._writer, 'storage', None)
+    if storage is None:
+        return
+
+    def full(data):  # noqa: ARG001
+        raise OSError(errno.ENOSPC, 'No space left on device')
+
+    storage.bio.write = full
+
+
+def _guard_counts(status, t0_ns: int) -> dict[str, int]:
+    keys = ('clip', 'nan', 'inf', 'names', 'length', 'stale', 'disabled', 'startup', 'valid')
+    before = next((m for s, m in reversed(status) if s < t0_ns), None)
+    last = status[-1][1] if status else None
+    if last is None:
+        return {}
+    return {k: int(getattr(last, f'count_{k}')) - (int(getattr(before, f'count_{k}'))
+                                                    if before is not None else 0) for k in keys}
+
+
+def _judge(result, case, tau, limits, k0, k1) -> None:
+    during = tau[k0 - 1:k1 - 1]
+    after = tau[k1 - 1:k1 - 1 + RECOVERY_SAMPLES]
+    result['max_abs_tau_during'] = np.abs(during).max(axis=0).tolist() if during.size else []
+    result['max_abs_tau_run'] = np.abs(tau).max(axis=0).tolist()
+    result['within_limits'] = bool(np.all(np.abs(tau) <= limits + 1e-9))
+    steps = np.abs(np.diff(tau[k1 - 2:k1 - 1 + RECOVERY_SAMPLES], axis=0))
+    result['max_step_after'] = steps.max(axis=0).tolist() if steps.size else [0.0, 0.0]
+    result['step_within_limits'] = bool(np.all(steps <= limits + 1e-9)) if steps.size else True
+    result['samples_to_safe'] = None
+    if case is not None and case.expect in ('zero', 'clip'):
+        for i, row in enumerate(during):
+            ok = np.all(row == 0.0) if case.expect == 'zero' else np.all(
+                np.abs(row) <= limits + 1e-9)
+            if ok:
+                result['samples_to_safe'] = i
+                break
+    result['expect'] = case.expect if case is not None else ''
+    result['recovered'] = bool(
+        result['samples_reached'] >= result['samples'] and after.size
+        and np.any(after[-5:] != 0.0)
+        and result['guard_intervention_end'] in ('none', 'clip'))
+
+
+def _fmt(v, digits=2):
+    if v is None:
+        return '-'
+    if isinstance(v, (list, tuple)):
+        return '/'.join(_fmt(x, digits) for x in v)
+    if isinstance(v, float):
+        return f'{v:.{digits}f}'
+    return str(v)
+
+
+def fault_table(results: list[dict[str, Any]]) -> str:
+    """Markdown table of the faults' figures."""
+    head = ('| fault | expect | samples to safe | max abs tau during [Nm] | within limits | '
+            'recovered | max step after [Nm] | guard counts | device missed/refused | '
+            'recorder written/dropped |')
+    rows = [head, '|' + '---|' * 10]
+    for r in results:
+        counts = ', '.join(f'{k} {v}' for k, v in (r.get('guard_counts') or {}).items()
+                           if v and k != 'valid')
+        rec = r.get('recorder') or {}
+        rows.append(
+            f"| {r['fault']} | {r.get('expect') or '-'} | {_fmt(r.get('samples_to_safe'))} | "
+            f"{_fmt(r.get('max_abs_tau_during'))} | {'yes' if r.get('within_limits') else 'NO'}"
+            f" | {'yes' if r.get('recovered') else 'no'} | {_fmt(r.get('max_step_after'))} | "
+            f"{counts or '-'} | {r.get('device_missed_commands', 0)}/"
+            f"{r.get('device_refused_commands', 0)} | {rec.get('written', 0)}/"
+            f"{rec.get('dropped', 0)}{' (' + rec['failed'] + ')' if rec.get('failed') else ''} |")
+    return '\n'.join(rows)
+
+
+def _plot(result, baseline, out: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    s, b = result['series'], baseline['series']
+    lo, hi = max(0, result['k0'] - 40), min(len(s['k']), result['k1'] + 60)
+    fig, axes = plt.subplots(2, 1, figsize=(7, 4.5), sharex=True)
+    for j, ax in enumerate(axes):
+        ax.plot(b['k'][lo:hi], b['tau'][lo:hi, j], color='0.6', lw=1.0, label='no fault')
+        ax.plot(s['k'][lo:hi], s['tau'][lo:hi, j], color='C3', lw=1.2, label='applied')
+        ax.axvspan(result['k0'], result['k1'], color='C1', alpha=0.15, label='fault')
+        ax.set_ylabel(f'tau{j + 1} [Nm]')
+    axes[0].legend(loc='best', fontsize=8)
+    axes[-1].set_xlabel('sample k')
+    axes[0].set_title(f"{result['fault']}: torque the motors received")
+    fig.tight_layout()
+    path = out / f"fault_{result['fault']}.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def run_faults(out: Path | str, names: tuple[str, ...] | None = None, short: bool = False,
+               plots: bool = True) -> list[dict[str, Any]]:
+    """Run the baseline and every fault of ``names``; write metrics.json, report.md, plots."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    names = tuple(names) if names else (SHORT_FAULTS if short else FAULT_NAMES)
+    unknown = [n for n in names if n not in FAULT_NAMES]
+    if unknown:
+        raise ValueError(f'unknown fault(s) {unknown}; one of {", ".join(FAULT_NAMES)}')
+    size = dict(n_samples=300, k0=150, length=30) if short else dict(n_samples=600, k0=300,
+                                                                     length=60)
+    baseline = run_fault(None, out, **size)
+    results = [run_fault(n, out, **size) for n in names]
+    figures = [_plot(r, baseline, out) for r in results] if plots else []
+    table = fault_table(results)
+    text = ['# Faults', '',
+            f"Scenario point: first hold of static_holds (short form), lockstep, in process; "
+            f"{size['n_samples']} samples, each fault over samples [{size['k0']}, "
+            f"{size['k0'] + size['length']}). Torque: what the motors received (zero when the "
+            'device got no command in time). Counts: during and after the fault.', '', table,
+            '']
+    text += [f'![{p.stem}]({p.name})' for p in figures]
+    (out / 'report.md').write_text('\n'.join(text) + '\n')
+
+    def jsonable(r):
+        return {k: v for k, v in r.items() if k != 'series'}
+    (out / 'metrics.json').write_text(json.dumps(
+        {'baseline': jsonable(baseline), 'faults': [jsonable(r) for r in results]}, indent=2,
+        default=lambda v: v.tolist() if hasattr(v, 'tolist') else str(v)))
+    return results

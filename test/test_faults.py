@@ -1,0 +1,55 @@
+"""The faults family, short form: one fault of each kind injected into the running graph.
+
+Every fault within a sample (NaN, over-limit, e-stop) gives the safe torque at that very sample;
+a killed controller gives zero torque at once (the device steps with zero when no command
+comes); nothing above the limits is ever applied; the loop recovers when the fault ends; every
+refusal is counted where it happened; a full disk stops the recording, not the loop.
+"""
+
+import json
+
+import pytest
+
+from hil_bridge.faults import SHORT_FAULTS, fault_table, run_faults
+
+
+@pytest.fixture(scope='module')
+def results(tmp_path_factory):
+    out = tmp_path_factory.mktemp('faults')
+    res = run_faults(out, SHORT_FAULTS, short=True, plots=True)
+    print('\n' + fault_table(res))
+    return out, {r['fault']: r for r in res}
+
+
+def test_outputs_written(results):
+    out, res = results
+    assert (out / 'report.md').read_text().count('| ') > len(SHORT_FAULTS)
+    data = json.loads((out / 'metrics.json').read_text())
+    assert [f['fault'] for f in data['faults']] == list(SHORT_FAULTS)
+    for name in SHORT_FAULTS:
+        assert (out / f'fault_{name}.png').stat().st_size > 1000
+
+
+def test_every_fault_safe_within_limits_and_recovered(results):
+    _, res = results
+    for name, r in res.items():
+        assert r['samples_reached'] == r['samples'], name
+        assert r['within_limits'], name
+        assert r['step_within_limits'], name
+        assert r['recovered'], name
+        if r['expect'] in ('zero', 'clip'):
+            assert r['samples_to_safe'] == 0, (name, r['samples_to_safe'])
+
+
+def test_counted_where_refused(results):
+    _, res = results
+    length = res['torque_nan']['k1'] - res['torque_nan']['k0']
+    assert res['torque_nan']['guard_counts']['nan'] >= length
+    assert res['torque_over_limit']['guard_counts']['clip'] >= length
+    assert res['estop']['guard_counts']['disabled'] >= length
+    assert res['kill_controller']['device_missed_commands'] >= 1
+    burst = res['param_burst']['parameter_changes']
+    assert burst['raised'] == 0 and burst['refused'] > 0 and burst['accepted'] > 0
+    assert res['disk_full']['recorder']['failed'].startswith('disk full')
+    assert res['disk_full']['recorder']['dropped'] > 0
+    assert res['torque_nan']['recorder']['dropped'] == 0
