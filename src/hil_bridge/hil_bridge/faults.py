@@ -50,7 +50,7 @@ INTERPOSED = {
     '/force_sensor/raw': ('haptic_device', 'haptic_msgs/msg/AnalogReading'),
 }
 # Lockstep: wall time the device waits for a command before it steps with zero torque [s].
-COMMAND_TIMEOUT_S = 0.05
+COMMAND_TIMEOUT_S = 0.2
 # Samples after the end of a fault over which recovery is judged.
 RECOVERY_SAMPLES = 30
 
@@ -263,6 +263,7 @@ def run_fault(fault: str | None, out: Path | None = None, n_samples: int = 400,
                 graph.wait_for_matched(timeout=30.0)
             graph.run(n_samples - k1 + 1, timeout=120.0)
             device = nodes['haptic_device']
+            result['force_sensor_dropped'] = int(getattr(nodes.get('force_sensor'), 'dropped', 0))
             result['samples_reached'] = int(device.k)
             result['device_missed_commands'] = int(device.missed_commands)
             result['device_refused_commands'] = int(device.refused_commands)
@@ -367,6 +368,8 @@ def _guard_counts(status, t0_ns: int) -> dict[str, int]:
     last = status[-1][1] if status else None
     if last is None:
         return {}
+    if before is not None and int(last.count_valid) < int(before.count_valid):
+        before = None  # the guard was started afresh: its counts began again
     return {k: int(getattr(last, f'count_{k}')) - (int(getattr(before, f'count_{k}'))
                                                     if before is not None else 0) for k in keys}
 
@@ -408,18 +411,21 @@ def _fmt(v, digits=2):
 def fault_table(results: list[dict[str, Any]]) -> str:
     """Markdown table of the faults' figures."""
     head = ('| fault | expect | samples to safe | max abs tau during [Nm] | within limits | '
-            'recovered | max step after [Nm] | guard counts | device missed/refused | '
-            'recorder written/dropped |')
-    rows = [head, '|' + '---|' * 10]
+            'recovered | max step after [Nm] | max dev. from no fault [Nm] | guard counts | '
+            'device missed/refused | recorder written/dropped |')
+    rows = [head, '|' + '---|' * 11]
     for r in results:
         counts = ', '.join(f'{k} {v}' for k, v in (r.get('guard_counts') or {}).items()
                            if v and k != 'valid')
+        if r.get('force_sensor_dropped'):
+            counts += f"{', ' if counts else ''}sensor dropped {r['force_sensor_dropped']}"
         rec = r.get('recorder') or {}
         rows.append(
             f"| {r['fault']} | {r.get('expect') or '-'} | {_fmt(r.get('samples_to_safe'))} | "
             f"{_fmt(r.get('max_abs_tau_during'))} | {'yes' if r.get('within_limits') else 'NO'}"
             f" | {'yes' if r.get('recovered') else 'no'} | {_fmt(r.get('max_step_after'))} | "
-            f"{counts or '-'} | {r.get('device_missed_commands', 0)}/"
+            f"{_fmt(r.get('max_dev_from_baseline'))} | {counts or '-'} | "
+            f"{r.get('device_missed_commands', 0)}/"
             f"{r.get('device_refused_commands', 0)} | {rec.get('written', 0)}/"
             f"{rec.get('dropped', 0)}{' (' + rec['failed'] + ')' if rec.get('failed') else ''} |")
     return '\n'.join(rows)
@@ -459,6 +465,9 @@ def run_faults(out: Path | str, names: tuple[str, ...] | None = None, short: boo
                                                                      length=60)
     baseline = run_fault(None, out, **size)
     results = [run_fault(n, out, **size) for n in names]
+    for r in results:  # lockstep: any difference from the baseline is the fault's doing
+        d = np.abs(r['series']['tau'] - baseline['series']['tau'])[r['k0'] - 1:]
+        r['max_dev_from_baseline'] = d.max(axis=0).tolist()
     figures = [_plot(r, baseline, out) for r in results] if plots else []
     table = fault_table(results)
     text = ['# Faults', '',
