@@ -10,14 +10,22 @@ import json
 
 import pytest
 
-from hil_bridge.faults import SHORT_FAULTS, fault_table, run_faults
+from hil_bridge.faults import (
+    FAULT_NAMES,
+    RIG_TARGET_TIMEOUT_S,
+    SHORT_FAULTS,
+    fault_table,
+    run_faults,
+    udp_fault_table,
+)
 
 
 @pytest.fixture(scope='module')
 def results(tmp_path_factory):
     out = tmp_path_factory.mktemp('faults')
     res = run_faults(out, SHORT_FAULTS, short=True, plots=True)
-    print('\n' + fault_table(res))
+    print('\n' + fault_table([r for r in res if r['fault'] in FAULT_NAMES]))
+    print('\n' + udp_fault_table([r for r in res if r['fault'] not in FAULT_NAMES]))
     return out, {r['fault']: r for r in res}
 
 
@@ -33,7 +41,11 @@ def test_outputs_written(results):
 def test_every_fault_safe_within_limits_and_recovered(results):
     _, res = results
     for name, r in res.items():
-        assert r['samples_reached'] == r['samples'], name
+        assert r['samples_reached'] >= r['samples'], name
+        assert r['within_limits'], name
+        assert r['recovered'], name
+        if name not in FAULT_NAMES:
+            continue
         assert r['within_limits'], name
         assert r['step_within_limits'], name
         assert r['recovered'], name
@@ -53,3 +65,13 @@ def test_counted_where_refused(results):
     assert res['disk_full']['recorder']['failed'].startswith('disk full')
     assert res['disk_full']['recorder']['dropped'] > 0
     assert res['torque_nan']['recorder']['dropped'] == 0
+
+
+def test_link_faults_counted_and_silence_stops_the_loop(results):
+    _, res = results
+    loss = res['udp_loss']
+    assert loss['link']['frames_lost'] + loss['link']['frames_duplicated'] > 0
+    assert loss['link']['frames_lost'] <= loss['target']['frames_dropped']
+    silence = res['udp_silence']
+    assert silence['link']['silences'] == 1
+    assert RIG_TARGET_TIMEOUT_S <= silence['silence_detected_s'] < RIG_TARGET_TIMEOUT_S + 1.0

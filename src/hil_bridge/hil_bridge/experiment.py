@@ -786,12 +786,12 @@ def main(argv: list[str] | None = None) -> int:
                   f'Report: {out / "report.md"}')
             return 0
         if args.command == 'faults':
-            from hil_bridge.faults import fault_table, run_faults
+            from hil_bridge.faults import print_tables, run_faults
 
             only = tuple(n for n in args.only.split(',') if n) or None
             results = run_faults(Path(args.out), only, short=args.short,
                                  plots=not args.no_plots)
-            print(fault_table(results))
+            print_tables(results)
             print(f'\nReport: {Path(args.out) / "report.md"}')
             return 0 if all(r['within_limits'] for r in results) else 1
         if args.command == 'recover':

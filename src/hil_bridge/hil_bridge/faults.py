@@ -41,7 +41,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ['FAULTS', 'SHORT_FAULTS', 'FaultCase', 'run_fault', 'run_faults', 'fault_table']
+__all__ = ['FAULTS', 'UDP_FAULTS', 'SHORT_FAULTS', 'FaultCase', 'run_fault', 'run_udp_fault',
+           'run_faults', 'fault_table', 'udp_fault_table', 'print_tables']
 
 # Topics the injector sits on: topic -> (publishing node, message type name).
 INTERPOSED = {
@@ -85,7 +86,7 @@ FAULTS: tuple[FaultCase, ...] = (
 FAULT_NAMES = tuple(f.name for f in FAULTS)
 # The short form run by the test suite: one of each kind.
 SHORT_FAULTS = ('torque_nan', 'torque_over_limit', 'estop', 'kill_controller', 'raw_nan',
-                'param_burst', 'disk_full')
+                'param_burst', 'disk_full', 'udp_loss', 'udp_silence')
 
 
 @dataclass
@@ -457,27 +458,44 @@ def run_faults(out: Path | str, names: tuple[str, ...] | None = None, short: boo
     """Run the baseline and every fault of ``names``; write metrics.json, report.md, plots."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    names = tuple(names) if names else (SHORT_FAULTS if short else FAULT_NAMES)
-    unknown = [n for n in names if n not in FAULT_NAMES]
+    names = tuple(names) if names else (SHORT_FAULTS if short else FAULT_NAMES + UDP_FAULT_NAMES)
+    unknown = [n for n in names if n not in FAULT_NAMES + UDP_FAULT_NAMES]
     if unknown:
-        raise ValueError(f'unknown fault(s) {unknown}; one of {", ".join(FAULT_NAMES)}')
+        raise ValueError(f'unknown fault(s) {unknown}; one of '
+                         f'{", ".join(FAULT_NAMES + UDP_FAULT_NAMES)}')
     size = dict(n_samples=300, k0=150, length=30) if short else dict(n_samples=600, k0=300,
                                                                      length=60)
-    baseline = run_fault(None, out, **size)
-    results = [run_fault(n, out, **size) for n in names]
-    for r in results:  # lockstep: any difference from the baseline is the fault's doing
-        d = np.abs(r['series']['tau'] - baseline['series']['tau'])[r['k0'] - 1:]
-        r['max_dev_from_baseline'] = d.max(axis=0).tolist()
-    figures = [_plot(r, baseline, out) for r in results] if plots else []
-    table = fault_table(results)
-    text = ['# Faults', '',
-            f"Scenario point: first hold of static_holds (short form), lockstep, in process; "
-            f"{size['n_samples']} samples, each fault over samples [{size['k0']}, "
-            f"{size['k0'] + size['length']}). Torque: what the motors received (zero when the "
-            'device got no command in time). Counts: during and after the fault.', '', table,
-            '']
+    graph_names = [n for n in names if n in FAULT_NAMES]
+    udp_names = [n for n in names if n in UDP_FAULT_NAMES]
+    results, udp_results, figures = [], [], []
+    if graph_names:
+        baseline = run_fault(None, out, **size)
+        results = [run_fault(n, out, **size) for n in graph_names]
+        for r in results:  # lockstep: any difference from the baseline is the fault's doing
+            d = np.abs(r['series']['tau'] - baseline['series']['tau'])[r['k0'] - 1:]
+            r['max_dev_from_baseline'] = d.max(axis=0).tolist()
+        figures += [_plot(r, baseline, out) for r in results] if plots else []
+    if udp_names:
+        udp_size = dict(n_samples=300, k0=150, length=30)
+        udp_baseline = run_udp_fault(None, **udp_size)
+        udp_results = [run_udp_fault(n, **udp_size) for n in udp_names]
+        figures += [_plot(r, udp_baseline, out) for r in udp_results] if plots else []
+    text = ['# Faults', '']
+    if results:
+        text += [f"Scenario point: first hold of static_holds (short form), lockstep, in process; "
+                 f"{size['n_samples']} samples, each fault over samples [{size['k0']}, "
+                 f"{size['k0'] + size['length']}). Torque: what the motors received (zero when "
+                 'the device got no command in time). Counts: during and after the fault.', '',
+                 fault_table(results), '']
+    if udp_results:
+        text += ['udp_rig with udp_sim_target on loopback (lockstep target), the same graph; '
+                 'each link fault over samples [150, 180) of 300. Torque: the D/A codes the '
+                 'target applied (zero when no command came within its timeout).', '',
+                 udp_fault_table(udp_results), '']
     text += [f'![{p.stem}]({p.name})' for p in figures]
     (out / 'report.md').write_text('\n'.join(text) + '\n')
+    results = results + udp_results
+    baseline = baseline if graph_names else udp_baseline
 
     def jsonable(r):
         return {k: v for k, v in r.items() if k != 'series'}
@@ -485,3 +503,168 @@ def run_faults(out: Path | str, names: tuple[str, ...] | None = None, short: boo
         {'baseline': jsonable(baseline), 'faults': [jsonable(r) for r in results]}, indent=2,
         default=lambda v: v.tolist() if hasattr(v, 'tolist') else str(v)))
     return results
+
+
+# --- udp_rig: the link's faults ------------------------------------------------------------------
+UDP_FAULTS: tuple[FaultCase, ...] = (
+    FaultCase('udp_loss', '5 % of the frames lost, 1 % duplicated (both ways)', 'unaffected'),
+    FaultCase('udp_reorder', '10 % of the state frames sent after the next one', 'unaffected'),
+    FaultCase('udp_corrupt', '5 % of the state frames with a flipped byte', 'unaffected'),
+    FaultCase('udp_foreign', 'valid frames from a foreign sender, one per sample', 'unaffected'),
+    FaultCase('udp_silence', 'the target silent (every state frame lost)', 'zero'),
+)
+UDP_FAULT_NAMES = tuple(f.name for f in UDP_FAULTS)
+# udp runs: the target steps with zero torque after this wait for a command [s]; the rig stops
+# the loop after this silence [s].
+TARGET_COMMAND_TIMEOUT_S = 0.1
+RIG_TARGET_TIMEOUT_S = 0.5
+
+
+class _RecordingModel:
+    """The target's device model, recording the D/A codes applied at each step."""
+
+    def __init__(self, model):
+        self.model = model
+        self.applied: list[tuple[int, int] | None] = []
+
+    def reset(self):
+        return self.model.reset()
+
+    def step(self, codes):
+        self.applied.append(None if codes is None else (int(codes[0]), int(codes[1])))
+        return self.model.step(codes)
+
+
+def _device_config(values: dict[str, Any]):
+    from haptic_device_sim.device import DeviceConfig
+    from haptic_device_sim.device_node import _PARAMS
+
+    fields = {}
+    for name, value in values.items():
+        if name in _PARAMS:
+            fields[_PARAMS[name][0]] = tuple(value) if isinstance(value, list) else value
+    base = DeviceConfig()
+    return DeviceConfig(**{**base.__dict__, **fields})
+
+
+def run_udp_fault(fault: str | None, n_samples: int = 300, k0: int = 150, length: int = 30,
+                  scenario: str = 'static_holds') -> dict[str, Any]:
+    """The scenario point on ``udp_rig`` + ``udp_sim_target`` (loopback) with one link fault."""
+    import socket
+
+    from rclpy.parameter import Parameter
+
+    from haptic_device_sim.device import DeviceSimulator
+    from haptic_device_sim.isolation import isolated_context
+    from haptic_device_sim.lockstep import LockstepGraph
+    from hil_bridge.experiment import _node_classes, _overrides, graph_params
+    from hil_bridge.udp_protocol import StateFrame, encode_state
+    from hil_bridge.udp_rig_node import UdpRigNode
+    from hil_bridge.udp_sim_target import DeviceTargetModel, LinkFaults, SimTarget
+
+    case = next((f for f in UDP_FAULTS if f.name == fault), None)
+    if fault is not None and case is None:
+        raise ValueError(f'unknown udp fault {fault!r}; one of {", ".join(UDP_FAULT_NAMES)}')
+    point = _point(scenario)
+    params = graph_params(point)
+    device_values = params.pop('haptic_device')
+    model = _RecordingModel(DeviceTargetModel(DeviceSimulator(_device_config(device_values)),
+                                              point.sample_rate))
+    target = SimTarget(model, port=0, command_timeout=TARGET_COMMAND_TIMEOUT_S).start()
+    lsb = np.asarray(model.model.dac_lsb, dtype=float)
+    classes = _node_classes()
+    k1 = k0 + length
+    result: dict[str, Any] = {'fault': fault or 'udp_baseline', 'k0': k0, 'k1': k1,
+                              'samples': n_samples}
+    faults = {'udp_loss': LinkFaults(drop_rate=0.05, duplicate_rate=0.01, seed=1),
+              'udp_reorder': LinkFaults(reorder_rate=0.1, seed=2),
+              'udp_corrupt': LinkFaults(corrupt_rate=0.05, seed=3),
+              'udp_silence': LinkFaults(drop_rate=1.0, seed=4)}
+    wall0 = time.monotonic()
+    foreign = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    foreign.bind(('127.0.0.1', 0))
+    try:
+        with isolated_context() as ctx:
+            nodes = [classes[name](context=ctx, parameter_overrides=_overrides(values))
+                     for name, values in params.items()]
+            rig = UdpRigNode(context=ctx, parameter_overrides=[
+                Parameter('target_port', value=target.port), Parameter('local_port', value=0),
+                Parameter('target_timeout', value=RIG_TARGET_TIMEOUT_S)])
+            graph = LockstepGraph([rig, *nodes], context=ctx)
+            try:
+                graph.wait_for_matched(timeout=30.0)
+                graph.run(k0 - 1, timeout=120.0)
+                if fault in faults:
+                    target.faults = faults[fault]
+                if fault == 'udp_silence':
+                    rig.resume(pause_at=None)  # the held command goes out; then silence
+                    t_silent = time.monotonic()
+                    deadline = t_silent + 5.0
+                    while not rig.silent and time.monotonic() < deadline:
+                        graph.spin_for(0.01)
+                    result['silence_detected_s'] = time.monotonic() - t_silent
+                    result['steps_during_silence'] = target.steps
+                    graph.spin_for(0.1)
+                    target.faults = LinkFaults()
+                    graph.executor.spin_once(timeout_sec=0.01)
+                    rig.start()  # ~/start after the silence: the loop goes on
+                    graph.run(n_samples - rig.k, timeout=120.0)
+                else:
+                    if fault == 'udp_foreign':
+                        rig_addr = ('127.0.0.1', rig.local_port)
+                        for i in range(length):
+                            frame = StateFrame(target.sequence + 1 + i, 10**12, (99999, 99999),
+                                               (0, 0))
+                            foreign.sendto(encode_state(frame), rig_addr)
+                    graph.run(length, timeout=120.0)
+                    target.faults = LinkFaults()
+                    graph.run(n_samples - rig.k, timeout=120.0)
+                result['samples_reached'] = int(rig.k)
+                result['link'] = rig.link_counts()
+                result['target'] = target.counts()
+            finally:
+                graph.close()
+                rig.stop()
+                for node in [rig, *nodes]:
+                    node.destroy_node()
+    finally:
+        target.stop()
+        foreign.close()
+    result['wall_s'] = time.monotonic() - wall0
+    applied = model.applied
+    tau = np.array([[0.0, 0.0] if c is None else np.asarray(c) * lsb for c in applied])
+    result['series'] = {'k': np.arange(1, len(tau) + 1), 'tau': tau}
+    limits = np.asarray(params['torque_guard'].get('torque_limits', [88.2, 9.8]), dtype=float)
+    result['within_limits'] = bool(np.all(np.abs(tau) <= limits + 1e-9))
+    result['zero_steps'] = int(sum(c is None for c in applied))
+    result['expect'] = case.expect if case is not None else ''
+    result['recovered'] = bool(result['samples_reached'] >= n_samples and len(tau) and np.any(
+        tau[-5:] != 0.0))
+    return result
+
+
+def udp_fault_table(results: list[dict[str, Any]]) -> str:
+    """Markdown table of the link faults' figures."""
+    keys = ('frames_lost', 'frames_duplicated', 'frames_reordered', 'frames_corrupt',
+            'frames_foreign', 'silences', 'commands_refused', 'target_missed_commands')
+    rows = ['| fault | samples | within limits | recovered | target steps at zero torque | '
+            + ' | '.join(keys) + ' | silence detected [s] |',
+            '|' + '---|' * (6 + len(keys))]
+    for r in results:
+        link = r.get('link', {})
+        rows.append(
+            f"| {r['fault']} | {r.get('samples_reached')} | "
+            f"{'yes' if r['within_limits'] else 'NO'} | {'yes' if r['recovered'] else 'no'} | "
+            f"{r['zero_steps']} | " + ' | '.join(str(link.get(k, 0)) for k in keys)
+            + f" | {_fmt(r.get('silence_detected_s'))} |")
+    return '\n'.join(rows)
+
+
+def print_tables(results: list[dict[str, Any]]) -> None:
+    """Print the table of the graph's faults and that of the link's faults."""
+    graph = [r for r in results if r['fault'] in FAULT_NAMES]
+    link = [r for r in results if r['fault'] in UDP_FAULT_NAMES]
+    if graph:
+        print(fault_table(graph))
+    if link:
+        print(('\n' if graph else '') + udp_fault_table(link))

@@ -74,6 +74,8 @@ class LinkFaults:
     drop_rate: float = 0.0
     duplicate_rate: float = 0.0
     seed: int = 0
+    corrupt_rate: float = 0.0  # state frames with one byte flipped
+    reorder_rate: float = 0.0  # state frames held back and sent after the next one
 
 
 class DeviceTargetModel:
@@ -166,7 +168,10 @@ class SimTarget:
         self.frames_sent = 0
         self.frames_dropped = 0
         self.frames_duplicated = 0
+        self.frames_corrupted = 0
+        self.frames_reordered = 0
         self.commands_dropped = 0
+        self._held: bytes | None = None
         self.enabled = False
         self._latest: tuple[int, tuple[int, int], bool] | None = None
 
@@ -181,15 +186,27 @@ class SimTarget:
             self.sequence, s.time_ns, (self.wrap(s.encoder_counts[0]),
                                        self.wrap(s.encoder_counts[1])),
             s.adc_counts, self.applied, self.missed_commands, flags), self.key)
-        if self.faults.drop_rate and self._rng.random() < self.faults.drop_rate:
+        f = self.faults
+        if f.drop_rate and self._rng.random() < f.drop_rate:
             self.frames_dropped += 1
             return
-        copies = 2 if (self.faults.duplicate_rate
-                       and self._rng.random() < self.faults.duplicate_rate) else 1
+        if f.corrupt_rate and self._rng.random() < f.corrupt_rate:
+            i = int(self._rng.integers(0, len(data)))
+            data = data[:i] + bytes([data[i] ^ 0x10]) + data[i + 1:]
+            self.frames_corrupted += 1
+        if f.reorder_rate and self._held is None and self._rng.random() < f.reorder_rate:
+            self._held = data  # sent after the next frame
+            self.frames_reordered += 1
+            return
+        copies = 2 if (f.duplicate_rate and self._rng.random() < f.duplicate_rate) else 1
         self.frames_duplicated += copies - 1
-        for _ in range(copies):
+        out = [data] * copies
+        if self._held is not None:
+            out.append(self._held)
+            self._held = None
+        for datagram in out:
             try:
-                self.sock.sendto(data, self.host)
+                self.sock.sendto(datagram, self.host)
                 self.frames_sent += 1
             except OSError:
                 return
@@ -297,6 +314,7 @@ class SimTarget:
             'commands_ignored': self.commands_ignored, 'commands_dropped': self.commands_dropped,
             'frames_sent': self.frames_sent, 'frames_dropped': self.frames_dropped,
             'frames_duplicated': self.frames_duplicated, 'corrupt_frames': self.corrupt_frames,
+            'frames_corrupted': self.frames_corrupted, 'frames_reordered': self.frames_reordered,
         }
 
 
