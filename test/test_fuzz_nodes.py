@@ -305,10 +305,12 @@ def test_parameter_callbacks(driven, data):
         param = Parameter(name, value=value)
     except (TypeError, ValueError):
         assume(False)  # no ROS parameter type holds it: no client could send it
-    # start every case from the node's defaults (accepted, as at start)
-    if d.defaults:
-        restored = node.set_parameters_atomically(
-            [Parameter(n, value=v) for n, v in d.defaults.items()])
+    # start every case from the node's defaults (accepted, as at start): what the last case
+    # changed is set back
+    back = [Parameter(n, value=v) for n, v in d.defaults.items()
+            if not _same(node.get_parameter(n).value, v)]
+    if back:
+        restored = node.set_parameters_atomically(back)
         assert restored.successful, restored.reason
     _run_sample(d)
     current = node._parameters[name].value if name in node._parameters else None
