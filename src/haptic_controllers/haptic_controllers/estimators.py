@@ -28,13 +28,20 @@ class EstimatorError(HapticControllerError):
     """A filter was given a design it cannot have (cutoff at or above Nyquist, bad order)."""
 
 
+# Lowest cut-off accepted, as a fraction of the sample rate: far lower ones make the steady-state
+# solve of the design singular (scipy.signal.sosfilt_zi: LinAlgError at 1e-9 and below).
+MIN_CUTOFF_RATIO = 1e-4
+
+
 def _validate(sample_rate: float, cutoff_hz: float, order: int) -> None:
     if not np.isfinite(sample_rate) or sample_rate <= 0.0:
         raise EstimatorError(f'sample_rate must be a positive number of Hz, got {sample_rate}')
     nyquist = 0.5 * sample_rate
-    if not np.isfinite(cutoff_hz) or not 0.0 < cutoff_hz < nyquist:
+    floor = MIN_CUTOFF_RATIO * sample_rate
+    if not np.isfinite(cutoff_hz) or not floor <= cutoff_hz < nyquist:
         raise EstimatorError(
-            f'cutoff_hz must lie in (0, {nyquist:g}) Hz (below Nyquist at {sample_rate:g} Hz), '
+            f'cutoff_hz must lie in [{floor:g}, {nyquist:g}) Hz (below Nyquist at '
+            f'{sample_rate:g} Hz; below 1e-4 sample_rate the design is numerically singular), '
             f'got {cutoff_hz}'
         )
     if int(order) != order or not 1 <= order <= 8:

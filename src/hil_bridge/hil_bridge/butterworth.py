@@ -46,6 +46,11 @@ class FilterConfigError(SignalLayerError):
     """A filter order, cut-off frequency or sample rate that cannot be realised."""
 
 
+# Lowest cut-off accepted, as a fraction of the sample rate: far lower ones make the design's
+# steady-state solve singular (scipy.signal.lfilter_zi / sosfilt_zi: LinAlgError at 1e-9).
+MIN_CUTOFF_RATIO = 1e-4
+
+
 def validate_filter_params(order: int, cutoff_hz: float, sample_rate: float) -> None:
     """Raise :class:`FilterConfigError` saying what is allowed when the parameters are invalid.
 
@@ -63,10 +68,12 @@ def validate_filter_params(order: int, cutoff_hz: float, sample_rate: float) -> 
     if not math.isfinite(sample_rate) or sample_rate <= 0.0:
         raise FilterConfigError(f'sample_rate must be a finite value > 0 Hz, got {sample_rate}')
     nyquist = sample_rate / 2.0
-    if not math.isfinite(cutoff_hz) or cutoff_hz <= 0.0 or cutoff_hz >= nyquist:
+    floor = MIN_CUTOFF_RATIO * sample_rate
+    if not math.isfinite(cutoff_hz) or cutoff_hz < floor or cutoff_hz >= nyquist:
         raise FilterConfigError(
-            f'cutoff_hz must be > 0 and below the Nyquist frequency sample_rate/2 = {nyquist:g} Hz'
-            f', got {cutoff_hz:g} Hz'
+            f'cutoff_hz must be >= {floor:g} Hz (1e-4 sample_rate: below it the design is '
+            f'numerically singular) and below the Nyquist frequency sample_rate/2 = '
+            f'{nyquist:g} Hz, got {cutoff_hz:g} Hz'
         )
 
 

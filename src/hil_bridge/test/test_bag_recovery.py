@@ -58,12 +58,13 @@ def test_recorder_killed_bag_recovered_with_bounded_loss(tmp_path):
     assert 'recovered' in done.stdout
     rec = load_bag(tmp_path / 'run.recovered')
     got = rec.topics['/joint_states']['position'][:, 0].astype(int)
-    # a prefix of what was published, in order, nothing altered
-    assert got.size > 0
-    np.testing.assert_array_equal(got, np.arange(1, got.size + 1))
-    lost = k - got.size
+    # what was published, in order, without a gap, nothing altered (the first few may have
+    # been published before the recorder's subscription was matched on its side)
+    assert got.size > 0 and got[0] <= 20
+    np.testing.assert_array_equal(got, np.arange(got[0], got[0] + got.size))
+    lost = k - int(got[-1])
     lost_s = lost / RATE_HZ
-    print(f'recorder SIGKILL: {k} published, {got.size} recovered, {lost} lost '
+    print(f'recorder SIGKILL: {k} published, {got.size} recovered (from {got[0]}), {lost} lost '
           f'({lost_s:.3f} s of the loop; bound chunk period {CHUNK_PERIOD_S} s + queue)')
     assert lost_s <= CHUNK_PERIOD_S + 0.35  # chunk period, writer poll, DDS delivery, the kill
     # a second recovery into the same folder is refused with a clear error
