@@ -410,12 +410,16 @@ def test_loop_messages(driven, data):
     subs = {s.topic_name: s.msg_type for s in node.subscriptions}
     events = data.draw(st.lists(st.sampled_from(d.inputs), min_size=1, max_size=6),
                        label='topics')
+    newest = 0
     for topic in events:
         msg = data.draw(_message(subs[topic], stamps), label=topic)
+        if hasattr(msg, 'header'):
+            newest = max(newest, msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
         d.clear()
         d.feed(topic, msg)
         _check_outputs(d)
-    # a valid sample after the garbage is answered as usual
-    d.k += 3
+    # a valid sample newer than anything fed is answered as usual (older stamps are dropped and
+    # counted by the exact-time synchronisation: see docs/faults.md on stamps far ahead)
+    d.k = max(d.k + 3, newest // MS + 1)
     out = _run_sample(d)
     assert out, f'{node.get_name()}: no output at a valid sample after {events}'
