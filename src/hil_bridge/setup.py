@@ -14,6 +14,7 @@ setup(
         (os.path.join('share', PACKAGE), ['package.xml']),
         (os.path.join('share', PACKAGE, 'config'), sorted(glob('config/*'))),
         (os.path.join('share', PACKAGE, 'scenarios'), sorted(glob('scenarios/*'))),
+        (os.path.join('share', PACKAGE, 'maps'), sorted(glob('maps/*'))),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

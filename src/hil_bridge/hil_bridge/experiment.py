@@ -6,6 +6,7 @@ Commands::
     haptic_experiment run SCENARIO [--processes] [--realtime] [--short] [--out DIR]
     haptic_experiment demo [--out DIR] [--short]
     haptic_experiment isotropic [--short] [--out DIR]    (hil_bridge.isotropic_study)
+    haptic_experiment map MAP [--short | --demo] [--out DIR] [--workers N] [--dask ADDRESS]
 
 In-process (default) every node (device, force_sensor, virtual_env, the controller, torque_guard,
 recorder) lives in one process and is spun by one EventsExecutor in lockstep
@@ -741,6 +742,9 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser('isotropic', add_help=False,
                    help='isotropic force control study (Lee et al. 2004): identification, '
                    'MIMO and SISO force loops, isotropic bandwidth (isotropic --help)')
+    from hil_bridge.maps import add_map_parser
+
+    add_map_parser(sub)
     return parser
 
 
@@ -774,6 +778,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f'\n{summary["headline"]}\nwall {summary["wall_s"]:.1f} s. '
                   f'Report: {out / "report.md"}')
             return 0
+        if args.command == 'map':
+            from hil_bridge.maps import map_command
+
+            return map_command(args)
         run_demo(Path(args.out), short=args.short, processes=args.processes)
         return 0
     except ScenarioError as exc:

@@ -25,8 +25,8 @@ next to its mass, so neither the first peaks nor a doubling within the run decid
 Run length: a growth rate ``sigma`` changes the amplitude by ``exp(sigma T_run)``; with the
 envelope's relative scatter ``e`` (a few percent) ``sigma`` is resolved to about
 ``e / T_run`` and needs at least :data:`MIN_CYCLES` oscillation periods in the window. With the
-default tolerance 0.5 1/s a 1.5 s run at 1 kHz resolves ``|sigma| > 0.5`` 1/s, i.e. an
-amplitude change of 2 x over 1.4 s (docs/stability_maps.md).
+default tolerance 0.2 1/s a run must be long enough for ``exp(0.2 T_run) - 1`` to stand out
+of that scatter: 1.5 s (a 35 % amplitude change) in the maps (docs/stability_maps.md).
 
 Usage::
 
@@ -58,7 +58,7 @@ __all__ = [
 
 CLASSES = ('stable', 'limit_cycle', 'unstable')
 # Envelope growth rates within +- this are "constant amplitude" [1/s].
-GROWTH_TOLERANCE = 0.5
+GROWTH_TOLERANCE = 0.2
 # Noise floor of the oscillation amplitude [m]: about the tool-point step of the thesis'
 # resolvers (614400 counts/rev at 0.22 m: 2.3 um) times two.
 NOISE_FLOOR_M = 5e-6
@@ -66,6 +66,9 @@ NOISE_FLOOR_M = 5e-6
 DIVERGENCE_AMPLITUDE_M = 0.05
 # Fewest oscillation periods in the window for a growth rate to be trusted.
 MIN_CYCLES = 3
+# Fewest periods in contact before the contact is lost for the growth to be fitted on them
+# alone (three half-cycle peaks).
+MIN_CONTACT_CYCLES = 1.5
 # Fraction of the window at its end whose envelope decides a run that lost contact.
 LATE_FRACTION = 0.4
 
@@ -206,6 +209,7 @@ def classify_run(
     # Equilibrium: the mean of the quarter of the window that oscillates least (the end of a
     # decaying run, the start of a growing one).
     quarters = np.array_split(xw, 4)
+    n_q = len(quarters[-1])
     center = float(np.mean(min(quarters, key=lambda q: float(np.std(q)))))
     y = xw - center
     dt = float(np.median(np.diff(tw)))
@@ -216,16 +220,20 @@ def classify_run(
     # The growth is fitted over the stretch in contact (a one-sided wall the tool leaves is no
     # longer the linear loop); the late envelope tells a bounce limit cycle from divergence.
     first_loss = np.argmax(xw < contact_level) if lost else len(xw)
-    fit_end = first_loss if first_loss >= 16 and first_loss * dt * freq >= MIN_CYCLES else len(xw)
+    fit_end = (first_loss if first_loss >= 16 and first_loss * dt * freq >= MIN_CONTACT_CYCLES
+               else len(xw))
     sigma, te, ae = envelope_growth_rate(tw[:fit_end], y[:fit_end], noise_floor)
     _, te_all, ae_all = envelope_growth_rate(tw, y, noise_floor)
-    late = te_all >= te_all[0] + (1.0 - LATE_FRACTION) * (te_all[-1] - te_all[0])
+    if te_all.size:
+        late = te_all >= te_all[0] + (1.0 - LATE_FRACTION) * (te_all[-1] - te_all[0])
+    else:
+        late = np.zeros(0, dtype=bool)
     keep = late & (ae_all > 2.0 * noise_floor)
     late_sigma = _fit_slope(te_all[keep], np.log(ae_all[keep])) if np.sum(keep) >= 3 else float(
         'nan')
     a_start = float(ae[0]) if ae.size else 0.0
-    a_end = float(ae_all[-1]) if ae_all.size else 0.0
-    peak = float(np.max(ae_all)) if ae_all.size else 0.0
+    a_end = float(ae_all[-1]) if ae_all.size else float(np.max(np.abs(y[-n_q:])))
+    peak = float(np.max(ae_all)) if ae_all.size else float(np.max(np.abs(y)))
 
     def result(label: str, reason: str) -> Classification:
         return Classification(label, sigma, late_sigma, freq, a_start, a_end, peak, sat, lost,
@@ -235,9 +243,12 @@ def classify_run(
         return result('unstable', f'{sat} saturated samples')
     if peak > divergence_amplitude or np.max(np.abs(y)) > divergence_amplitude:
         return result('unstable', f'amplitude {peak:.3g} beyond {divergence_amplitude:g}')
-    if a_end < noise_floor or np.isnan(sigma):
+    if a_end < noise_floor:
         return result('stable', f'amplitude at the end {a_end:.2g} below the floor '
                       f'{noise_floor:g}')
+    if np.isnan(sigma):
+        # Fewer than 3 half-cycle peaks above the floor: no oscillation to speak of.
+        return result('stable', f'no oscillation: {ae.size} half-cycle peaks in the window')
     if sigma > growth_tolerance:
         if lost and not np.isnan(late_sigma) and abs(late_sigma) <= growth_tolerance:
             return result('limit_cycle', f'grew at {sigma:.3g} 1/s until contact was lost, '

@@ -19,3 +19,4 @@ virtual_env:
     wall_normal: [-1.0, 0.0]     # outward normal (wall -> free space)
     wall_K: 2000.0               # [N/m]
     wall_B: 0.0                  # [N s/m] Colgate's discrete damper
+    wall_velocity_cutoff_hz: 0.0 # [Hz] low-pass of the damper's velocity, 0 = backward difference

@@ -271,3 +271,18 @@ def test_colgate_passivity_damping_equals_the_frequency_condition():
     bound = np.max(T / (2 * (1 - np.cos(w * T))) * np.real((1 - 1 / z) * h))
     assert colgate_passivity_damping(K, B, T) == pytest.approx(bound, rel=1e-6)
     assert colgate_passivity_damping(K, -B, T) == pytest.approx(K * T / 2 + B, rel=1e-12)
+
+
+def test_wall_filtered_velocity_is_the_backward_euler_low_pass():
+    # Bouri 2024 (velocity filtering): v_k = a v_{k-1} + (1 - a)(d_k - d_{k-1}) / T with
+    # a = tau / (tau + T), tau = 1 / (2 pi f_c); inside the wall F = K d + B v along n.
+    wall = Wall((0.3, 0.0), (-1.0, 0.0), 1000.0, 20.0)
+    T, fc = 1e-3, 30.0
+    tau = 1.0 / (2.0 * math.pi * fc)
+    a = tau / (tau + T)
+    f, d, v = wall.force_filtered(np.array([0.302, 0.0]), 0.001, 0.5, T, fc)
+    v_hand = a * 0.5 + (1 - a) * (0.002 - 0.001) / T
+    assert d == pytest.approx(0.002)
+    assert v == pytest.approx(v_hand, rel=1e-12)
+    assert f == pytest.approx([-(1000.0 * 0.002 + 20.0 * v_hand), 0.0], rel=1e-12)
+    assert wall.force_filtered(np.array([0.29, 0.0]), 0.001, 0.5, T, fc)[1:] == (0.0, 0.0)

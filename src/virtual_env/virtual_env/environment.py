@@ -146,6 +146,8 @@ class VirtualEnvironment:
         self._object_v: np.ndarray | None = None
         self._tool_d_prev: float | None = None
         self._object_d_prev: float | None = None
+        self._tool_v_prev = 0.0
+        self._object_v_prev = 0.0
         self._model: MBK | TwoSpring | Wall | None = None
         self._wall: Wall | None = None
 
@@ -171,6 +173,8 @@ class VirtualEnvironment:
         if (params.wall_position, params.wall_normal) != (old.wall_position, old.wall_normal):
             self._tool_d_prev = None
             self._object_d_prev = None
+            self._tool_v_prev = 0.0
+            self._object_v_prev = 0.0
         self._model = None
         self._wall = None
 
@@ -216,7 +220,12 @@ class VirtualEnvironment:
         # The tool's wall history is kept whatever the model, so that switching to the wall
         # model does not see a stale penetration.
         wall = model if isinstance(model, Wall) else self._tool_wall()
-        f_wall, d = wall.force(x, self._tool_d_prev, dt)
+        cutoff = self._params.wall_velocity_cutoff_hz
+        if cutoff > 0.0:
+            f_wall, d, self._tool_v_prev = wall.force_filtered(
+                x, self._tool_d_prev, self._tool_v_prev, dt, cutoff)
+        else:
+            f_wall, d = wall.force(x, self._tool_d_prev, dt)
         self._tool_d_prev = d
         if isinstance(model, Wall):
             force, contact, depth = f_wall, d > 0.0, d
@@ -284,7 +293,12 @@ class VirtualEnvironment:
             self._object_d_prev = None
             return model.step(x, v, f_hand, dt)
         if isinstance(model, Wall):
-            f_wall, d = model.force(x, self._object_d_prev, dt)
+            cutoff = self._params.wall_velocity_cutoff_hz
+            if cutoff > 0.0:
+                f_wall, d, self._object_v_prev = model.force_filtered(
+                    x, self._object_d_prev, self._object_v_prev, dt, cutoff)
+            else:
+                f_wall, d = model.force(x, self._object_d_prev, dt)
             self._object_d_prev = d
             a = (f_hand + f_wall) / m
             return x + v * dt + 0.5 * a * dt * dt, v + a * dt

@@ -230,6 +230,27 @@ class Wall:
         magnitude = self.K * d + self.B * (d - d_prev) / dt
         return magnitude * self.normal, d
 
+    def force_filtered(self, x: np.ndarray, previous_penetration: float | None,
+                       previous_velocity: float, dt: float, cutoff_hz: float
+                       ) -> tuple[np.ndarray, float, float]:
+        """Wall force with the damper's velocity low-passed (Bouri 2024: velocity filtering).
+
+        ``v_k = a v_{k-1} + (1 - a) (d_k - d_{k-1}) / T``, ``a = tau / (tau + T)``,
+        ``tau = 1 / (2 pi cutoff_hz)`` (backward Euler of ``1 / (tau s + 1)``); the force is
+        ``n (K d_k + B v_k)`` inside, 0 outside (where the filter restarts at 0).
+
+        Returns:
+            Force on the body [N], the penetration and the filtered velocity, for the next call.
+        """
+        d = self.penetration(x)
+        if d <= 0.0:
+            return np.zeros(2), 0.0, 0.0
+        d_prev = d if previous_penetration is None else previous_penetration
+        tau = 1.0 / (2.0 * np.pi * cutoff_hz)
+        a = tau / (tau + dt)
+        v = a * previous_velocity + (1.0 - a) * (d - d_prev) / dt
+        return (self.K * d + self.B * v) * self.normal, d, v
+
     def potential_energy(self, x: np.ndarray) -> float:
         """Energy stored in the wall spring ``K d^2 / 2`` [J]."""
         d = self.penetration(x)

@@ -132,6 +132,8 @@ class VirtualEnvParams:
         wall_normal: outward normal of the wall (from the wall into free space), normalised.
         wall_K: wall stiffness [N/m], >= 0.
         wall_B: wall damping of Colgate's discrete damper [N s/m], >= 0.
+        wall_velocity_cutoff_hz: first-order low-pass of the wall damper's backward-difference
+            velocity [Hz], >= 0; 0 = unfiltered (Colgate's ``B (z - 1) / (T z)``).
     """
 
     model: str = 'mbk'
@@ -146,6 +148,7 @@ class VirtualEnvParams:
     wall_normal: tuple[float, float] = (-1.0, 0.0)
     wall_K: float = 2000.0
     wall_B: float = 0.0
+    wall_velocity_cutoff_hz: float = 0.0
 
     def __post_init__(self) -> None:
         """Validate every field (the dataclass cannot hold an invalid set)."""
@@ -182,6 +185,9 @@ class VirtualEnvParams:
                                      unit='[N/m]'))
         set_(self, 'wall_B', _scalar('wall_B', self.wall_B, minimum=0.0, strict=False,
                                      unit='[N s/m]'))
+        set_(self, 'wall_velocity_cutoff_hz', _scalar(
+            'wall_velocity_cutoff_hz', self.wall_velocity_cutoff_hz, minimum=0.0, strict=False,
+            unit='[Hz] (0 = unfiltered)'))
 
     @classmethod
     def names(cls) -> tuple[str, ...]:

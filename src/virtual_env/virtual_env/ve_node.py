@@ -68,6 +68,8 @@ _FLOAT_PARAMS = {
     'spring_angle_deg': (60.0, 'angle of each spring to the base_link x axis [deg], (0, 90]'),
     'wall_K': (2000.0, 'wall stiffness [N/m], >= 0'),
     'wall_B': (0.0, "wall damping of Colgate's discrete damper B (z - 1) / (T z) [N s/m], >= 0"),
+    'wall_velocity_cutoff_hz': (0.0, 'first-order low-pass of the wall damper velocity [Hz], '
+                                     '>= 0; 0 = backward difference unfiltered'),
 }
 _PAIR_PARAMS = {
     'wall_position': ([0.30, 0.0], 'a point of the wall surface, base_link [m] [x, y]'),
