@@ -65,7 +65,7 @@ __all__ = [
 ]
 
 KINDS = ('wall', 'admittance')
-FORMS = ('full', 'short', 'demo')
+FORMS = ('full', 'short', 'demo', 'custom')
 # Wall time a point's graph may take to match [s] and to run [s per simulated s].
 MATCH_TIMEOUT_S = 30.0
 RUN_TIMEOUT_FACTOR = 60.0
@@ -243,6 +243,31 @@ def _form(sc: MapScenario, form: str) -> dict[str, Any]:
     if form not in FORMS:
         raise ScenarioError(f'form must be one of {FORMS}, got {form!r}')
     return sc.forms.get(form, {}) if form != 'full' else {}
+
+
+def custom_form(sc: MapScenario, base: str = 'full', grid: str | None = None,
+                conditions: str | None = None) -> str:
+    """Register the form ``custom``: ``base`` with another grid and/or conditions."""
+    f = dict(_form(sc, base))
+    if grid:
+        try:
+            nx, ny = (int(v) for v in grid.lower().split('x'))
+        except ValueError as exc:
+            raise ScenarioError(f"--grid must be NXxNY, e.g. 20x15, got {grid!r}") from exc
+        if nx < 1 or ny < 1:
+            raise ScenarioError(f'--grid needs at least 1 x 1, got {grid!r}')
+        f['x'], f['y'] = nx, ny
+    if conditions:
+        try:
+            f['conditions'] = [int(v) for v in conditions.split(',')]
+        except ValueError as exc:
+            raise ScenarioError(f'--conditions must be indices like 0,3, got {conditions!r}') \
+                from exc
+        bad = [i for i in f['conditions'] if not 0 <= i < len(sc.conditions)]
+        if bad:
+            raise ScenarioError(f'--conditions: {bad} not in 0..{len(sc.conditions) - 1}')
+    sc.forms['custom'] = f
+    return 'custom'
 
 
 def grid_values(sc: MapScenario, form: str = 'full') -> tuple[np.ndarray, np.ndarray]:
@@ -842,6 +867,9 @@ def add_map_parser(sub) -> None:
     p.add_argument('--dask', default=None, metavar='SCHEDULER_ADDRESS',
                    help='run the points on this dask.distributed scheduler')
     p.add_argument('--no-plots', action='store_true', help='no PNG maps')
+    p.add_argument('--grid', default=None, metavar='NXxNY', help='grid size, e.g. 20x15')
+    p.add_argument('--conditions', default=None, metavar='I,J',
+                   help='only these conditions (indices, as in `map` without a name)')
 
 
 def map_command(args) -> int:
@@ -854,11 +882,15 @@ def map_command(args) -> int:
             xs, ys = grid_values(sc)
             print(f'{sc.name:<24} {sc.kind:<10} {len(xs)}x{len(ys)} x {len(sc.conditions)} '
                   f'condition(s)  {sc.title}')
+            for i, c in enumerate(sc.conditions):
+                print(f'    {i}: {c["label"]}')
         return 0
     if args.workers is not None and args.workers < 1:
         raise ScenarioError(f'--workers must be >= 1, got {args.workers}')
     sc = load_map(args.map)
     form = 'short' if args.short else 'demo' if args.demo else 'full'
+    if args.grid or args.conditions:
+        form = custom_form(sc, form, args.grid, args.conditions)
     out = Path(args.out) if args.out else Path('results') / sc.name
     summary = run_map(sc, out, form=form, workers=args.workers, dask_address=args.dask,
                       plots=not args.no_plots)
