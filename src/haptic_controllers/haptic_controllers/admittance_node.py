@@ -34,6 +34,7 @@ from haptic_controllers.admittance import (
 )
 from haptic_controllers.admittance_model import SingleDofPlant, is_discrete_stable
 from haptic_controllers.passivity import arm_axis_models, seed_conditions
+from haptic_controllers.passivity_port import NodePassivity
 from haptic_device_sim.arm import JOINT_NAMES, ArmModel
 from haptic_device_sim.ros_util import (
     descriptor,
@@ -134,6 +135,7 @@ class AdmittanceNode(Node):
         self._make_sync()
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
+        self.passivity = NodePassivity(self)  # observer/controller at the device port
         self.pub_torque = self.create_publisher(JointState, '/torque_cmd', QOS_DEPTH)
         self.pub_state = self.create_publisher(ControllerState, '~/state', QOS_DEPTH)
         self.create_subscription(
@@ -307,7 +309,9 @@ class AdmittanceNode(Node):
             self.get_logger().error(f'sample {stamp_ns} ns: {exc}; zero torque sent')
             self._publish_torque(stamp_ns, np.zeros(2))
             return
-        self._publish_torque(stamp_ns, out.torque)
+        torque, passive = self.passivity.apply(msgs[JOINT_STATES], q, dq, out.torque,
+                                               1.0 / self.values['sample_rate'])
+        self._publish_torque(stamp_ns, torque)
         latency = time.perf_counter() - self._newest_arrival
         first = self._q is None
         self._q = q
@@ -328,7 +332,8 @@ class AdmittanceNode(Node):
         st.variant = 'admittance'
         st.joint_names = list(JOINT_NAMES)
         st.torque_computed = out.torque_computed.tolist()
-        st.torque_sent = out.torque.tolist()
+        st.torque_sent = torque.tolist()
+        NodePassivity.fill(st, passive)
         st.term_names = list(TERM_NAMES)
         st.terms = out.terms.reshape(-1).tolist()
         st.force_command = Vector3(x=float(out.force_command[0]), y=float(out.force_command[1]))

@@ -36,6 +36,7 @@ from haptic_controllers.impedance import (
     ImpedanceParams,
     required_inputs,
 )
+from haptic_controllers.passivity_port import NodePassivity
 from haptic_device_sim.arm import JOINT_NAMES, ArmModel
 from haptic_device_sim.ros_util import (
     descriptor,
@@ -134,6 +135,7 @@ class ImpedanceNode(Node):
         self._make_sync()
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
+        self.passivity = NodePassivity(self)  # observer/controller at the device port
         self.pub_torque = self.create_publisher(JointState, '/torque_cmd', QOS_DEPTH)
         self.pub_state = self.create_publisher(ControllerState, '~/state', QOS_DEPTH)
         self.create_subscription(
@@ -251,7 +253,9 @@ class ImpedanceNode(Node):
             self.get_logger().error(f'sample {stamp_ns} ns: {exc}; zero torque sent')
             self._publish_torque(stamp_ns, np.zeros(2))
             return
-        self._publish_torque(stamp_ns, out.torque)
+        torque, passive = self.passivity.apply(msgs[JOINT_STATES], q, dq, out.torque,
+                                               1.0 / core.params.sample_rate)
+        self._publish_torque(stamp_ns, torque)
         latency = time.perf_counter() - self._newest_arrival
         if out.singularity_guard:
             now = time.monotonic()
@@ -266,7 +270,8 @@ class ImpedanceNode(Node):
         st.variant = core.params.variant
         st.joint_names = list(JOINT_NAMES)
         st.torque_computed = out.torque.tolist()
-        st.torque_sent = out.torque.tolist()
+        st.torque_sent = torque.tolist()
+        NodePassivity.fill(st, passive)
         st.term_names = list(out.terms)
         st.terms = np.concatenate(list(out.terms.values())).tolist()
         st.force_command = Vector3(x=float(out.force_command[0]), y=float(out.force_command[1]))

@@ -45,3 +45,17 @@ bool singularity_guard_active
 # parameters (admittance: the conditions of Keemink et al. 2018; positive feedback: m_c < m_m + m_h).
 string[] condition_names
 bool[] condition_holds
+
+# Time-domain passivity observer at the device port (Hannaford and Ryu 2002): energy absorbed by
+# the controller side, E_obs = -sum (tau_m(k-1) + tau_m(k)) / 2 . (q(k) - q(k-1)) [J]; the port is
+# passive while it is >= 0.
+float64 passivity_energy
+
+# The passivity controller (parameter passivity_control) added damping this sample.
+bool passivity_control_active
+
+# Its variable joint damping alpha = -E_obs / (T |qd|^2), capped [N m s/rad].
+float64 passivity_damping
+
+# Energy the passivity controller has dissipated so far (alpha |qd|^2 T summed) [J].
+float64 passivity_dissipated_energy

@@ -434,6 +434,12 @@ def run_map_point(task: dict[str, Any]) -> dict[str, Any]:
                 pub = operator.create_publisher(WrenchStamped, '/operator/wrench', 10)
                 with LockstepGraph(nodes, context=ctx) as graph:
                     truth = graph.probe('/device/ground_truth', DeviceGroundTruth)
+                    states = None
+                    if task.get('probe_state'):
+                        from haptic_msgs.msg import ControllerState
+
+                        ctrl = next(n for n in task['params'] if n.endswith('_controller'))
+                        states = graph.probe(f'/{ctrl}/state', ControllerState)
                     graph.wait_for_matched(timeout=MATCH_TIMEOUT_S)
                     msg = WrenchStamped()
                     msg.header.frame_id = 'base_link'
@@ -473,6 +479,13 @@ def run_map_point(task: dict[str, Any]) -> dict[str, Any]:
                 'wall_s': time.monotonic() - wall0}
     out = {**ident, 'class': c.label, **{k: v for k, v in c.as_dict().items() if k != 'label'},
            'samples': int(len(t)), 'wall_s': time.monotonic() - wall0}
+    if states:
+        # The passivity observer at the device port (Hannaford and Ryu 2002), from ~/state.
+        e = np.array([m.passivity_energy for _, m in states])
+        out.update({'passivity_energy_min': float(e.min()), 'passivity_energy_end': float(e[-1]),
+                    'passivity_dissipated': float(states[-1][1].passivity_dissipated_energy),
+                    'passivity_active_samples': int(sum(m.passivity_control_active
+                                                        for _, m in states))})
     return out
 
 
