@@ -709,11 +709,15 @@ def run_demo(out: Path, short: bool = False, processes: bool = False) -> list[di
     for name in DEMO_SCENARIOS:
         summaries.append(run_scenario(name, out / name, processes=processes,
                                       form='short' if short else 'demo'))
+    from hil_bridge.maps import run_demo_maps
+
+    map_text = run_demo_maps(out, short=short)  # one Z-width and one ez-width map
     wall = time.monotonic() - t0
     table = report.demo_table(summaries)
     text = report.demo_report(summaries, wall)
-    (out / 'report.md').write_text(text)
+    (out / 'report.md').write_text(text + '\n' + map_text)
     print(table)
+    print('\n' + map_text)
     print(f'\n{len(summaries)} scenarios in {wall:.0f} s wall. Report: {out / "report.md"}')
     return summaries
 

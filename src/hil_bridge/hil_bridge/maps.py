@@ -912,3 +912,22 @@ def map_command(args) -> int:
           f'{summary["points_resumed"]} resumed), sweep {summary["sweep_wall_s"]:.1f} s wall. '
           f'Report: {out / "report.md"}')
     return 0
+
+
+# The maps of `haptic_experiment demo` (their demo forms).
+DEMO_MAPS = ('zwidth_open_loop', 'ezwidth_admittance')
+
+
+def run_demo_maps(out: Path | str, short: bool = False) -> str:
+    """Run the demo maps into ``out/<map>``; returns their summary tables as Markdown."""
+    from hil_bridge.maps_report import summary_lines
+
+    lines = ['## Stability maps', '']
+    for name in DEMO_MAPS:
+        sc = load_map(name)
+        target = Path(out) / name
+        summary = run_map(sc, target, form='short' if short else 'demo')
+        lines += [f'### {sc.title}', '', *summary_lines(summary), '',
+                  f'{summary["points_total"]} points, {summary["sweep_wall_s"]:.0f} s wall. '
+                  f'Report: {target / "report.md"}', '']
+    return '\n'.join(lines)
