@@ -81,3 +81,29 @@ def test_penetration_and_saturation_helpers():
     assert penetration(x, [0.305, 0.0], [-1.0, 0.0]) == pytest.approx([-0.005, 0.005])
     effort = np.array([[1.0, 9.8], [1.0, 9.0], [-88.2, 0.0]])
     assert saturation_samples_of(effort, (88.2, 9.8)) == 2
+
+
+def test_classification_from_a_recording():
+    # The arrays load_bag gives: ground truth when recorded, else the resolver angles through
+    # the forward kinematics; saturation from the motor torques of /joint_states.
+    from haptic_device_sim.arm import ArmModel
+    from hil_bridge.analysis import Recording
+    from hil_bridge.stability import classify_recording
+
+    arm = ArmModel()
+    x0 = arm.forward_kinematics(np.array([0.0, np.pi / 2]))
+    d = _osc(3.0)  # growing penetration into a wall 1 mm behind x0 (outward normal -x)
+    tool = np.column_stack([x0[0] - 1e-3 + d, np.full(T.size, x0[1]), np.zeros(T.size)])
+    q = np.array([arm.inverse_kinematics(p[:2], elbow=1) for p in tool])
+    effort = np.tile([1.0, 1.0], (T.size, 1))
+    wall = ([x0[0] - 1e-3, 0.0], [-1.0, 0.0])
+    truth = {'t': T, 'tool_position': tool}
+    joints = {'t': T, 'position': q, 'effort': effort}
+    rec = Recording(path=None, topics={'/device/ground_truth': truth, '/joint_states': joints},
+                    counts={'/device/ground_truth': T.size, '/joint_states': T.size})
+    c = classify_recording(rec, *wall)
+    assert c.label == 'unstable' and c.growth_rate == pytest.approx(3.0, rel=0.05)
+    rec = Recording(path=None, topics={'/joint_states': joints}, counts={'/joint_states': T.size})
+    assert classify_recording(rec, *wall).growth_rate == pytest.approx(3.0, rel=0.05)
+    joints['effort'] = np.tile([1.0, 9.8], (T.size, 1))
+    assert classify_recording(rec, *wall).saturation_samples == T.size
