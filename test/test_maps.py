@@ -131,3 +131,13 @@ def test_map_scenarios_are_shipped_and_validated(tmp_path):
     with pytest.raises(ScenarioError, match='no map'):
         maps.load_map('no_such_map')
     assert np.all(np.diff(xs) > 0)
+
+
+def test_boundary_by_the_sign_of_the_growth_rate():
+    # The boundary is sigma = 0 (the linear model's ln(rho) = 0), not the class's band.
+    assert maps.boundary_stable({'class': 'limit_cycle', 'growth_rate': -0.1})
+    assert not maps.boundary_stable({'class': 'limit_cycle', 'growth_rate': 0.1})
+    assert not maps.boundary_stable({'class': 'unstable', 'growth_rate': -1.0,
+                                     'saturation_samples': 3})
+    assert maps.boundary_stable({'class': 'stable', 'growth_rate': float('nan')})
+    assert not maps.boundary_stable({'class': 'unstable', 'growth_rate': float('nan')})

@@ -648,6 +648,10 @@ def analyse_condition(sc: MapScenario, setup: dict[str, Any], xs: np.ndarray, ys
     for r in results:
         cls[r['iy'], r['ix']] = r['class']
     sim_stable = cls == 'stable'
+    # The boundary (rows, K_max) by the sign of the fitted growth rate (boundary_stable).
+    sim_bound = np.zeros(cls.shape, dtype=bool)
+    for r in results:
+        sim_bound[r['iy'], r['ix']] = boundary_stable(r)
     out: dict[str, Any] = {'points': int(cls.size),
                            'classes': {c: int(np.sum(cls == c)) for c in
                                        (*CLASS_COLOURS, 'error')}}
@@ -668,7 +672,7 @@ def analyse_condition(sc: MapScenario, setup: dict[str, Any], xs: np.ndarray, ys
         rows_ok = []
         row_table = []
         for iy in range(len(ys)):
-            i_sim = _row_boundary(sim_stable[iy])
+            i_sim = _row_boundary(sim_bound[iy])
             i_ex = _grid_index(xs, k_exact[iy])
             rows_ok.append(abs(i_sim - i_ex) <= 1)
             row_table.append({'B': float(ys[iy]),
@@ -678,8 +682,8 @@ def analyse_condition(sc: MapScenario, setup: dict[str, Any], xs: np.ndarray, ys
         log_x = np.log10(xs)
         dy = float(ys[1] - ys[0]) if len(ys) > 1 else 1.0
         area = float(sum(max(0.0, log_x[i] - log_x[0]) if (i := _row_boundary(
-            sim_stable[iy])) >= 0 else 0.0 for iy in range(len(ys))) * dy)
-        i0 = _row_boundary(sim_stable[0])
+            sim_bound[iy])) >= 0 else 0.0 for iy in range(len(ys))) * dy)
+        i0 = _row_boundary(sim_bound[0])
         k_sim0 = float(xs[i0]) if i0 >= 0 else 0.0
         if refined:
             k_sim0 = refined['K_stable']
@@ -688,9 +692,10 @@ def analyse_condition(sc: MapScenario, setup: dict[str, Any], xs: np.ndarray, ys
                        'b_blocked': dev.b_blocked, 'b_projected': dev.b_projected},
             'T': T, 'rows': row_table,
             'rows_agree_fraction': float(np.mean(rows_ok)),
-            'points_agree_exact': float(np.mean(sim_stable == exact)),
-            'points_agree_colgate': float(np.mean(sim_stable == colgate)),
-            'colgate_passive_but_not_stable': int(np.sum(colgate & ~sim_stable)),
+            'points_agree_exact': float(np.mean(sim_bound == exact)),
+            'points_agree_exact_class': float(np.mean(sim_stable == exact)),
+            'points_agree_colgate': float(np.mean(sim_bound == colgate)),
+            'colgate_passive_but_not_stable': int(np.sum(colgate & ~sim_bound)),
             'K_max_B0_sim': k_sim0, 'K_max_B0_exact': float(k_exact[0]),
             'K_max_B0_colgate': float(k_col[0]),
             'B0': float(ys[0]), 'area_decades_Ns_per_m': area,
@@ -712,8 +717,9 @@ def analyse_condition(sc: MapScenario, setup: dict[str, Any], xs: np.ndarray, ys
             r['exact_stable'] = bool(exact[r['iy'], r['ix']])
         out.update({
             'device': {'m_r': plant.m_r, 'm_ps': plant.m_ps, 'b_r': plant.b_r, 'm_h': m_h},
-            'T': T, 'points_agree_pm': float(np.mean(sim_stable == exact)),
-            'stable_fraction_sim': float(np.mean(sim_stable)),
+            'T': T, 'points_agree_pm': float(np.mean(sim_bound == exact)),
+            'points_agree_pm_class': float(np.mean(sim_stable == exact)),
+            'stable_fraction_sim': float(np.mean(sim_bound)),
             'stable_fraction_pm': float(np.mean(exact)),
         })
         fx = np.geomspace(max(xs[0], 1e-3), xs[-1], FINE_POINTS // 2)
@@ -726,15 +732,36 @@ def analyse_condition(sc: MapScenario, setup: dict[str, Any], xs: np.ndarray, ys
 # --- refinement of the B = 0 row ------------------------------------------------------------
 
 
+def boundary_stable(r: dict[str, Any]) -> bool:
+    """Stable for the stable/unstable boundary: the fitted envelope decays (``sigma < 0``).
+
+    The class's tolerance band (``limit_cycle`` for ``|sigma|`` below it) is left out, since the
+    linear model's boundary is ``sigma = 0``; a saturated or diverged run is unstable, a run
+    without a fitted rate keeps its class.
+    """
+    g = r.get('growth_rate')
+    if r.get('class') == 'unstable' and (r.get('saturation_samples') or g is None or not (
+            isinstance(g, float) and math.isfinite(g)) or g >= 0.0):
+        return False
+    if g is None or not math.isfinite(float(g)):
+        return r.get('class') == 'stable'
+    return float(g) < 0.0
+
+
 def refine_first_row(sc: MapScenario, setup: dict[str, Any], xs: np.ndarray, y0: float,
                      row_results: list[dict[str, Any]], steps: int, run) -> dict[str, Any]:
-    """Bisect the simulated boundary of the first row (B = ``y0``) between its grid points."""
-    stable = np.array([r['class'] == 'stable' for r in sorted(row_results,
-                                                              key=lambda r: r['ix'])])
+    """Largest stable K of the first row (B = ``y0``) between its grid points.
+
+    Bisection (in log K) on the sign of the fitted growth rate (:func:`boundary_stable`), then
+    the zero of the growth rate interpolated between the last stable and unstable runs.
+    """
+    row = sorted(row_results, key=lambda r: r['ix'])
+    stable = np.array([boundary_stable(r) for r in row])
     i = _row_boundary(stable)
     if i < 0 or i >= len(xs) - 1 or steps <= 0:
         return {}
     lo, hi = float(xs[i]), float(xs[i + 1])
+    r_lo, r_hi = row[i], row[i + 1]
     runs = []
     for _ in range(steps):
         mid = math.sqrt(lo * hi)
@@ -742,11 +769,17 @@ def refine_first_row(sc: MapScenario, setup: dict[str, Any], xs: np.ndarray, y0:
         task.update({'condition': -1, 'label': 'refine', 'ix': -1, 'iy': -1})
         r = run([task])[0]
         runs.append({'K': mid, 'class': r['class'], 'growth_rate': r.get('growth_rate')})
-        if r['class'] == 'stable':
-            lo = mid
+        if boundary_stable(r):
+            lo, r_lo = mid, r
         else:
-            hi = mid
-    return {'K_stable': lo, 'K_unstable': hi, 'runs': runs}
+            hi, r_hi = mid, r
+    g_lo, g_hi = r_lo.get('growth_rate'), r_hi.get('growth_rate')
+    k0 = lo
+    if (g_lo is not None and g_hi is not None and math.isfinite(g_lo) and math.isfinite(g_hi)
+            and g_hi > g_lo and not r_hi.get('saturation_samples')):
+        f = -g_lo / (g_hi - g_lo)
+        k0 = math.exp(math.log(lo) + f * (math.log(hi) - math.log(lo)))
+    return {'K_stable': k0, 'K_lo': lo, 'K_hi': hi, 'runs': runs}
 
 
 # --- whole map ------------------------------------------------------------------------------

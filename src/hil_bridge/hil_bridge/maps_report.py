@@ -139,13 +139,17 @@ def write_report(sc, summary: dict[str, Any], figures: list[Path], out: Path) ->
     lines += summary_lines(summary) + ['']
     if summary['kind'] == 'wall':
         lines += [
-            'K_max(B=0): largest stable wall stiffness at the first B row (simulated: refined by '
-            'bisection between its grid points when `refine` > 0; exact: the linear sampled-data '
-            'loop; Colgate: `2 b / T`, the passivity limit with the device\'s own damping `b` '
-            'along the normal). Rows within one step: B rows whose simulated boundary lies within '
-            'one grid step of the exact one. Passive but not stable: points below Colgate\'s line '
-            'that did not settle (Colgate\'s condition is sufficient for stability with any '
-            'passive operator; such points contradict it).', '']
+            'The simulated boundary is where the fitted growth rate of the envelope changes sign '
+            '(the linear model\'s `ln(rho) = 0`; the classes\' tolerance band of limit cycles is '
+            'left out; saturated runs are unstable). K_max(B=0): largest stable wall stiffness '
+            'at the first B row (simulated: bisection between its grid points on the sign of '
+            'the growth rate, then its zero interpolated, when `refine` > 0; exact: the linear '
+            'sampled-data loop; Colgate: `2 b / T`, the passivity limit with the device\'s own '
+            'damping `b` along the normal). Rows within one step: B rows whose simulated '
+            'boundary lies within one grid step of the exact one. Passive but not stable: '
+            'points below Colgate\'s line that did not settle (Colgate\'s condition is '
+            'sufficient for stability with any passive operator; such points contradict it).',
+            '']
         for c in summary['conditions']:
             a = c['analysis']
             d = a['device']
@@ -160,7 +164,9 @@ def write_report(sc, summary: dict[str, Any], figures: list[Path], out: Path) ->
                              f"{_f(r['K_colgate'])} | {'yes' if r['agree'] else 'no'} |")
             if a.get('refined'):
                 lines += ['', 'Refinement at B = {:g}: '.format(a['B0']) + ', '.join(
-                    f"K = {_f(r['K'])}: {r['class']}" for r in a['refined']['runs'])]
+                    f"K = {_f(r['K'])}: {r['class']} ({_f(r['growth_rate'])} 1/s)"
+                    for r in a['refined']['runs'])
+                    + f"; growth rate zero at K = {_f(a['refined']['K_stable'])} N/m."]
             lines.append('')
     else:
         lines += ['Stable by phase margin: points where the phase margin of `Z_h Y_a` '
