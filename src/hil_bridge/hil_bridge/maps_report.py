@@ -41,7 +41,7 @@ def plot_map(sc, summary: dict[str, Any], results: list[dict[str, Any]], out: Pa
     for cond in summary['conditions']:
         a = cond['analysis']
         rows = [r for r in results if r['condition'] == cond['index']]
-        fig, ax = plt.subplots(figsize=(6.4, 4.6))
+        fig, ax = plt.subplots(figsize=(8.4, 4.6))
         for cls, colour in CLASS_COLOURS.items():
             pts = [(r['x'], r['y']) for r in rows if r['class'] == cls]
             if pts:
@@ -74,7 +74,7 @@ def plot_map(sc, summary: dict[str, Any], results: list[dict[str, Any]], out: Pa
         ax.set_xlabel(_LABELS.get(xname, xname))
         ax.set_ylabel(_LABELS.get(yname, yname))
         ax.set_title(f'{summary["title"]}\n{cond["label"]}', fontsize=9)
-        ax.legend(fontsize=7, loc='best')
+        ax.legend(fontsize=7, loc='upper left', bbox_to_anchor=(1.01, 1.0))
         ax.grid(True, alpha=0.3)
         fig.tight_layout()
         path = out / f'map_{_slug(cond["label"])}.png'
