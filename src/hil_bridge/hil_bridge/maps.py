@@ -75,6 +75,8 @@ CHUNK_SAMPLES = 500
 FINE_POINTS = 160
 # Colours of the classes in the maps.
 CLASS_COLOURS = {'stable': '#2ca02c', 'limit_cycle': '#ff7f0e', 'unstable': '#d62728'}
+# Wall-clock wait of the lockstep device for a command in map runs [s].
+COMMAND_TIMEOUT_S = 60.0
 # Bisection runs refining the simulated largest stable K of the first grid row (B = 0).
 DEFAULT_REFINE = 4
 
@@ -314,6 +316,9 @@ def condition_setup(sc: MapScenario, condition: dict[str, Any], form: str = 'ful
     device = full['haptic_device']
     device['autostart'] = False
     device['clock_mode'] = 'lockstep'
+    # A loaded machine must not turn a late command into a missed one (zero torque for a
+    # sample): lockstep waits, however long the sample takes.
+    device['command_timeout'] = COMMAND_TIMEOUT_S
     return {'sample_rate': rate, 'duration': duration, 'params': full,
             'settle_s': float(condition.get('settle_s', sc.settle_s))}
 
@@ -369,8 +374,10 @@ def point_task(sc: MapScenario, setup: dict[str, Any], x: float, y: float) -> di
         'signal': signal, 'classify': dict(sc.classify),
         'torque_limits': list(params['torque_guard'].get('torque_limits', [88.2, 9.8])),
     }
-    task['key'] = hashlib.sha1(json.dumps(_plain({k: v for k, v in task.items()}),
-                                          sort_keys=True).encode()).hexdigest()
+    # The key: what defines the run's result (not how long lockstep may wait for a command).
+    keyed = _plain(task)
+    keyed['params']['haptic_device'].pop('command_timeout', None)
+    task['key'] = hashlib.sha1(json.dumps(keyed, sort_keys=True).encode()).hexdigest()
     return task
 
 
@@ -457,11 +464,15 @@ def run_map_point(task: dict[str, Any]) -> dict[str, Any]:
                         step = min(CHUNK_SAMPLES, n - done)
                         graph.run(step, timeout=timeout)
                         done += step
+                    missed = int(getattr(device, 'missed_commands', 0))
             finally:
                 for node in nodes:
                     node.destroy_node()
     except Exception as exc:  # noqa: BLE001 - a failed point is reported, the map goes on
         return {**ident, 'class': 'error', 'reason': f'{type(exc).__name__}: {exc}',
+                'wall_s': time.monotonic() - wall0}
+    if missed:
+        return {**ident, 'class': 'error', 'reason': f'{missed} missed torque commands',
                 'wall_s': time.monotonic() - wall0}
     truth = truth[:int(task['n_samples'])]
     t = np.array([s for s, _ in truth], dtype=float) * 1e-9
