@@ -33,4 +33,4 @@ conditions:
   - label: post-sensor compensation mu_c = 0.5 kg
     params: {admittance_controller: {mu_c: [0.5, 0.5], tau_c: 0.1}}
 short: {x: 3, y: 2, duration: 1.0, conditions: [0]}
-demo: {x: 4, y: 3, duration: 1.5, conditions: [0]}
+demo: {x: 3, y: 2, duration: 1.5, conditions: [0]}

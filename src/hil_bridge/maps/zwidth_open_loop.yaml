@@ -40,4 +40,4 @@ conditions:
         operator: {grip: false}
         friction: {coulomb: [0.2, 0.03]}
 short: {x: 5, y: 2, duration: 0.8, conditions: [0], refine: 0}
-demo: {x: 6, y: 3, duration: 1.0, conditions: [0], refine: 0}
+demo: {x: 5, y: 2, duration: 1.0, conditions: [0], refine: 0}
