@@ -8,6 +8,7 @@ Commands::
     haptic_experiment isotropic [--short] [--out DIR]    (hil_bridge.isotropic_study)
     haptic_experiment faults [--out DIR] [--short] [--only NAME,...]
     haptic_experiment recover BAG [--out DIR]
+    haptic_experiment map MAP [--short | --demo] [--out DIR] [--workers N] [--dask ADDRESS]
 
 In-process (default) every node (device, force_sensor, virtual_env, the controller, torque_guard,
 recorder) lives in one process and is spun by one EventsExecutor in lockstep
@@ -711,11 +712,15 @@ def run_demo(out: Path, short: bool = False, processes: bool = False) -> list[di
     for name in DEMO_SCENARIOS:
         summaries.append(run_scenario(name, out / name, processes=processes,
                                       form='short' if short else 'demo'))
+    from hil_bridge.maps import run_demo_maps
+
+    map_text = run_demo_maps(out, short=short)  # one Z-width and one ez-width map
     wall = time.monotonic() - t0
     table = report.demo_table(summaries)
     text = report.demo_report(summaries, wall)
-    (out / 'report.md').write_text(text)
+    (out / 'report.md').write_text(text + '\n' + map_text)
     print(table)
+    print('\n' + map_text)
     print(f'\n{len(summaries)} scenarios in {wall:.0f} s wall. Report: {out / "report.md"}')
     return summaries
 
@@ -752,6 +757,9 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser('isotropic', add_help=False,
                    help='isotropic force control study (Lee et al. 2004): identification, '
                    'MIMO and SISO force loops, isotropic bandwidth (isotropic --help)')
+    from hil_bridge.maps import add_map_parser
+
+    add_map_parser(sub)
     return parser
 
 
@@ -797,6 +805,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == 'recover':
             print(recover_bag(args.bag, args.out).summary())
             return 0
+        if args.command == 'map':
+            from hil_bridge.maps import map_command
+
+            return map_command(args)
         run_demo(Path(args.out), short=args.short, processes=args.processes)
         return 0
     except (ScenarioError, RecoveryError) as exc:
