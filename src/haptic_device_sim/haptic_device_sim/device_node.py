@@ -182,6 +182,9 @@ class DeviceNode(Node):
         self._stamp_to_k: dict[int, int] = {}
         self.pause_at: int | None = None
         self._pending: list[JointState] = []
+        # Lockstep: called with the stamp of each sample before it is published (the in-process
+        # graph's shared simulated clock, haptic_device_sim.shared_clock).
+        self.clock_listeners: list = []
         self._make_messages()
         if self.get_parameter('autostart').value:
             self.start()
@@ -343,9 +346,12 @@ class DeviceNode(Node):
         # A topic without subscribers is not serialized (a later subscriber gets the next sample).
         s = self.sim.sample
         stamp = ns_to_stamp(self.stamp_ns)
-        if self.clock_mode == 'lockstep' and self._pub_clock.get_subscription_count():
-            self._msg_clock.clock = stamp
-            self._pub_clock.publish(self._msg_clock)
+        if self.clock_mode == 'lockstep':
+            for listener in self.clock_listeners:
+                listener(self.stamp_ns)
+            if self._pub_clock.get_subscription_count():
+                self._msg_clock.clock = stamp
+                self._pub_clock.publish(self._msg_clock)
         if self._pub_joints.get_subscription_count():
             js = self._msg_js
             js.header.stamp = stamp

@@ -47,6 +47,7 @@ from rclpy.node import Node
 
 from haptic_device_sim.errors import DeviceSimError
 from haptic_device_sim.ros_util import stamp_to_ns
+from haptic_device_sim.shared_clock import SharedSimClock
 
 __all__ = ['LockstepError', 'LockstepGraph', 'message_stamp_ns']
 
@@ -87,6 +88,8 @@ class LockstepGraph:
             (:class:`haptic_device_sim.device_node.DeviceNode`) unless only spinning is needed.
         context: the rclpy context the nodes were created in (default: the first node's).
         events_executor: use the EventsExecutor when available (else SingleThreadedExecutor).
+        share_clock: set the sim-time clocks of the nodes from the device directly instead of
+            over ``/clock`` (:mod:`haptic_device_sim.shared_clock`; same times, fewer deliveries).
     """
 
     def __init__(
@@ -94,6 +97,7 @@ class LockstepGraph:
         nodes: Iterable[Node] = (),
         context: Context | None = None,
         events_executor: bool = True,
+        share_clock: bool = True,
     ) -> None:
         self.nodes: list[Node] = []
         nodes = list(nodes)
@@ -105,6 +109,8 @@ class LockstepGraph:
         else:
             self.executor = SingleThreadedExecutor(context=self.context)
         self._probe_node: Node | None = None
+        # The nodes' simulated clocks are set by the device directly, not over /clock.
+        self.sim_clock = SharedSimClock() if share_clock else None
         self._probes: dict[tuple[str, type], list[tuple[int, Any]]] = {}
         for node in nodes:
             self.add(node)
@@ -116,6 +122,11 @@ class LockstepGraph:
             raise LockstepError(f'node {node.get_name()} is not in the graph context')
         self.nodes.append(node)
         self.executor.add_node(node)
+        if self.sim_clock is not None:
+            self.sim_clock.attach(node)
+            listeners = getattr(node, 'clock_listeners', None)
+            if listeners is not None and self.sim_clock not in listeners:
+                listeners.append(self.sim_clock)
         return node
 
     @property
@@ -248,6 +259,9 @@ class LockstepGraph:
         """Shut the executor down and destroy the probe node (and the graph's nodes if asked)."""
         for node in self._all_nodes():
             self.executor.remove_node(node)
+            listeners = getattr(node, 'clock_listeners', None)
+            if listeners is not None and self.sim_clock in listeners:
+                listeners.remove(self.sim_clock)
         if self._probe_node is not None:
             self._probe_node.destroy_node()
             self._probe_node = None

@@ -1,0 +1,55 @@
+"""The simulated clock of a lockstep graph in one process, set directly instead of over ``/clock``.
+
+With ``use_sim_time`` every node's ``TimeSource`` subscribes to ``/clock``: in a graph of five
+nodes each sample then costs one publication and five deliveries only to move the nodes' clocks.
+When the device and its nodes share one process (a :class:`~haptic_device_sim.lockstep.
+LockstepGraph`, the ``workstation`` executable), :class:`SharedSimClock` takes the nodes' clock
+subscriptions away and sets their ROS clocks to the device's stamp when the device publishes a
+sample, in the same order as before (``/clock`` of sample k is published before the sample's
+messages), so every node reads the same time at the same point as over ``/clock``. ``/clock`` is
+still published when someone else subscribes to it (``ros2 topic echo /clock``, a recorder that
+records it): the device publishes only topics that have subscribers.
+
+A node whose ``use_sim_time`` is switched on later subscribes to ``/clock`` again (rclpy's own
+``TimeSource``); it then gets the same time both ways.
+"""
+
+from __future__ import annotations
+
+from rclpy.node import Node
+from rclpy.time import Time
+
+__all__ = ['SharedSimClock']
+
+
+class SharedSimClock:
+    """Sets the ROS clocks of in-process nodes to the device's sample stamp (module docstring)."""
+
+    def __init__(self) -> None:
+        self._sources: list = []
+
+    def attach(self, node: Node) -> bool:
+        """Drive ``node``'s clock from here if it uses sim time; True if attached."""
+        source = getattr(node, '_time_source', None)
+        if source is None or not source.ros_time_is_active or source in self._sources:
+            return False
+        sub = source._clock_sub
+        if sub is not None:
+            node.destroy_subscription(sub)
+            source._clock_sub = None
+        self._sources.append(source)
+        return True
+
+    def detach_all(self) -> None:
+        """Forget every node (their clocks keep the last time set)."""
+        self._sources = []
+
+    def __call__(self, stamp_ns: int) -> None:
+        """Set every attached clock to ``stamp_ns`` [ns], as ``TimeSource.clock_callback`` does."""
+        if not self._sources:
+            return
+        t = Time(nanoseconds=stamp_ns)
+        for source in self._sources:
+            source._last_time_set = t
+            for clock in source._associated_clocks:
+                clock.set_ros_time_override(t)
