@@ -36,8 +36,8 @@ from haptic_controllers.admittance_model import SingleDofPlant, is_discrete_stab
 from haptic_controllers.passivity import arm_axis_models, seed_conditions
 from haptic_device_sim.arm import JOINT_NAMES, ArmModel
 from haptic_device_sim.ros_util import (
+    TorqueCommand,
     descriptor,
-    joint_effort_msg,
     ns_to_stamp,
     run_node,
     stamp_to_ns,
@@ -134,6 +134,7 @@ class AdmittanceNode(Node):
         self._make_sync()
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
+        self._torque_msg = TorqueCommand(JOINT_NAMES)  # reused each sample
         self.pub_torque = self.create_publisher(JointState, '/torque_cmd', QOS_DEPTH)
         self.pub_state = self.create_publisher(ControllerState, '~/state', QOS_DEPTH)
         self.create_subscription(
@@ -322,6 +323,8 @@ class AdmittanceNode(Node):
         if np.any(out.saturated):
             self._warn('saturation', f'torque {out.torque_computed.round(2).tolist()} Nm beyond '
                        'the limits: clipped, integral frozen on the saturated joints')
+        if not self.pub_state.get_subscription_count():
+            return  # diagnostics are built only when someone subscribes to ~/state
         st = ControllerState()
         st.header.stamp = ns_to_stamp(stamp_ns)
         st.header.frame_id = 'base_link'
@@ -342,7 +345,7 @@ class AdmittanceNode(Node):
         self.pub_state.publish(st)
 
     def _publish_torque(self, stamp_ns: int, torque: np.ndarray) -> None:
-        self.pub_torque.publish(joint_effort_msg(stamp_ns, JOINT_NAMES, torque))
+        self.pub_torque.publish(self._torque_msg(stamp_ns, torque))
 
 
 def main(args=None) -> None:

@@ -38,8 +38,8 @@ from haptic_controllers.impedance import (
 )
 from haptic_device_sim.arm import JOINT_NAMES, ArmModel
 from haptic_device_sim.ros_util import (
+    TorqueCommand,
     descriptor,
-    joint_effort_msg,
     ns_to_stamp,
     run_node,
     stamp_to_ns,
@@ -134,6 +134,7 @@ class ImpedanceNode(Node):
         self._make_sync()
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
+        self._torque_msg = TorqueCommand(JOINT_NAMES)  # reused each sample
         self.pub_torque = self.create_publisher(JointState, '/torque_cmd', QOS_DEPTH)
         self.pub_state = self.create_publisher(ControllerState, '~/state', QOS_DEPTH)
         self.create_subscription(
@@ -260,6 +261,8 @@ class ImpedanceNode(Node):
                 self.get_logger().warning(
                     f'near a singularity (theta2 = {q[1]:.4f} rad, sigma_min = '
                     f'{out.sigma_min:.2e} m): damped least-squares inverse of J active')
+        if not self.pub_state.get_subscription_count():
+            return  # diagnostics are built only when someone subscribes to ~/state
         st = ControllerState()
         st.header.stamp = ns_to_stamp(stamp_ns)
         st.header.frame_id = 'base_link'
@@ -281,7 +284,7 @@ class ImpedanceNode(Node):
         self.pub_state.publish(st)
 
     def _publish_torque(self, stamp_ns: int, torque: np.ndarray) -> None:
-        self.pub_torque.publish(joint_effort_msg(stamp_ns, JOINT_NAMES, torque))
+        self.pub_torque.publish(self._torque_msg(stamp_ns, torque))
 
 
 def main(args=None) -> None:

@@ -39,7 +39,7 @@ from haptic_device_sim.arm import JOINT_NAMES, TOOL_FRAME, ArmModel
 from haptic_device_sim.device import DeviceConfig, DeviceSimulator
 from haptic_device_sim.errors import DeviceSimError
 from haptic_device_sim.operator import PROFILES
-from haptic_device_sim.ros_util import descriptor, ns_to_stamp, run_node, stamp_to_ns
+from haptic_device_sim.ros_util import descriptor, run_node, set_stamp, stamp_to_ns
 from haptic_device_sim.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, period_ns
 
 __all__ = ['DeviceNode', 'main']
@@ -344,32 +344,33 @@ class DeviceNode(Node):
 
     def _publish(self) -> None:
         # A topic without subscribers is not serialized (a later subscriber gets the next sample).
+        # The messages are reused; their stamps are written in place.
         s = self.sim.sample
-        stamp = ns_to_stamp(self.stamp_ns)
+        ns = self.stamp_ns
         if self.clock_mode == 'lockstep':
             for listener in self.clock_listeners:
-                listener(self.stamp_ns)
+                listener(ns)
             if self._pub_clock.get_subscription_count():
-                self._msg_clock.clock = stamp
+                set_stamp(self._msg_clock.clock, ns)
                 self._pub_clock.publish(self._msg_clock)
         if self._pub_joints.get_subscription_count():
             js = self._msg_js
-            js.header.stamp = stamp
+            set_stamp(js.header.stamp, ns)
             js.position = _darray(s.position.tolist())
             js.velocity = _darray(s.velocity.tolist())
             js.effort = _darray(s.effort.tolist())
             self._pub_joints.publish(js)
         if self._pub_raw.get_subscription_count():
             raw = self._msg_raw
-            raw.header.stamp = stamp
+            set_stamp(raw.header.stamp, ns)
             raw.voltage = _darray(s.volts.tolist())
             raw.counts = array.array('i', s.counts.tolist())
             self._pub_raw.publish(raw)
         if self._pub_truth.get_subscription_count():
-            self._publish_truth(s, stamp)
+            self._publish_truth(s, ns)
         if self._pub_timing.get_subscription_count():
             tm = self._msg_timing
-            tm.header.stamp = stamp
+            set_stamp(tm.header.stamp, ns)
             tm.sample = self.k
             tm.missed_commands = self.missed_commands
             tm.deadline_misses = self.deadline_misses
@@ -378,9 +379,9 @@ class DeviceNode(Node):
             tm.refused_commands = self.refused_commands
             self._pub_timing.publish(tm)
 
-    def _publish_truth(self, s, stamp) -> None:
+    def _publish_truth(self, s, ns: int) -> None:
         gt = self._msg_truth
-        gt.header.stamp = stamp
+        set_stamp(gt.header.stamp, ns)
         gt.position = _darray(s.true_position.tolist())
         gt.velocity = _darray(s.true_velocity.tolist())
         gt.acceleration = _darray(s.true_acceleration.tolist())

@@ -30,6 +30,8 @@ __all__ = [
     'load_params_file',
     'stamp_to_ns',
     'ns_to_stamp',
+    'set_stamp',
+    'TorqueCommand',
     'descriptor',
     'run_node',
 ]
@@ -43,6 +45,29 @@ def stamp_to_ns(stamp: Time) -> int:
 def ns_to_stamp(ns: int) -> Time:
     """Integer nanoseconds -> builtin_interfaces/Time."""
     return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+
+
+def set_stamp(stamp: Time, ns: int) -> Time:
+    """Write integer nanoseconds into an existing builtin_interfaces/Time (a reused header)."""
+    stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
+    return stamp
+
+
+class TorqueCommand:
+    """One reused torque-command message, :func:`joint_effort_msg` without a new one per sample.
+
+    Publishing serializes the message, so reusing it after ``publish`` is safe.
+    """
+
+    def __init__(self, names: Sequence[str]) -> None:
+        self.msg = joint_effort_msg(0, names, [0.0] * len(names))
+
+    def __call__(self, stamp_ns: int, effort: Sequence[float]) -> JointState:
+        """The message stamped ``stamp_ns`` with ``effort`` [Nm]."""
+        msg = self.msg
+        set_stamp(msg.header.stamp, stamp_ns)
+        msg.effort = [float(t) for t in effort]
+        return msg
 
 
 def joint_effort_msg(stamp_ns: int, names: Sequence[str], effort: Sequence[float]) -> JointState:

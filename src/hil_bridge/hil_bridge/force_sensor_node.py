@@ -35,7 +35,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from haptic_device_sim.arm import BASE_FRAME, JOINT_NAMES
-from haptic_device_sim.ros_util import descriptor, ns_to_stamp, run_node, stamp_to_ns
+from haptic_device_sim.ros_util import descriptor, run_node, set_stamp, stamp_to_ns
 from haptic_device_sim.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, ExactTimeSync
 from hil_bridge.butterworth import (
     MAX_FILTER_ORDER,
@@ -114,6 +114,8 @@ class ForceSensorNode(Node):
         self._channel_names: tuple[str, ...] = ()
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
+        self._msg = WrenchStamped()
+        self._msg.header.frame_id = BASE_FRAME
         self._pub = self.create_publisher(WrenchStamped, '/force_sensor/wrench', 10)
         self._sync = ExactTimeSync(SYNC_INPUTS, self._on_sample)
         self.create_subscription(AnalogReading, '/force_sensor/raw', self._on_raw, 10)
@@ -208,9 +210,8 @@ class ForceSensorNode(Node):
         f = self._filter.update(force_tool)
         phi = float(q[0] + q[1])
         c, s = math.cos(phi), math.sin(phi)
-        out = WrenchStamped()
-        out.header.stamp = ns_to_stamp(stamp_ns)
-        out.header.frame_id = BASE_FRAME
+        out = self._msg  # reused: publish serializes it
+        set_stamp(out.header.stamp, stamp_ns)
         out.wrench.force.x = c * f[0] - s * f[1]  # eq 5.7
         out.wrench.force.y = s * f[0] + c * f[1]  # eq 5.8 (erratum: sin with F_mx, cos with F_my)
         self._pub.publish(out)

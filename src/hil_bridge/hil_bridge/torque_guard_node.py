@@ -23,7 +23,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 
 from haptic_device_sim.arm import JOINT_NAMES
-from haptic_device_sim.ros_util import descriptor, ns_to_stamp, run_node, stamp_to_ns
+from haptic_device_sim.ros_util import descriptor, ns_to_stamp, run_node, set_stamp, stamp_to_ns
 from haptic_device_sim.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE
 from hil_bridge.butterworth import SignalLayerError
 from hil_bridge.torque_guard import (
@@ -69,6 +69,8 @@ class TorqueGuardNode(Node):
         )
         self._pending_timeout: int | None = None
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._cmd = JointState()
+        self._cmd.name = list(self.guard.joint_names)
         self._pub = self.create_publisher(JointState, '/device/torque_cmd', 10)
         self._status_pub = self.create_publisher(GuardStatus, '/torque_guard/status', 10)
         self.create_subscription(JointState, '/torque_cmd', self._on_command, 10)
@@ -91,15 +93,18 @@ class TorqueGuardNode(Node):
             self.guard.set_params(watchdog_timeout_samples=self._pending_timeout)
             self._pending_timeout = None
 
-    def _send(self, out: GuardOutput) -> None:
-        cmd = JointState()
-        cmd.header.stamp = ns_to_stamp(out.stamp_ns)
-        cmd.name = list(self.guard.joint_names)
+    def _send(self, out: GuardOutput, status_always: bool = False) -> None:
+        # The command message is reused (publish serializes it); the status is built only when
+        # someone subscribes to it (or for the final zero, whose delivery is awaited).
+        cmd = self._cmd
+        set_stamp(cmd.header.stamp, out.stamp_ns)
         cmd.effort = list(out.effort)
         self._pub.publish(cmd)
+        if not (status_always or self._status_pub.get_subscription_count()):
+            return
         c = self.guard.counts
         status = GuardStatus()
-        status.header.stamp = cmd.header.stamp
+        status.header.stamp = ns_to_stamp(out.stamp_ns)
         status.joint_names = cmd.name
         status.enabled = self.guard.enabled
         status.intervention = out.intervention
@@ -149,7 +154,7 @@ class TorqueGuardNode(Node):
 
     def send_shutdown_zero(self) -> bool:
         """Send the final zero-torque command; True when every subscriber acknowledged it."""
-        self._send(self.guard.shutdown())
+        self._send(self.guard.shutdown(), status_always=True)
         timeout = Duration(seconds=SHUTDOWN_ACK_TIMEOUT_S)
         acked = self._pub.wait_for_all_acked(timeout)
         return self._status_pub.wait_for_all_acked(timeout) and acked

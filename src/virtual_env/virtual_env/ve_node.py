@@ -36,7 +36,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from haptic_device_sim.arm import BASE_FRAME, JOINT_NAMES, ArmModel
-from haptic_device_sim.ros_util import descriptor, ns_to_stamp, run_node, stamp_to_ns
+from haptic_device_sim.ros_util import descriptor, ns_to_stamp, run_node, set_stamp, stamp_to_ns
 from haptic_device_sim.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, ExactTimeSync
 from virtual_env.environment import ToolSample, VirtualEnvironment
 from virtual_env.models import colgate_passivity_damping
@@ -134,6 +134,8 @@ class VirtualEnvNode(Node):
         self._sync = ExactTimeSync((JOINT_STATES, SENSOR_WRENCH), self._on_synced)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
+        self._wrench_msg = WrenchStamped()
+        self._wrench_msg.header.frame_id = BASE_FRAME
         self.pub_wrench = self.create_publisher(WrenchStamped, '/virtual_env/wrench', QOS_DEPTH)
         self.pub_state = self.create_publisher(VirtualEnvState, '/virtual_env/state', QOS_DEPTH)
         self.create_subscription(JointState, '/joint_states', self._on_joint_states, QOS_DEPTH)
@@ -248,10 +250,10 @@ class VirtualEnvNode(Node):
                                      f'{self.sample_rate:g} Hz: the VE integrates with '
                                      f'{dt * 1e3:.3f} ms')
         self._last_joint_stamp = stamp
-        out = WrenchStamped()
-        out.header.stamp = ns_to_stamp(stamp)
-        out.header.frame_id = BASE_FRAME
-        out.wrench.force = _vec3(tool.force)
+        out = self._wrench_msg  # reused: publish serializes it
+        set_stamp(out.header.stamp, stamp)
+        force = out.wrench.force
+        force.x, force.y = float(tool.force[0]), float(tool.force[1])
         self.pub_wrench.publish(out)
         self._sync.add(JOINT_STATES, stamp, tool)
 
@@ -278,6 +280,8 @@ class VirtualEnvNode(Node):
             self._warn('restart', f'sample {stamp_ns} ns: the virtual object diverged (M too '
                                   'small for the stiffness at this sample rate?); it restarts at '
                                   'the tool')
+        if not self.pub_state.get_subscription_count():
+            return  # the state is built only when someone subscribes to it
         out = VirtualEnvState()
         out.header.stamp = ns_to_stamp(stamp_ns)
         out.header.frame_id = BASE_FRAME
