@@ -11,7 +11,11 @@ A thin adapter around :class:`haptic_device_sim.device.DeviceSimulator` (ARCHITE
   clock seconds is a counted fault: the step is taken with zero torque and the loop goes on.
 - ``clock_mode: realtime``: the node steps on the wall clock at ``sample_rate`` and applies the
   newest valid command; it publishes the lateness of every step, its deadline misses and the age
-  of the command it applied. No ``/clock``.
+  of the command it applied. No ``/clock``. A tick that has to catch up after a stall steps every
+  due sample but publishes only the newest: the others are counted in ``device/timing``
+  (``samples_not_published``), as are the samples whose applied command was late
+  (``late_commands``). When the newest command is older than ``command_timeout`` the motors are
+  zeroed and the sample is counted (``command_timeouts``).
 
 Stamps are integer nanoseconds, ``t_k+1 = t_k + round(1e9 / sample_rate)`` (exact for 1000, 800,
 500 and 200 Hz).
@@ -173,6 +177,9 @@ class DeviceNode(Node):
         self.missed_commands = 0
         self.refused_commands = 0
         self.deadline_misses = 0
+        self.samples_not_published = 0
+        self.late_commands = 0
+        self.command_timeouts = 0
         self._waiting = False
         self._wait_since = 0.0
         self._lateness = 0.0
@@ -207,7 +214,8 @@ class DeviceNode(Node):
         self.declare_parameter(
             'command_timeout', 1.0,
             descriptor('lockstep: wall-clock time to wait for the torque command of a sample '
-                       'before it is counted missing [s]', float_range=(1e-3, 3600.0)),
+                       'before it is counted missing; realtime: age of the newest command beyond '
+                       'which the motors are zeroed [s]', float_range=(1e-3, 3600.0)),
         )
 
     def _declare_device_params(self, base: DeviceConfig, arm: ArmModel) -> None:
@@ -377,6 +385,10 @@ class DeviceNode(Node):
             tm.lateness = self._lateness
             tm.command_age_samples = self._age
             tm.refused_commands = self.refused_commands
+            tm.samples_stepped = self.k
+            tm.samples_not_published = self.samples_not_published
+            tm.late_commands = self.late_commands
+            tm.command_timeouts = self.command_timeouts
             self._pub_timing.publish(tm)
 
     def _publish_truth(self, s, ns: int) -> None:
@@ -449,13 +461,17 @@ class DeviceNode(Node):
         if len(self._stamp_to_k) > STAMP_MEMORY:
             self._stamp_to_k.pop(next(iter(self._stamp_to_k)))
 
-    def _step(self, tau: np.ndarray | None, command_sample: int | None = None) -> None:
+    def _step(self, tau: np.ndarray | None, command_sample: int | None = None,
+              publish: bool = True) -> None:
         # Sample k of the node is sample k - 1 of the simulator (whose reset() is sample 0).
         s = self.sim.update(tau, self._period_ns * 1e-9, command_sample)
         self.k += 1
         self.stamp_ns += self._period_ns
         self._age = s.applied_command_age
-        self._publish()
+        if publish:
+            self._publish()
+        else:
+            self.samples_not_published += 1
 
     def _valid_command(self, msg: JointState) -> np.ndarray | None:
         names = tuple(msg.name)
@@ -542,11 +558,20 @@ class DeviceNode(Node):
             self._lateness = lateness_ns * 1e-9
             if lateness_ns > self._period_ns:
                 self.deadline_misses += 1
+            # Only the newest due sample is published: the graph answers the newest state, an
+            # older one published now would only be answered too late.
+            publish = now < self._next_deadline + self._period_ns or steps == MAX_CATCH_UP - 1
             if self._latest_cmd is None:
-                self._step(None)
+                self._step(None, publish=publish)
             else:
                 k_cmd, tau = self._latest_cmd
-                self._step(tau, command_sample=k_cmd - 1)
+                if (self.k - k_cmd) * self._period_ns * 1e-9 > self.command_timeout:
+                    self.command_timeouts += 1
+                    self._step(None, publish=publish)
+                else:
+                    self._step(tau, command_sample=k_cmd - 1, publish=publish)
+                    if self._age > 0:
+                        self.late_commands += 1
             self._remember_stamp()
             self._next_deadline += self._period_ns
             steps += 1

@@ -232,7 +232,14 @@ def test_realtime_reports_deadline_misses_and_command_age(ctx):
             graph.spin_for(2.0)
         msgs = [m for _, m in timing]
         assert len(msgs) > 100
-        assert [m.sample for m in msgs] == list(range(1, len(msgs) + 1))
+        # A catch-up publishes only its newest sample; the others are counted, so that every
+        # stepped sample is either published or counted as not published.
+        samples = [m.sample for m in msgs]
+        assert samples[0] == 1 and samples == sorted(set(samples))
+        for i, m in enumerate(msgs):
+            assert m.samples_stepped == m.sample
+            assert (i + 1) + m.samples_not_published == m.samples_stepped
+            assert m.late_commands <= m.sample and m.command_timeouts == 0
         assert all(m.clock_mode == 'realtime' for m in msgs)
         misses = [m.deadline_misses for m in msgs]
         assert misses == sorted(misses)
@@ -241,7 +248,8 @@ def test_realtime_reports_deadline_misses_and_command_age(ctx):
         ages = ages[first:]
         assert min(ages) >= 0  # the newest one is applied (its age grows until the next)
         stamps = [stamp_to_ns(m.header.stamp) for m in msgs]
-        assert set(np.diff(stamps).tolist()) == {1_000_000}
+        steps = np.diff(stamps)
+        assert np.all(steps == 1_000_000 * np.diff(samples))
         late = np.array([m.lateness for m in msgs])
         print(
             f'\nrealtime 1 kHz: {len(msgs)} samples in 2 s wall, deadline misses '
@@ -317,3 +325,39 @@ def test_stamps_at_other_thesis_rates(ctx, rate):
     _, rec, _ = run_graph(ctx, 10, topics=TOPICS[:1], sample_rate=rate)
     period = round(1e9 / rate)
     assert [s for s, _ in rec['/joint_states']] == [k * period for k in range(1, 11)]
+
+
+def test_realtime_zeroes_the_motors_when_the_newest_command_is_too_old(ctx):
+    """Realtime staleness check: once the controller falls silent, every sample after
+    ``command_timeout`` is stepped with zero torque and counted in ``command_timeouts``."""
+    answered = []
+
+    def first_samples(msg):
+        if len(answered) >= 50:
+            return []
+        answered.append(msg)
+        return [command(msg.header.stamp)]
+
+    device = DeviceNode(context=ctx, parameter_overrides=params(
+        clock_mode='realtime', autostart=False, command_timeout=0.02))
+    responder = Responder(first_samples, context=ctx)
+    try:
+        with LockstepGraph([device, responder], context=ctx) as graph:
+            timing = graph.probe('/device/timing', LoopTiming)
+            states = graph.probe('/joint_states', JointState)
+            graph.wait_for_matched(10.0)
+            graph.start()
+            graph.spin_for(0.6)
+        last = timing[-1][1]
+        assert len(answered) == 50
+        # the step from sample k to k + 1 zeroes the motors when k - k_cmd > 20 (20 ms at 1 kHz):
+        # samples k_cmd + 22 ... are timeouts, none before
+        newest = max(stamp_to_ns(m.header.stamp) for m in answered)
+        k_newest = next(m.sample for _, m in timing if stamp_to_ns(m.header.stamp) >= newest)
+        assert last.command_timeouts == last.sample - k_newest - 21
+        assert last.command_timeouts > 100
+        # the motors were zeroed: the applied torque of the last sample is zero
+        assert list(states[-1][1].effort) == pytest.approx([0.0, 0.0], abs=1e-9)
+    finally:
+        responder.destroy_node()
+        device.destroy_node()

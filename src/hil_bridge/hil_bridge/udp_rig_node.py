@@ -110,6 +110,7 @@ class UdpRigNode(Node):
         self.refused_commands = 0
         self.commands_sent = 0
         self.target_missed_commands = 0
+        self.late_commands = 0  # samples whose applied command was older than the previous one
         self.silences = 0
         self.started = False
         self.silent = False
@@ -341,6 +342,12 @@ class UdpRigNode(Node):
         tm.missed_commands = frame.missed_commands
         tm.refused_commands = self.refused_commands
         tm.command_age_samples = age
+        if age > 0:
+            self.late_commands += 1
+        # State frames lost on the link are samples the target stepped that were not published.
+        tm.samples_not_published = self.tracker.lost
+        tm.samples_stepped = self.k + self.tracker.lost
+        tm.late_commands = self.late_commands
         self._pub_joints.publish(js)
         self._pub_raw.publish(raw)
         self._pub_timing.publish(tm)
