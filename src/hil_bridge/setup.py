@@ -30,6 +30,7 @@ setup(
             'udp_sim_target = hil_bridge.udp_sim_target:main',
             'recorder_node = hil_bridge.recorder_node:main',
             'haptic_experiment = hil_bridge.experiment:main',
+            'workstation = hil_bridge.workstation:entry',
         ],
     },
 )
