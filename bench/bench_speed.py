@@ -1,0 +1,425 @@
+"""The 1 kHz loop's cost per sample against its transport floor, and the workstation in realtime.
+
+One run prints a table and writes ``bench/results.json`` (docs/speed.md explains the cases):
+
+- ``floor``: a chain of rclpy nodes in one process (EventsExecutor, a reused JointState) with the
+  loop's number of message deliveries per sample;
+- ``cores``: the loop's cores (device, force sensor, VE, controller, guard) called as plain
+  functions in the loop's order, with the graph's parameters;
+- ``graph``: the whole graph in one process, lockstep, recorder off and on;
+- ``processes``: one process per node, lockstep (recorder on, as ``haptic_experiment``);
+- ``workstation``: the ``workstation`` executable in realtime (deadline misses, command age median
+  and p99, samples published / stepped) at 1 kHz and 2 kHz;
+- the ratios graph / (floor + cores).
+
+Both controllers: impedance (open loop on M-B-K) and admittance (VE object driven by the force).
+
+    python bench/bench_speed.py [--seconds 3] [--realtime-seconds 10] [--skip-processes]
+                                [--skip-realtime] [--out bench/results.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+# Deliveries per sample of the in-process graph without recorder: /joint_states to force_sensor,
+# virtual_env, controller and guard (4), /force_sensor/raw (1), /force_sensor/wrench to VE and
+# controller (2), /virtual_env/wrench (1), /virtual_env/state (1), /torque_cmd (1),
+# /device/torque_cmd (1).
+LOOP_DELIVERIES = 11
+WARMUP_SAMPLES = 100
+
+
+def _context():
+    try:
+        from haptic_device_sim.isolation import init_context
+
+        return init_context(None, 'OFF')
+    except ImportError:  # code before the isolation module
+        import rclpy
+
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx)
+        return ctx
+
+
+def _point(controller: str, seconds: float, sample_rate: float = 1000.0):
+    from hil_bridge.scenario import RunPoint
+
+    params = {'virtual_env': {'model': 'mbk', 'K': 200.0, 'B': 40.0, 'M': 2.0}}
+    if controller == 'impedance':
+        params['impedance_controller'] = {'variant': 'open_loop'}
+    else:
+        params['admittance_controller'] = {'virtual_dynamics_source': 'virtual_env'}
+    return RunPoint(
+        index=0, label='bench', sample_rate=sample_rate, params=params,
+        operator={'profile': 'sinusoid', 'amplitude': 0.02, 'frequency_hz': 0.5,
+                  'direction': [1.0, 0.0]},
+        duration=seconds, settle_s=0.1, theory='ve_wrench', controller=controller)
+
+
+# --- transport floor -----------------------------------------------------------------------------
+
+def bench_floor(n: int, hops: int = LOOP_DELIVERIES) -> tuple[float, float]:
+    """Wall and CPU microseconds per sample of ``hops`` deliveries along a chain of nodes."""
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from sensor_msgs.msg import JointState
+
+    ctx = _context()
+    nodes, executor = [], EventsExecutor(context=ctx)
+    state = {'k': 0}
+    try:
+        msg = JointState()
+        msg.name = ['joint1', 'joint2']
+        msg.position = [0.0, 0.0]
+        pubs = []
+        for i in range(hops):
+            node = rclpy.create_node(f'hop{i}', context=ctx)
+            nodes.append(node)
+            pubs.append(node.create_publisher(JointState, f'/hop{i}', 10))
+        for i, node in enumerate(nodes):
+            nxt = (i + 1) % hops
+            if nxt == 0:
+                def cb(m, pub=pubs[0]):
+                    state['k'] += 1
+                    m.header.stamp.nanosec = state['k'] % 1_000_000_000
+                    pub.publish(m)
+            else:
+                def cb(m, pub=pubs[nxt]):
+                    pub.publish(m)
+            node.create_subscription(JointState, f'/hop{i}', cb, 10)
+            executor.add_node(node)
+        deadline = time.monotonic() + 10.0
+        while any(p.get_subscription_count() < 1 for p in pubs) and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.01)
+
+        def run(count: int) -> tuple[float, float]:
+            target = state['k'] + count
+            t0, c0 = time.perf_counter(), time.process_time()
+            pubs[0].publish(msg)
+            while state['k'] < target:
+                executor.spin_once(timeout_sec=0.1)
+            return time.perf_counter() - t0, time.process_time() - c0
+
+        run(WARMUP_SAMPLES)
+        # One sample in flight at a time: the chain stops when it reaches the target.
+        wall, cpu = run(n)
+        return wall / n * 1e6, cpu / n * 1e6
+    finally:
+        for node in nodes:
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown(context=ctx)
+
+
+# --- cores as plain functions --------------------------------------------------------------------
+
+def bench_cores(controller: str, n: int) -> tuple[float, float]:
+    """Wall and CPU microseconds per sample of the loop's cores in the loop's order (no ROS)."""
+    import rclpy
+
+    from hil_bridge import experiment
+    from hil_bridge.butterworth import ButterworthLowPass
+
+    point = _point(controller, n / 1000.0)
+    params = experiment.graph_params(point, False)
+    classes = experiment._node_classes()
+    ctx = _context()
+    nodes = {}
+    try:
+        for name, values in params.items():
+            nodes[name] = classes[name](context=ctx,
+                                        parameter_overrides=experiment._overrides(values))
+        sim = nodes['haptic_device'].sim
+        fs = nodes['force_sensor']
+        cal = fs._calibration
+        fs_params = fs._params
+        filt = ButterworthLowPass(int(fs_params['filter_order']), float(fs_params['cutoff_hz']),
+                                  float(fs_params['sample_rate']), n_channels=2)
+        ve = nodes['virtual_env']
+        arm, env = ve.arm, ve.core
+        ctrl = nodes[f'{controller}_controller'].core
+        guard = nodes['torque_guard'].guard
+        names = tuple(guard.joint_names)
+        period = 1_000_000
+        dt = period * 1e-9
+        sim.reset(t0=dt)
+        s = sim.sample
+        first = True
+
+        def step(k: int, s):
+            nonlocal first
+            q, dq = s.position, s.velocity
+            f_tool = cal.force(s.volts)
+            if first:
+                filt.reset(f_tool)
+                first = False
+            f = filt.update(f_tool)
+            c, sn = np.cos(q[0] + q[1]), np.sin(q[0] + q[1])
+            f_meas = np.array([c * f[0] - sn * f[1], sn * f[0] + c * f[1]])
+            x = arm.forward_kinematics(q)
+            xd = arm.jacobian(q) @ dq
+            tool = env.impedance(x, xd, dt)
+            stamp = (k + 1) * period
+            guard.tick(stamp)
+            if controller == 'impedance':
+                from haptic_controllers.impedance import ImpedanceInputs
+
+                out = ctrl.update(ImpedanceInputs(q=q, dq=dq, f_env=np.asarray(tool.force[:2]),
+                                                  f_meas=f_meas))
+            else:
+                vs = env.admittance(-f_meas, tool, dt)
+                out = ctrl.update(q, dq, -f_meas, dt,
+                                  (np.asarray(vs.position[:2]), np.asarray(vs.velocity[:2])))
+            g = guard.command(names, [float(t) for t in out.torque], stamp)
+            return sim.update(np.asarray(g.effort, dtype=float), dt)
+
+        for k in range(WARMUP_SAMPLES):
+            s = step(k, s)
+        t0, c0 = time.perf_counter(), time.process_time()
+        for k in range(WARMUP_SAMPLES, WARMUP_SAMPLES + n):
+            s = step(k, s)
+        return (time.perf_counter() - t0) / n * 1e6, (time.process_time() - c0) / n * 1e6
+    finally:
+        for node in nodes.values():
+            node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
+# --- the graph in one process --------------------------------------------------------------------
+
+def bench_graph(controller: str, n: int, record: bool) -> dict:
+    """The whole graph in one process, lockstep, ``n`` samples timed after a warm-up."""
+    import rclpy
+
+    from haptic_device_sim.lockstep import LockstepGraph
+    from hil_bridge import experiment
+
+    point = _point(controller, n / 1000.0)
+    params = experiment.graph_params(point, False)
+    tmp = tempfile.TemporaryDirectory()
+    if record:
+        params['recorder'] = experiment._recorder_params(Path(tmp.name) / 'bag', False)
+    classes = experiment._node_classes()
+    ctx = _context()
+    nodes = []
+    out: dict = {}
+    try:
+        for name, values in params.items():
+            nodes.append(classes[name](context=ctx,
+                                       parameter_overrides=experiment._overrides(values)))
+        recorder = nodes[-1] if record else None
+        with LockstepGraph(nodes, context=ctx) as graph:
+            graph.wait_for_matched(timeout=60.0)
+            if recorder is not None:
+                names = ['/' + k for k in params]
+                deadline = time.monotonic() + 10.0
+                while not recorder.snapshot_complete(names) and time.monotonic() < deadline:
+                    recorder.request_snapshots()
+                    graph.spin_for(0.02)
+            graph.run(WARMUP_SAMPLES, timeout=120.0)
+            w0, c0 = time.perf_counter(), time.process_time()
+            graph.run(n, timeout=600.0)
+            wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+            out['missed_commands'] = int(nodes[0].missed_commands)
+        if recorder is not None:
+            info = recorder.close_bag()
+            out['recorder_dropped'] = int((info or {}).get('total_dropped', 0))
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+        tmp.cleanup()
+    # graph.run() ends with a fixed settle (lockstep.SETTLE_S) that is no cost of the samples
+    from haptic_device_sim import lockstep
+
+    wall -= lockstep.SETTLE_S
+    out.update(us_per_sample=wall / n * 1e6, cpu_us_per_sample=cpu / n * 1e6,
+               sim_s_per_wall_s=(n / 1000.0) / wall)
+    return out
+
+
+def bench_processes(controller: str, seconds: float) -> dict:
+    """One process per node, lockstep, recorder on (``haptic_experiment --processes``)."""
+    from hil_bridge import experiment
+
+    with tempfile.TemporaryDirectory() as tmp:
+        info = experiment.run_processes(_point(controller, seconds), Path(tmp) / 'runs' / 'bag')
+    return {'sim_s_per_wall_s': seconds / info['run_wall_s'],
+            'us_per_sample': info['run_wall_s'] / max(1, info['samples']) * 1e6,
+            'missed_commands': info['missed_commands']}
+
+
+# --- the workstation in realtime -----------------------------------------------------------------
+
+def bench_workstation(case: str, sample_rate: float, seconds: float) -> dict:
+    """The ``workstation`` executable in realtime; figures from its ``/device/timing``."""
+    import rclpy
+    import yaml
+    from haptic_msgs.msg import LoopTiming
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile
+
+    from hil_bridge.experiment import executable
+
+    data = yaml.safe_load((ROOT / 'src' / 'hil_bridge' / 'config' /
+                           'workstation_realtime.yaml').read_text())
+    data['/**']['ros__parameters']['sample_rate'] = float(sample_rate)
+    dev = data['haptic_device']['ros__parameters']
+    dev['autostart'] = False
+    dev['command_timeout'] = 10.0 / sample_rate
+    if case == 'model_based_mbk':
+        data['virtual_env']['ros__parameters'] = {'model': 'mbk', 'K': 200.0, 'B': 40.0,
+                                                  'M': 2.0}
+        data['impedance_controller']['ros__parameters'] = {'variant': 'model_based'}
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / 'workstation.yaml'
+        path.write_text(yaml.safe_dump(data))
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx)  # the domain and discovery range tools/bench.py leased
+        node = rclpy.create_node('bench_workstation', context=ctx)
+        executor = SingleThreadedExecutor(context=ctx)
+        executor.add_node(node)
+        msgs: list = []
+        node.create_subscription(LoopTiming, '/device/timing', msgs.append,
+                                 QoSProfile(depth=10000))
+        proc = subprocess.Popen([str(executable('hil_bridge', 'workstation')), '--ros-args',
+                                 '--params-file', str(path)],
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        try:
+            from std_srvs.srv import Trigger
+
+            client = node.create_client(Trigger, '/haptic_device/start')
+            if not client.wait_for_service(timeout_sec=30.0):
+                raise RuntimeError('workstation: no /haptic_device/start')
+            end = time.monotonic() + 3.0  # let the subscriptions match
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.05)
+            future = client.call_async(Trigger.Request())
+            executor.spin_until_future_complete(future, timeout_sec=10.0)
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.05)
+        finally:
+            proc.send_signal(2)
+            try:
+                output = proc.communicate(timeout=20.0)[0]
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                output = proc.communicate()[0]
+            executor.shutdown()
+            node.destroy_node()
+            rclpy.try_shutdown(context=ctx)
+    if not msgs:
+        return {'error': 'no /device/timing received', 'output': output[-2000:]}
+    last = msgs[-1]
+    ages = [m.command_age_samples for m in msgs if m.command_age_samples >= 0]
+    stepped = int(last.samples_stepped)
+    return {
+        'sample_rate': sample_rate, 'seconds': seconds,
+        'samples_stepped': stepped,
+        'samples_published': stepped - int(last.samples_not_published),
+        'samples_not_published': int(last.samples_not_published),
+        'deadline_misses': int(last.deadline_misses),
+        'deadline_miss_percent': 100.0 * last.deadline_misses / max(1, stepped),
+        'late_commands': int(last.late_commands),
+        'command_timeouts': int(last.command_timeouts),
+        'command_age_median': float(statistics.median(ages)) if ages else None,
+        'command_age_p99': float(np.percentile(ages, 99)) if ages else None,
+        'timing_messages_received': len(msgs),
+        'zero_torque_acknowledged': 'zero torque acknowledged' in output,
+        'exit_code': proc.returncode,
+    }
+
+
+# --- main ----------------------------------------------------------------------------------------
+
+def main() -> int:
+    """Run every case, print the table, write the JSON."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--seconds', type=float, default=3.0, help='simulated s per lockstep case')
+    ap.add_argument('--realtime-seconds', type=float, default=10.0)
+    ap.add_argument('--skip-processes', action='store_true')
+    ap.add_argument('--skip-realtime', action='store_true')
+    ap.add_argument('--rates', default='1000,2000', help='workstation sample rates [Hz]')
+    ap.add_argument('--out', default=str(ROOT / 'bench' / 'results.json'))
+    args = ap.parse_args()
+    n = int(args.seconds * 1000)
+    res: dict = {'machine': {'cpus': os.cpu_count(), 'load_average_start': os.getloadavg()},
+                 'seconds': args.seconds}
+    rows = []
+
+    def row(name: str, us: float | None, extra: str = '') -> None:
+        fig = f'{us:8.0f} us  {1e3 / us:6.2f} sim-s/wall-s' if us else ' ' * 31
+        rows.append(f'{name:<44} {fig}  {extra}')
+        print(rows[-1], flush=True)
+
+    res['floor_us'], res['floor_cpu_us'] = bench_floor(n)
+    row(f'floor: chain of {LOOP_DELIVERIES} deliveries, one process', res['floor_us'],
+        f'cpu {res["floor_cpu_us"]:.0f} us')
+    for controller in ('impedance', 'admittance'):
+        c = res[controller] = {}
+        c['cores_us'], c['cores_cpu_us'] = bench_cores(controller, n)
+        row(f'{controller}: cores as plain functions', c['cores_us'],
+            f'cpu {c["cores_cpu_us"]:.0f} us')
+        for record in (False, True):
+            key = 'graph_recorder_on' if record else 'graph_recorder_off'
+            c[key] = bench_graph(controller, n, record)
+            extra = f'cpu {c[key]["cpu_us_per_sample"]:.0f} us'
+            if record:
+                extra += f', recorder drops {c[key]["recorder_dropped"]}'
+            row(f'{controller}: graph in process, recorder {"on" if record else "off"}',
+                c[key]['us_per_sample'], extra)
+        c['ratio_graph_to_floor_plus_cores'] = (
+            c['graph_recorder_off']['us_per_sample'] / (res['floor_us'] + c['cores_us']))
+        c['cpu_ratio_graph_to_floor_plus_cores'] = (
+            c['graph_recorder_off']['cpu_us_per_sample']
+            / (res['floor_cpu_us'] + c['cores_cpu_us']))
+        row(f'{controller}: ratio graph / (floor + cores)', None,
+            f'{c["ratio_graph_to_floor_plus_cores"]:.2f} (cpu '
+            f'{c["cpu_ratio_graph_to_floor_plus_cores"]:.2f})')
+        if not args.skip_processes:
+            c['processes'] = bench_processes(controller, min(args.seconds, 1.0))
+            row(f'{controller}: one process per node, lockstep', c['processes']['us_per_sample'])
+    if not args.skip_realtime:
+        res['workstation'] = {}
+        for case in ('open_loop_two_springs', 'model_based_mbk'):
+            for rate in [float(r) for r in args.rates.split(',')]:
+                key = f'{case}@{rate:.0f}Hz'
+                r = res['workstation'][key] = bench_workstation(case, rate,
+                                                                args.realtime_seconds)
+                if 'error' in r:
+                    row(f'workstation realtime {key}', None, r['error'])
+                    continue
+                row(f'workstation realtime {key}', None,
+                    f'misses {r["deadline_miss_percent"]:.1f} %, age median '
+                    f'{r["command_age_median"]:.0f} p99 {r["command_age_p99"]:.0f}, published '
+                    f'{r["samples_published"]}/{r["samples_stepped"]}, late '
+                    f'{r["late_commands"]}, zero acked {r["zero_torque_acknowledged"]}')
+    res['machine']['load_average_end'] = os.getloadavg()
+    res['table'] = rows
+    Path(args.out).write_text(json.dumps(res, indent=2, default=float) + '\n')
+    print(f'load average {res["machine"]["load_average_start"][0]:.2f} -> '
+          f'{res["machine"]["load_average_end"][0]:.2f}; written {args.out}')
+    return 0
+
+
+if __name__ == '__main__':
+    t0 = time.monotonic()
+    code = main()
+    print(f'bench_speed: {time.monotonic() - t0:.0f} s')
+    sys.exit(code)
