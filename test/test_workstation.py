@@ -62,6 +62,7 @@ def test_lockstep_workstation_gives_the_messages_of_the_separate_node_graph():
     point = run_points(load_scenario(maker.CASES['impedance']), short=True)[0]
     point = dataclasses.replace(point, duration=N_LOCKSTEP / point.sample_rate)
     overrides = experiment.graph_params(point, False)
+    overrides['haptic_device']['command_timeout'] = 600.0  # no zero-torque step on a slow machine
     overrides['workstation'] = {'device': 'haptic_device', 'controller': 'impedance'}
     with isolated_context() as ctx:
         station = Workstation(ctx, overrides=overrides)

@@ -55,6 +55,9 @@ def record(case: str, duration: float = DURATION_S) -> dict[str, np.ndarray]:
     point = run_points(load_scenario(CASES[case]), short=True)[0]
     point = dataclasses.replace(point, duration=duration)
     params = experiment.graph_params(point, False)
+    # A lockstep command missing for command_timeout wall seconds is stepped with zero torque: on
+    # a starved machine that would change the trajectory, so the wait is made long here.
+    params['haptic_device']['command_timeout'] = 600.0
     classes = experiment._node_classes()
     ctx = _context()
     nodes = []
@@ -72,6 +75,8 @@ def record(case: str, duration: float = DURATION_S) -> dict[str, np.ndarray]:
             }
             graph.wait_for_matched(timeout=30.0)
             graph.run(point.n_samples, timeout=300.0)
+            if nodes[0].missed_commands:
+                raise RuntimeError(f'{nodes[0].missed_commands} lockstep commands missed')
     finally:
         for node in nodes:
             node.destroy_node()

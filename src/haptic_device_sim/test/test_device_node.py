@@ -353,7 +353,9 @@ def test_realtime_zeroes_the_motors_when_the_newest_command_is_too_old(ctx):
         # the step from sample k to k + 1 zeroes the motors when k - k_cmd > 20 (20 ms at 1 kHz):
         # samples k_cmd + 22 ... are timeouts, none before
         newest = max(stamp_to_ns(m.header.stamp) for m in answered)
-        k_newest = next(m.sample for _, m in timing if stamp_to_ns(m.header.stamp) >= newest)
+        first = timing[0][1]
+        assert first.sample == 1  # the first sample is always published
+        k_newest = 1 + (newest - stamp_to_ns(first.header.stamp)) // 1_000_000
         assert last.command_timeouts == last.sample - k_newest - 21
         assert last.command_timeouts > 100
         # the motors were zeroed: the applied torque of the last sample is zero
