@@ -39,6 +39,7 @@ from haptic_controllers.impedance import (
 from haptic_controllers.passivity_port import NodePassivity
 from haptic_device_sim.arm import JOINT_NAMES, ArmModel
 from haptic_device_sim.ros_util import (
+    PUBLISHER_DEPTH,
     TorqueCommand,
     descriptor,
     ns_to_stamp,
@@ -139,8 +140,8 @@ class ImpedanceNode(Node):
 
         self.passivity = NodePassivity(self)  # observer/controller at the device port
         self._torque_msg = TorqueCommand(JOINT_NAMES)  # reused each sample
-        self.pub_torque = self.create_publisher(JointState, '/torque_cmd', QOS_DEPTH)
-        self.pub_state = self.create_publisher(ControllerState, '~/state', QOS_DEPTH)
+        self.pub_torque = self.create_publisher(JointState, '/torque_cmd', PUBLISHER_DEPTH)
+        self.pub_state = self.create_publisher(ControllerState, '~/state', PUBLISHER_DEPTH)
         self.create_subscription(
             JointState, '/joint_states', lambda m: self._on_input(JOINT_STATES, m), QOS_DEPTH)
         self.create_subscription(

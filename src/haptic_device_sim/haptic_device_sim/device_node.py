@@ -44,6 +44,7 @@ from haptic_device_sim.device import DeviceConfig, DeviceSimulator
 from haptic_device_sim.errors import DeviceSimError
 from haptic_device_sim.operator import PROFILES
 from haptic_device_sim.ros_util import (
+    PUBLISHER_DEPTH,
     descriptor,
     refuse_unnamed_parameters,
     run_node,
@@ -160,11 +161,12 @@ class DeviceNode(Node):
         self.command_timeout = float(self.get_parameter('command_timeout').value)
         self._period_ns = period_ns(self.sample_rate)
 
-        self._pub_clock = self.create_publisher(ClockMsg, '/clock', 10)
-        self._pub_joints = self.create_publisher(JointState, 'joint_states', 10)
-        self._pub_raw = self.create_publisher(AnalogReading, 'force_sensor/raw', 10)
-        self._pub_truth = self.create_publisher(DeviceGroundTruth, 'device/ground_truth', 10)
-        self._pub_timing = self.create_publisher(LoopTiming, 'device/timing', 10)
+        self._pub_clock = self.create_publisher(ClockMsg, '/clock', PUBLISHER_DEPTH)
+        self._pub_joints = self.create_publisher(JointState, 'joint_states', PUBLISHER_DEPTH)
+        self._pub_raw = self.create_publisher(AnalogReading, 'force_sensor/raw', PUBLISHER_DEPTH)
+        self._pub_truth = self.create_publisher(
+            DeviceGroundTruth, 'device/ground_truth', PUBLISHER_DEPTH)
+        self._pub_timing = self.create_publisher(LoopTiming, 'device/timing', PUBLISHER_DEPTH)
         self._sub_cmd = self.create_subscription(
             JointState, 'device/torque_cmd', self._on_command, 10
         )

@@ -31,8 +31,14 @@ from sensor_msgs.msg import JointState
 
 # Longest time the spin loop waits before it looks at signals again [s].
 SPIN_PERIOD_S = 0.1
+# History depth of the loop's publishers [messages]. Their QoS is reliable keep-last: a writer
+# drops its oldest sample once that many are unacknowledged, so a reader in a slower process (the
+# recorder of a `--processes` run on a loaded machine) would lose samples at a depth of 10. The
+# subscriptions of the loop keep their own, shallow depth, so no node works through a backlog.
+PUBLISHER_DEPTH = 200
 
 __all__ = [
+    'PUBLISHER_DEPTH',
     'joint_effort_msg',
     'load_params_file',
     'stamp_to_ns',

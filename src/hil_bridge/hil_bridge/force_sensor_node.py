@@ -36,6 +36,7 @@ from std_srvs.srv import Trigger
 
 from haptic_device_sim.arm import BASE_FRAME, JOINT_NAMES
 from haptic_device_sim.ros_util import (
+    PUBLISHER_DEPTH,
     descriptor,
     refuse_unnamed_parameters,
     run_node,
@@ -123,7 +124,7 @@ class ForceSensorNode(Node):
 
         self._msg = WrenchStamped()
         self._msg.header.frame_id = BASE_FRAME
-        self._pub = self.create_publisher(WrenchStamped, '/force_sensor/wrench', 10)
+        self._pub = self.create_publisher(WrenchStamped, '/force_sensor/wrench', PUBLISHER_DEPTH)
         self._sync = ExactTimeSync(SYNC_INPUTS, self._on_sample)
         self.create_subscription(AnalogReading, '/force_sensor/raw', self._on_raw, 10)
         self.create_subscription(JointState, '/joint_states', self._on_joint_states, 10)

@@ -48,6 +48,7 @@ from std_srvs.srv import Trigger
 
 from haptic_device_sim.arm import JOINT_NAMES, TOOL_FRAME
 from haptic_device_sim.ros_util import (
+    PUBLISHER_DEPTH,
     descriptor,
     ns_to_stamp,
     refuse_unnamed_parameters,
@@ -111,11 +112,12 @@ class UdpRigNode(Node):
         self.target_timeout = float(p('target_timeout').value)
         self.status_period = int(p('status_period_samples').value)
 
-        self._pub_clock = self.create_publisher(ClockMsg, '/clock', 10)
-        self._pub_joints = self.create_publisher(JointState, 'joint_states', 10)
-        self._pub_raw = self.create_publisher(AnalogReading, 'force_sensor/raw', 10)
-        self._pub_timing = self.create_publisher(LoopTiming, 'device/timing', 10)
-        self._pub_status = self.create_publisher(DiagnosticArray, 'udp_rig/status', 10)
+        self._pub_clock = self.create_publisher(ClockMsg, '/clock', PUBLISHER_DEPTH)
+        self._pub_joints = self.create_publisher(JointState, 'joint_states', PUBLISHER_DEPTH)
+        self._pub_raw = self.create_publisher(AnalogReading, 'force_sensor/raw', PUBLISHER_DEPTH)
+        self._pub_timing = self.create_publisher(LoopTiming, 'device/timing', PUBLISHER_DEPTH)
+        self._pub_status = self.create_publisher(
+            DiagnosticArray, 'udp_rig/status', PUBLISHER_DEPTH)
         self.create_subscription(JointState, 'device/torque_cmd', self._on_command, 10)
         self.create_service(Trigger, '~/start', self._on_start)
 

@@ -37,6 +37,7 @@ from std_srvs.srv import Trigger
 
 from haptic_device_sim.arm import BASE_FRAME, JOINT_NAMES, ArmModel
 from haptic_device_sim.ros_util import (
+    PUBLISHER_DEPTH,
     descriptor,
     ns_to_stamp,
     refuse_unnamed_parameters,
@@ -146,8 +147,10 @@ class VirtualEnvNode(Node):
 
         self._wrench_msg = WrenchStamped()
         self._wrench_msg.header.frame_id = BASE_FRAME
-        self.pub_wrench = self.create_publisher(WrenchStamped, '/virtual_env/wrench', QOS_DEPTH)
-        self.pub_state = self.create_publisher(VirtualEnvState, '/virtual_env/state', QOS_DEPTH)
+        self.pub_wrench = self.create_publisher(
+            WrenchStamped, '/virtual_env/wrench', PUBLISHER_DEPTH)
+        self.pub_state = self.create_publisher(
+            VirtualEnvState, '/virtual_env/state', PUBLISHER_DEPTH)
         self.create_subscription(JointState, '/joint_states', self._on_joint_states, QOS_DEPTH)
         self.create_subscription(
             WrenchStamped, '/force_sensor/wrench', self._on_sensor_wrench, QOS_DEPTH)
