@@ -48,10 +48,6 @@ __all__ = [
     'windows_from_durations',
 ]
 
-# Fields of the message headers that are not data.
-_SKIP = frozenset({'header', '__msgtype__'})
-
-
 class AnalysisError(SignalLayerError):
     """A bag, topic or field is missing, or the data do not allow the measure."""
 
@@ -89,52 +85,26 @@ class Recording:
         return data[name]
 
 
-def _flatten(msg, prefix: str, out: dict) -> None:
-    for name in getattr(msg, '__dataclass_fields__', {}):
-        if name in _SKIP:
-            continue
-        value = getattr(msg, name)
-        key = f'{prefix}{name}'
-        if hasattr(value, '__dataclass_fields__'):
-            fields = value.__dataclass_fields__
-            if set(fields) >= {'x', 'y', 'z'} and 'w' not in fields:
-                out[key] = np.array([value.x, value.y, value.z], dtype=float)
-            elif set(fields) == {'sec', 'nanosec', '__msgtype__'} or set(fields) == {
-                'sec', 'nanosec'
-            }:
-                out[key] = int(value.sec) * 1_000_000_000 + int(value.nanosec)
-            else:
-                _flatten(value, key + '.', out)
-        elif isinstance(value, np.ndarray):
-            out[key] = value
-        elif isinstance(value, (bool, int, float, np.number, np.bool_)):
-            out[key] = value
-        elif isinstance(value, list) and value and isinstance(value[0], str):
-            out[key] = list(value)
-        elif isinstance(value, str):
-            out[key] = value
-
-
-def _stack(rows: list) -> np.ndarray | list:
-    first = rows[0]
-    if isinstance(first, (list, str)):
-        return rows
-    if isinstance(first, np.ndarray):
-        if any(r.shape != first.shape for r in rows):
-            return rows
-        return np.stack(rows)
-    return np.asarray(rows)
-
-
 def load_bag(
-    path: Path | str, topics: Iterable[str] | None = None, keep_messages: bool = False
+    path: Path | str,
+    topics: Iterable[str] | None = None,
+    keep_messages: bool = False,
+    start: float | None = None,
+    stop: float | None = None,
 ) -> Recording:
-    """Read a rosbag2 bag into arrays by topic (module docstring).
+    """Read a rosbag2 bag into arrays by topic (module docstring), streamed.
+
+    The arrays of each topic are preallocated from the bag's message counts and filled block by
+    block from the messages' bytes (:mod:`hil_bridge.bagstream`), so memory grows by the arrays,
+    not by one Python object per message.
 
     Args:
         path: bag folder (with ``metadata.yaml``).
         topics: topics to load (default: all).
         keep_messages: also keep the decoded messages in ``Recording.messages``.
+        start: beginning of a time window [s] of bag time (header stamps), ``start <= t``;
+            ``None``: from the beginning.
+        stop: end of the window [s], ``t < stop``; ``None``: to the end.
 
     Returns:
         The :class:`Recording`; each topic's arrays are sorted by header stamp (bag timestamp for
@@ -148,8 +118,10 @@ def load_bag(
     path = Path(path)
     if not (path / 'metadata.yaml').is_file():
         raise AnalysisError(f'{path} is not a rosbag2 bag (no metadata.yaml)')
+    if start is not None and stop is not None and not stop > start:
+        raise AnalysisError(f'the time window needs stop > start, got [{start}, {stop}) s')
     try:
-        return _load_bag(path, topics, keep_messages)
+        return _load_bag(path, topics, keep_messages, start, stop)
     except AnalysisError:
         raise
     except Exception as exc:  # noqa: BLE001 (a damaged file fails the reader in many ways)
@@ -158,53 +130,20 @@ def load_bag(
             'recorder was killed is made readable by `haptic_experiment recover BAG`') from exc
 
 
-def _load_bag(path: Path, topics: Iterable[str] | None, keep_messages: bool) -> Recording:
-    from rosbags.highlevel import AnyReader
+def _load_bag(path: Path, topics: Iterable[str] | None, keep_messages: bool,
+              start: float | None, stop: float | None) -> Recording:
+    from hil_bridge.bagstream import read_arrays
 
-    wanted = set(topics) if topics is not None else None
     rec = Recording(path=path)
-    rows: dict[str, list[dict]] = {}
     info = yaml.safe_load((path / 'metadata.yaml').read_text()) or {}
     if not isinstance(info, dict):
         raise AnalysisError(f'{path}/metadata.yaml is not a rosbag2 metadata mapping')
     custom = (info.get('rosbag2_bagfile_information') or {}).get('custom_data')
     rec.custom_data = dict(custom or {})
-    with AnyReader([path]) as reader:
-        conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
-        for conn in conns:
-            rec.types[conn.topic] = conn.msgtype
-            rows.setdefault(conn.topic, [])
-        for conn, timestamp, raw in reader.messages(connections=conns):
-            msg = reader.deserialize(raw, conn.msgtype)
-            flat: dict = {}
-            header = getattr(msg, 'header', None)
-            stamp = getattr(header, 'stamp', None) if header is not None else None
-            if stamp is None and conn.msgtype == 'rosgraph_msgs/msg/Clock':
-                stamp = msg.clock
-            flat['stamp'] = (
-                int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec) if stamp is not None
-                else int(timestamp)
-            )
-            _flatten(msg, '', flat)
-            rows[conn.topic].append(flat)
-            if keep_messages:
-                rec.messages.setdefault(conn.topic, []).append(msg)
-    for topic, items in rows.items():
-        rec.counts[topic] = len(items)
-        if not items:
-            rec.topics[topic] = {'stamp': np.zeros(0, np.int64), 't': np.zeros(0)}
-            continue
-        order = np.argsort([r['stamp'] for r in items], kind='stable')
-        items = [items[i] for i in order]
-        data: dict = {}
-        for key in items[0]:
-            values = [r.get(key) for r in items]
-            if any(v is None for v in values):
-                continue
-            data[key] = _stack(values)
-        data['stamp'] = np.asarray(data['stamp'], dtype=np.int64)
-        data['t'] = data['stamp'] * 1e-9
-        rec.topics[topic] = data
+    rec.topics, rec.types, rec.counts, messages = read_arrays(
+        path, topics, start=start, stop=stop, keep_messages=keep_messages)
+    if keep_messages:
+        rec.messages = messages
     if 'parameters' in rec.custom_data:
         tree = yaml.safe_load(rec.custom_data['parameters']) or {}
         rec.parameters = {
