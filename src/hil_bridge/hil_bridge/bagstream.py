@@ -169,7 +169,7 @@ class _Layout:
         self.entries: list[tuple[str, str, tuple]] = []
         self.store = store
         self._walk(msgtype, '', top=True)
-        if self.pos != self.length and self.pos + 3 < self.length:
+        if not self.pos <= self.length < self.pos + 8:  # CDR pads the end to 4 or 8 bytes
             raise _UnsupportedError(
                 f'{msgtype}: layout ends at {self.pos}, message has {self.length}')
 
