@@ -210,7 +210,8 @@ def hold_table(
 
     Returns:
         One dict per hold: ``x, y`` [m], ``f_theory, f_meas`` [N] (magnitudes of the mean forces),
-        ``error_percent`` (Table 5.2), ``vector_error`` [N] (``|mean(F_meas - F_theory)|``).
+        ``error_percent`` (Table 5.2; ``None`` where the theoretical force is zero),
+        ``vector_error`` [N] (``|mean(F_meas - F_theory)|``).
     """
     rows = []
     for start, end in windows:
@@ -225,7 +226,9 @@ def hold_table(
             'y': float(p[1]),
             'f_theory': float(np.linalg.norm(ft)),
             'f_meas': float(np.linalg.norm(fm)),
-            'error_percent': magnitude_error_percent(fm, ft),
+            # A hold with no theoretical force has no relative error (None): see vector_error.
+            'error_percent': (magnitude_error_percent(fm, ft) if np.linalg.norm(ft) > 0
+                              else None),
             'vector_error': float(np.linalg.norm(fm - ft)),
             'samples': int(sel.sum()),
         })

@@ -48,6 +48,7 @@ from hil_bridge.analysis import (
     signal_range,
 )
 from hil_bridge.bag_recovery import RecoveryError, recover_bag
+from hil_bridge.finite import ZERO_REFERENCE, finite_metrics, free_space_error
 from hil_bridge.scenario import (
     NODES,
     RunPoint,
@@ -520,6 +521,7 @@ def analyse_point(point: RunPoint, bag: Path, params: dict[str, dict[str, Any]]
     metrics: dict[str, Any] = {'label': point.label, 'sample_rate': point.sample_rate,
                                'duration': point.duration, 'samples': int(len(common))}
     metrics.update({k: v for k, v in point.extra.items() if isinstance(v, (int, float, str))})
+    metrics['null_reasons'] = {}
     if point.operator['profile'] == 'hold':
         hold = float(point.operator['hold_s'])
         avg = HOLD_AVERAGE_FRACTION * hold
@@ -529,12 +531,26 @@ def analyse_point(point: RunPoint, bag: Path, params: dict[str, dict[str, Any]]
         for row, target in zip(rows, point.operator['points'], strict=True):
             row['x_target'], row['y_target'] = float(target[0]), float(target[1])
         metrics['holds'] = rows
-        metrics['hold_error_mean_percent'] = float(np.mean([r['error_percent'] for r in rows]))
-        metrics['hold_error_max_percent'] = float(np.max([r['error_percent'] for r in rows]))
+        errors = [r['error_percent'] for r in rows if r['error_percent'] is not None]
+        for i, r in enumerate(rows):
+            if r['error_percent'] is None:
+                metrics.setdefault('null_reasons', {})[f'holds[{i}].error_percent'] = (
+                    ZERO_REFERENCE.format(absolute=f'holds[{i}].vector_error'))
+        metrics['hold_error_mean_percent'] = float(np.mean(errors)) if errors else None
+        metrics['hold_error_max_percent'] = float(np.max(errors)) if errors else None
+        if not errors:
+            metrics['null_reasons']['hold_error_mean_percent'] = metrics['null_reasons'][
+                'hold_error_max_percent'] = 'the theoretical force is zero at every hold'
     moving = t > point.settle_s
-    if np.sum(moving) > 10 and np.sqrt(np.mean(np.sum(f_theory[moving] ** 2, axis=1))) > 0:
-        err = motion_error(f_meas[moving], f_theory[moving])
-        metrics['motion_error_percent'] = err['nrmse_percent']
+    reasons = metrics['null_reasons']
+    if np.sum(moving) > 10:
+        if np.sqrt(np.mean(np.sum(f_theory[moving] ** 2, axis=1))) > 0:
+            err = motion_error(f_meas[moving], f_theory[moving])
+            metrics['motion_error_percent'] = err['nrmse_percent']
+        else:  # free space: no relative error, the absolute one (finite.py)
+            err = free_space_error(f_meas[moving], f_theory[moving])
+            metrics['motion_error_percent'] = None
+            reasons['motion_error_percent'] = ZERO_REFERENCE.format(absolute='motion_rmse_n')
         metrics['motion_rmse_n'] = err['rmse']
         metrics['motion_max_error_n'] = err['max_abs']
         metrics['force_rms_theory_n'] = err['rms_theory']
@@ -548,10 +564,15 @@ def analyse_point(point: RunPoint, bag: Path, params: dict[str, dict[str, Any]]
             if single:
                 fit['M'] = [None, None]
                 fit['dynamic_stiffness_hz'] = float(point.operator.get('frequency_hz', 0.5))
+                reasons['fit.M'] = ('one frequency of motion (a = -w^2 x): M and K are not '
+                                    'separable; fit.K is the dynamic stiffness K - M w^2')
             for j in range(2):  # an axis without motion says nothing about M, B, K
                 if np.std(x[moving, j]) < MIN_FIT_MOTION_M:
                     for key in ('M', 'B', 'K', 'offset', 'r2'):
                         fit[key][j] = None
+                        reasons[f'fit.{key}[{j}]'] = (
+                            f'no motion along this axis (standard deviation below '
+                            f'{MIN_FIT_MOTION_M * 1000:g} mm): nothing to fit')
             metrics['fit'] = fit
         except np.linalg.LinAlgError:
             pass
@@ -673,7 +694,7 @@ def run_scenario(
         rstats = info.get('recorder') or {}
         metrics['recorder_dropped'] = int(rstats.get('total_dropped', 0))
         metrics['bag'] = str(bag.relative_to(out))
-        results.append(metrics)
+        results.append(finite_metrics(metrics))
         series.append(data)
     bar.done()
     summary = {
@@ -688,7 +709,8 @@ def run_scenario(
         'points': results,
     }
     summary['headline'] = report.headline(scenario, summary)
-    (out / 'metrics.json').write_text(json.dumps(summary, indent=2, default=_json_default))
+    (out / 'metrics.json').write_text(json.dumps(summary, indent=2, default=_json_default,
+                                                 allow_nan=False))
     figures = report.plot(scenario, results, series, out) if plots else []
     report.write_report(scenario, summary, figures, out)
     return summary

@@ -75,13 +75,16 @@ def headline(scenario, summary: dict) -> str:
     pts = summary['points']
     kind = scenario.report
     if kind == 'holds':
-        errs = [p['hold_error_mean_percent'] for p in pts]
-        return (f'hold error mean {np.mean(errs):.1f} %, max '
-                f'{max(p["hold_error_max_percent"] for p in pts):.1f} % '
-                f'({sum(len(p["holds"]) for p in pts)} points)')
+        errs = [p['hold_error_mean_percent'] for p in pts
+                if p.get('hold_error_mean_percent') is not None]
+        n_points = sum(len(p['holds']) for p in pts)
+        if not errs:
+            return f'hold error n/a: the theoretical force is zero at all {n_points} points'
+        worst = max(p['hold_error_max_percent'] for p in pts
+                    if p.get('hold_error_max_percent') is not None)
+        return f'hold error mean {np.mean(errs):.1f} %, max {worst:.1f} % ({n_points} points)'
     if kind in ('mb_sweep', 'rates', 'motion'):
-        errs = [p.get('motion_error_percent', float('nan')) for p in pts]
-        return f'force error {min(errs):.1f} .. {max(errs):.1f} % over {len(pts)} run(s)'
+        return _motion_headline(pts)
     if kind == 'noise':
         return 'peak law acceleration [rad/s^2] / torque [Nm]: ' + '; '.join(
             f'{p["label"]} {max(p.get("acc_law_peak", [0])):.0f} / '
@@ -96,6 +99,22 @@ def headline(scenario, summary: dict) -> str:
             f'{p["label"]}: peak {p["f_meas_peak_n"]:.3g} N at {1000 * p["motion_peak_m"]:.0f} mm,'
             f' {sum(p.get("saturation_samples", [0]))} saturated samples' for p in pts)
     return ''
+
+
+def _motion_headline(pts: list[dict]) -> str:
+    """Relative force error over the runs; runs in free space by their absolute error."""
+    rel = [p['motion_error_percent'] for p in pts if p.get('motion_error_percent') is not None]
+    free = [p.get('motion_rmse_n') for p in pts if p.get('motion_error_percent') is None]
+    parts = []
+    if rel:
+        parts.append(f'force error {min(rel):.1f} .. {max(rel):.1f} % over {len(rel)} run(s)')
+    absolute = [v for v in free if v is not None]
+    if absolute:
+        parts.append(f'force error {min(absolute):.3g} .. {max(absolute):.3g} N RMS (absolute: '
+                     f'the theoretical force is zero) over {len(absolute)} run(s)')
+    if len(absolute) < len(free):
+        parts.append(f'no force error for {len(free) - len(absolute)} run(s) (too short)')
+    return '; '.join(parts)
 
 
 def scenario_table(summary: dict) -> str:
@@ -115,15 +134,31 @@ def scenario_table(summary: dict) -> str:
         row = [p['label'], p['sample_rate']]
         if 'zeta' in header:
             row.append(p.get('zeta', ''))
-        err = p.get('hold_error_mean_percent', p.get('motion_error_percent', float('nan')))
-        row += [err, p.get('motion_rmse_n', float('nan')), p['f_meas_peak_n'],
+        err = p.get('hold_error_mean_percent', p.get('motion_error_percent'))
+        row += [err, p.get('motion_rmse_n'), p['f_meas_peak_n'],
                 sum(p.get('saturation_samples', [0])), p['run']['sim_per_wall']]
         rows.append(row)
     return _table(header, rows)
 
 
+def _fit_titles(fig) -> None:
+    """Wrap each axes' title to the width of its axes, so that no title is cut off."""
+    import textwrap
+
+    for ax in fig.axes:
+        title = ax.get_title()
+        if not title:
+            continue
+        size = ax.title.get_fontsize()
+        width_pt = ax.get_position().width * fig.get_figwidth() * 72.0
+        chars = max(int(width_pt / (0.55 * size)), 20)
+        if len(title) > chars:
+            ax.set_title(textwrap.fill(title, chars), fontsize=size)
+
+
 def _save(fig, out: Path, name: str) -> Path:
     path = out / name
+    _fit_titles(fig)
     fig.tight_layout()
     fig.savefig(path, dpi=DPI)
     import matplotlib.pyplot as plt
@@ -163,8 +198,8 @@ def _plot_holds(results, series, out: Path) -> list[Path]:
         bx.bar(idx - 0.2, [r['f_theory'] for r in rows], 0.4, label='F theory')
         bx.bar(idx + 0.2, [r['f_meas'] for r in rows], 0.4, label='F measured')
         for i, r in enumerate(rows):
-            bx.text(i, max(r['f_theory'], r['f_meas']) * 1.02, f'{r["error_percent"]:.1f}%',
-                    ha='center', fontsize=7)
+            label = ('n/a' if r['error_percent'] is None else f'{r["error_percent"]:.1f}%')
+            bx.text(i, max(r['f_theory'], r['f_meas']) * 1.02, label, ha='center', fontsize=7)
         bx.set_xlabel('hold point')
         bx.set_ylabel('force magnitude [N]')
         bx.set_title('Error per point (cf. Table 5.2)')
@@ -209,8 +244,14 @@ def _plot_motion(results, series, out: Path, title: str) -> list[Path]:
         for a in axes:
             a.legend(fontsize=8, loc='upper right')
             a.grid(alpha=0.3)
-        err = res.get('motion_error_percent', float('nan'))
-        axes[0].set_title(f'{title}: {res["label"]}, error {err:.1f} %')
+        err = res.get('motion_error_percent')
+        if err is not None:
+            what = f'error {err:.1f} %'
+        elif res.get('motion_rmse_n') is not None:
+            what = f'RMS error {res["motion_rmse_n"]:.3g} N (theoretical force zero)'
+        else:
+            what = 'no force error (run too short)'
+        axes[0].set_title(f'{title}: {res["label"]}, {what}')
         figs.append(_save(fig, out, f'motion_{_slug(res["label"])}.png'))
     return figs
 
@@ -338,6 +379,11 @@ def write_report(scenario, summary: dict, figures: list[Path], out: Path) -> Pat
               f'{len(summary["points"])} run(s) in {summary["wall_s"]:.1f} s wall.', '',
               f'**{summary["headline"]}**', '', scenario_table(summary), '']
     pts = summary['points']
+    nulls = sorted({f'`{key}`: {why}' for p in pts
+                    for key, why in (p.get('null_reasons') or {}).items()})
+    if nulls:
+        lines += ['Figures without a value (null in `metrics.json`), and why:', '']
+        lines += [f'- {n}' for n in nulls] + ['']
     if scenario.report == 'holds':
         lines += ['Thesis Table 5.2 for comparison:', '',
                   _table(['X [m]', 'Y [m]', 'theory [N]', 'measured [N]', 'error [%]'],
