@@ -380,11 +380,12 @@ class _Column:
         self.filled += 1
 
     def result(self, n: int, order: np.ndarray | None):
-        data = self.data[:n]
+        """The filled rows, in ``order``; the column's own storage is released."""
+        data, self.data = self.data, None
         if order is not None:
-            data = data[order]
-        elif len(self.data) != n:
-            data = data.copy()
+            data = data[:n][order]
+        elif len(data) != n:
+            data = data[:n].copy()
         if self.objects:
             return data.tolist()
         return data
@@ -396,7 +397,7 @@ class _Topic:
     def __init__(self, store, msgtype: str, capacity: int):
         self.store = store
         self.msgtype = msgtype
-        self.capacity = max(int(capacity), 16)
+        self.capacity = max(int(capacity), 1)
         self.n = 0
         self.stamp = np.empty(self.capacity, np.int64)
         self.columns: dict[str, _Column] = {}
@@ -512,11 +513,17 @@ class _Topic:
             order = np.argsort(stamp, kind='stable')
         data: dict = {'stamp': None}
         for key, col in self.columns.items():
-            if col.filled != n:  # missing in some message (empty string list, ...)
-                continue
-            data[key] = col.result(n, order)
-        data['stamp'] = stamp[order] if order is not None else stamp.copy()
-        data['t'] = data['stamp'] * 1e-9
+            if col.filled == n:  # else missing in some message (an empty string list, ...)
+                data[key] = col.result(n, order)
+            col.data = None
+        self.columns = {}
+        if order is not None:
+            stamp = stamp[order]
+        elif len(self.stamp) != n:
+            stamp = stamp.copy()
+        self.stamp = None
+        data['stamp'] = stamp
+        data['t'] = stamp * 1e-9
         return data
 
 
@@ -558,7 +565,7 @@ def read_arrays(
             fraction = min(1.0, max(0.0, (hi - lo) / span) * 1.05 + 0.01)
         store = _typestore(reader)
         for conn in conns:
-            state = _Topic(store, conn.msgtype, int(conn.msgcount * fraction) + 1)
+            state = _Topic(store, conn.msgtype, int(np.ceil(conn.msgcount * fraction)))
             states[conn.id] = state
             by_topic.setdefault(conn.topic, []).append(state)
         for conn, timestamp, raw in reader.messages(connections=conns, start=start_ns,
