@@ -772,6 +772,10 @@ def _parser() -> argparse.ArgumentParser:
     recover = sub.add_parser('recover', help='make the bag of a killed recorder readable')
     recover.add_argument('bag', help='bag folder (or its .mcap file)')
     recover.add_argument('--out', default=None, help='new bag folder (default <bag>.recovered)')
+    from hil_bridge import bagplot
+
+    bagplot.add_arguments(sub.add_parser(
+        'plot', help='standard plots of any recording (forces, tool path, torques, timing)'))
     demo = sub.add_parser('demo', help='run the default selection and print a summary')
     demo.add_argument('--out', default='results')
     demo.add_argument('--short', action='store_true')
@@ -831,6 +835,10 @@ def main(argv: list[str] | None = None) -> int:
             from hil_bridge.maps import map_command
 
             return map_command(args)
+        if args.command == 'plot':
+            from hil_bridge import bagplot
+
+            return bagplot.main(args)
         run_demo(Path(args.out), short=args.short, processes=args.processes)
         return 0
     except (ScenarioError, RecoveryError) as exc:
