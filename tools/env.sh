@@ -18,6 +18,8 @@ _haptic_install="${HAPTIC_INSTALL_BASE:-${_haptic_root}/install}"
 if [[ -f "${_haptic_install}/local_setup.sh" ]]; then
   # shellcheck disable=SC1091
   COLCON_CURRENT_PREFIX="${_haptic_install}" . "${_haptic_install}/local_setup.sh"
+  # The lab commands by name (haptic_ctl, haptic_monitor, haptic_experiment, udp_sim_target).
+  export PATH="${_haptic_install}/hil_bridge/lib/hil_bridge${PATH:+:${PATH}}"
 fi
 # DDS discovery stays on this machine unless a lab asks for more (README: "Two workstations on one
 # network"); a graph on another host is not heard, whatever its domain.

@@ -12,7 +12,9 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         (os.path.join('share', PACKAGE), ['package.xml']),
-        (os.path.join('share', PACKAGE, 'config'), sorted(glob('config/*'))),
+        (os.path.join('share', PACKAGE, 'config'),
+         sorted(f for f in glob('config/*') if os.path.isfile(f))),
+        (os.path.join('share', PACKAGE, 'config', 'lab'), sorted(glob('config/lab/*.yaml'))),
         (os.path.join('share', PACKAGE, 'scenarios'), sorted(glob('scenarios/*'))),
         (os.path.join('share', PACKAGE, 'maps'), sorted(glob('maps/*'))),
     ],
@@ -32,6 +34,8 @@ setup(
             'recorder_node = hil_bridge.recorder_node:main',
             'haptic_experiment = hil_bridge.experiment:main',
             'workstation = hil_bridge.workstation:entry',
+            'haptic_ctl = hil_bridge.ctl:main',
+            'haptic_monitor = hil_bridge.monitor:main',
         ],
     },
 )

@@ -1,12 +1,14 @@
 # Parameters of the simulated device (node haptic_device, executable device_node).
 # Defaults and their sources: README.md, section "Device (haptic_device_sim)".
+# Values of the setup (rate, clock, start) are under /**, so that a later -p override or a lab
+# file (share/hil_bridge/config/lab/) wins over them; the node's own values under haptic_device.
 /**:
   ros__parameters:
     sample_rate: 1000.0              # [Hz], 50..10000; thesis experiments: 1000, 800, 500, 200
-haptic_device:
-  ros__parameters:
     clock_mode: lockstep             # lockstep | realtime (read-only)
     autostart: false                 # else call ~/start (std_srvs/Trigger) once the graph is up
+haptic_device:
+  ros__parameters:
     command_timeout: 1.0             # [s] wall clock; a missing lockstep command is a fault
     command_delay_steps: 0           # [samples] transport delay of the torque command
     substeps: 1                      # RK4 substeps per sample

@@ -1,7 +1,9 @@
 # torque_guard: last check before the motors (thesis 001 section 4.7).
-torque_guard:
+/**:                                    # the setup's rate: a later -p sample_rate:=... wins
   ros__parameters:
     sample_rate: 1000.0                 # [Hz]
+torque_guard:
+  ros__parameters:
     joint_names: [joint1, joint2]       # read-only
     torque_limits: [88.2, 9.8]          # [Nm], read-only (NSK motors, thesis 4.2.2)
     watchdog_timeout_samples: 10        # [samples of /joint_states] without a valid command

@@ -1,14 +1,16 @@
 # udp_rig: the graph's side of a rig's real-time I/O target (README, "UDP frame").
 # The conversion parameters are those of the device (haptic_device) and of the thesis' boards.
-udp_rig:
+/**:                                 # the setup's values: a later -p override wins
   ros__parameters:
     sample_rate: 1000.0              # [Hz], the target's rate (reports only)
+    autostart: false                 # else ~/start (std_srvs/Trigger)
+udp_rig:
+  ros__parameters:
     target_address: 127.0.0.1        # I/O target
     target_port: 47800
     local_address: ''                # '' = the address of the route to the target; 0.0.0.0 = all
     local_port: 47801                # 0 = any free port
     auth_key_file: ''                # shared key (mode 600): protocol version 2, HMAC-SHA256
-    autostart: false                 # else ~/start (std_srvs/Trigger)
     target_timeout: 0.5              # [s] of silence after which the loop stops safely
     status_period_samples: 100       # /udp_rig/status every so many samples
     motor:

@@ -1,0 +1,16 @@
+# Lab setup: a rig behind its real-time I/O target over UDP (udp_rig_node replaces device_node;
+# udp_sim_target stands in for the target on loopback; docs/lab.md). A lockstep target: udp_rig
+# publishes /clock with the target's sample time, every other node runs on it. Load it after each
+# node's own file, for every node of the graph:
+#   ... --ros-args --params-file <node's config>.yaml --params-file <this file>
+# Values under /** are the setup's, so a -p given after it wins (-p autostart:=false).
+/**:
+  ros__parameters:
+    sample_rate: 1000.0          # [Hz], the target's rate
+    autostart: true              # udp_rig says hello to the target and starts at once
+    use_sim_time: true           # the target's time, on /clock
+udp_rig:
+  ros__parameters:
+    use_sim_time: false          # udp_rig owns the clock (node-specific)
+    target_address: 127.0.0.1    # the I/O target: change for a rig
+    target_port: 47800
