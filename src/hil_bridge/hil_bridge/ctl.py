@@ -54,29 +54,37 @@ def _parser() -> argparse.ArgumentParser:
         epilog='Exit status: 0 done, 1 refused by the node, 2 not reachable or bad arguments.')
     parser.add_argument('--timeout', type=float, default=10.0,
                         help='seconds to wait for nodes and answers (default 10)')
+    # --timeout is also accepted after the subcommand (haptic_ctl hz TOPIC --timeout 30).
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument('--timeout', type=float, default=argparse.SUPPRESS,
+                        help='seconds to wait for nodes and answers (default 10)')
     sub = parser.add_subparsers(dest='command', required=True)
+
+    def add(name, **kw):
+        return sub.add_parser(name, parents=[common], **kw)
+
     run = sub.add_parser('run', help='run an installed executable, as `ros2 run` does')
     run.add_argument('package')
     run.add_argument('executable')
     run.add_argument('args', nargs=argparse.REMAINDER)
-    sub.add_parser('nodes', help='list the nodes of the graph')
-    start = sub.add_parser('start', help='start the loop: ~/start of haptic_device or udp_rig')
+    add('nodes', help='list the nodes of the graph')
+    start = add('start', help='start the loop: ~/start of haptic_device or udp_rig')
     start.add_argument('node', nargs='?', default=None)
     for name, text in (('estop', 'emergency stop: torque_guard ~/enable false (zero torque)'),
                        ('enable', 'torque_guard ~/enable true')):
-        cmd = sub.add_parser(name, help=text)
+        cmd = add(name, help=text)
         cmd.add_argument('--guard', default='torque_guard')
-    param = sub.add_parser('param', help='list, get or set parameters of a node')
+    param = add('param', help='list, get or set parameters of a node')
     psub = param.add_subparsers(dest='action', required=True)
-    psub.add_parser('list').add_argument('node')
-    get = psub.add_parser('get')
+    psub.add_parser('list', parents=[common]).add_argument('node')
+    get = psub.add_parser('get', parents=[common])
     get.add_argument('node')
     get.add_argument('name')
-    put = psub.add_parser('set')
+    put = psub.add_parser('set', parents=[common])
     put.add_argument('node')
     put.add_argument('name')
     put.add_argument('value')
-    hz = sub.add_parser('hz', help='count the messages of a topic: are samples flowing?')
+    hz = add('hz', help='count the messages of a topic: are samples flowing?')
     hz.add_argument('topic')
     hz.add_argument('--seconds', type=float, default=2.0)
     hz.add_argument('--min-rate', type=float, default=0.0,
