@@ -527,6 +527,76 @@ class _Topic:
         return data
 
 
+def _chunk_messages(reader, conns, start_ns, stop_ns):
+    """Messages of an indexed MCAP rosbag2 bag, chunk by chunk: lists of (connection, time, data).
+
+    The records of each chunk are walked with ``struct`` over the decompressed bytes (the
+    ``rosbags`` reader builds a file object and a tuple per message, most of the reading time).
+    Messages come in the order of the ``rosbags`` reader (chunks in time order, a chunk's
+    messages sorted by time), so the arrays are the same. ``None`` when the bag is not one this
+    handles (another storage, several files, message compression, chunks overlapping in time):
+    then the ``rosbags`` reader is used.
+    """
+    import struct
+
+    try:
+        from rosbags.rosbag2.storage_mcap import McapReader, decompress
+
+        (bag,) = reader.readers
+        storage = bag.storage
+        (mcap,) = storage.storages
+        if not isinstance(mcap, McapReader) or not mcap.chunks or mcap.bio is None:
+            return None
+        meta = storage.metadata
+        mode = meta.get('compression_mode', '') if isinstance(meta, dict) else getattr(
+            meta, 'compression_mode', '')
+        if mode == 'message':
+            return None
+    except (AttributeError, ImportError, TypeError, ValueError):
+        return None
+    cmap = {}
+    for x in mcap.connections:
+        for c in conns:
+            if c.topic == x.topic and c.msgtype == x.msgtype:
+                cmap[x.id] = c
+    chunks = sorted((c for c in mcap.chunks
+                     if any(c.channel_count.get(cid, 0) for cid in cmap)),
+                    key=lambda c: c.message_start_time)
+    pairs = zip(chunks, chunks[1:], strict=False)
+    if any(b.message_start_time < a.message_end_time for a, b in pairs):
+        return None
+    lo = -(2**63) if start_ns is None else start_ns
+    hi = 2**63 if stop_ns is None else stop_ns
+    record = struct.Struct('<BQ').unpack_from
+    message = struct.Struct('<HIQ').unpack_from
+
+    def generate():
+        bio = mcap.bio
+        for chunk in chunks:
+            if chunk.message_end_time < lo or chunk.message_start_time >= hi:
+                continue
+            bio.seek(chunk.chunk_start_offset + 9 + 24)
+            crc = struct.unpack('<I', bio.read(4))[0]
+            bio.seek(chunk.chunk_start_offset + 9 + 40 + len(chunk.compression))
+            raw = decompress(bio.read(chunk.compressed_size), chunk.compression,
+                             chunk.uncompressed_size, crc)
+            view = memoryview(raw)
+            pos, end, out = 0, len(raw), []
+            while pos < end:
+                op, size = record(raw, pos)
+                pos += 9
+                if op == 0x05:
+                    channel, _, log_time = message(raw, pos)
+                    conn = cmap.get(channel)
+                    if conn is not None and lo <= log_time < hi:
+                        out.append((log_time, conn, view[pos + 22:pos + size]))
+                pos += size
+            out.sort(key=lambda m: m[0])
+            yield out
+
+    return generate()
+
+
 def read_arrays(
     path: Path | str,
     topics: Iterable[str] | None = None,
@@ -568,11 +638,19 @@ def read_arrays(
             state = _Topic(store, conn.msgtype, int(np.ceil(conn.msgcount * fraction)))
             states[conn.id] = state
             by_topic.setdefault(conn.topic, []).append(state)
-        for conn, timestamp, raw in reader.messages(connections=conns, start=start_ns,
-                                                    stop=stop_ns):
-            states[conn.id].add(timestamp, raw)
-            if keep_messages:
-                messages.setdefault(conn.topic, []).append(reader.deserialize(raw, conn.msgtype))
+        chunks = None if keep_messages or not conns else _chunk_messages(
+            reader, conns, start_ns, stop_ns)
+        if chunks is not None:
+            for chunk in chunks:
+                for timestamp, conn, raw in chunk:
+                    states[conn.id].add(timestamp, raw)
+        else:
+            for conn, timestamp, raw in reader.messages(connections=conns, start=start_ns,
+                                                        stop=stop_ns):
+                states[conn.id].add(timestamp, raw)
+                if keep_messages:
+                    messages.setdefault(conn.topic, []).append(
+                        reader.deserialize(raw, conn.msgtype))
     arrays: dict[str, dict] = {}
     types: dict[str, str] = {}
     counts: dict[str, int] = {}

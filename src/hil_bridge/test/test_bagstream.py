@@ -129,9 +129,18 @@ def _assert_same(a: dict, b: dict) -> None:
                         assert u == v, where
 
 
-@pytest.mark.parametrize('block', [bagstream.BLOCK, 7])
-def test_streaming_equals_decoded_reader(varied_bag, block, monkeypatch):
+@pytest.mark.parametrize(('block', 'chunk_walk'), [(bagstream.BLOCK, True), (7, True),
+                                                   (bagstream.BLOCK, False)])
+def test_streaming_equals_decoded_reader(varied_bag, block, chunk_walk, monkeypatch):
+    """Blocks across topics' boundaries; MCAP chunks walked here or by the rosbags reader."""
     monkeypatch.setattr(bagstream, 'BLOCK', block)
+    if not chunk_walk:
+        monkeypatch.setattr(bagstream, '_chunk_messages', lambda *args: None)
+    else:
+        from rosbags.highlevel import AnyReader
+
+        with AnyReader([varied_bag]) as reader:  # the bag is one the chunk walk handles
+            assert bagstream._chunk_messages(reader, reader.connections, None, None) is not None
     arrays, types, counts, _ = read_arrays(varied_bag)
     ref, ref_types = read_decoded(varied_bag)
     _assert_same(arrays, ref)
