@@ -183,31 +183,56 @@ def test_time_window_is_the_slice_of_the_whole(varied_bag):
         load_bag(varied_bag, start=0.2, stop=0.1)
 
 
-def test_memory_grows_by_the_arrays(tmp_path, store):
-    """A long topic costs about its arrays' bytes per message, not a Python object per message.
-
-    A WrenchStamped message becomes stamp, t (8 B each), force and torque (24 B each): 64 B.
-    The decoded reader needs about 1.5 kB per message.
-    """
-    n = 40_000
-    path = tmp_path / 'long'
-    rec = BagRecorder(path, {'/w': 'geometry_msgs/msg/WrenchStamped'}, store)
-    rec.open()
+def _long_bag(path, store, n):
+    """n WrenchStamped messages, stamps k ms and force.x = k: one serialized template with the
+    stamp and force.x bytes replaced (as the rosbags serializer would write them)."""
     t = store.types
-    for k in range(n):
-        msg = t['geometry_msgs/msg/WrenchStamped'](
-            header=_header(store, k * 1_000_000),
-            wrench=t['geometry_msgs/msg/Wrench'](force=_vec(store, (k, 1, 2)),
-                                                 torque=_vec(store, (0, 0, 0))))
-        rec.put('/w', k * 1_000_000,
-                bytes(store.serialize_cdr(msg, 'geometry_msgs/msg/WrenchStamped')))
-    rec.close()
+    kind = 'geometry_msgs/msg/WrenchStamped'
+
+    def raw(x):
+        msg = t[kind](header=_header(store, 0), wrench=t['geometry_msgs/msg/Wrench'](
+            force=_vec(store, (x, 1, 2)), torque=_vec(store, (0, 0, 0))))
+        return np.frombuffer(bytes(store.serialize_cdr(msg, kind)), np.uint8)
+
+    one, two = raw(1.0), raw(2.0)
+    # 1.0 and 2.0 differ in the high bytes of the little-endian float64 force.x only.
+    x_at = int(np.flatnonzero(one != two)[-1]) - 7
+    k = np.arange(n)
+    block = np.tile(one, (n, 1))
+    ns = k * 1_000_000
+    block[:, 4:8] = (ns // 1_000_000_000).astype('<i4').view(np.uint8).reshape(n, 4)
+    block[:, 8:12] = (ns % 1_000_000_000).astype('<u4').view(np.uint8).reshape(n, 4)
+    block[:, x_at:x_at + 8] = k.astype('<f8').view(np.uint8).reshape(n, 8)
+    rec = BagRecorder(path, {'/w': kind}, store, queue_size=n + 1)
+    rec.open()
+    for i in range(n):
+        rec.put('/w', int(ns[i]), block[i].tobytes())
+    assert rec.close()['total_dropped'] == 0
+
+
+def _peak(path) -> tuple[int, dict]:
     tracemalloc.start()
     try:
         arrays, *_ = read_arrays(path)
         _, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
-    np.testing.assert_array_equal(arrays['/w']['wrench.force'][:, 0], np.arange(n))
-    per_message = peak / n
-    assert per_message < 250, f'{per_message:.0f} B per message'
+    return peak, arrays
+
+
+def test_memory_grows_by_the_arrays(tmp_path, store):
+    """Each further message costs about its arrays' bytes, not a Python object.
+
+    A WrenchStamped message becomes stamp, t (8 B each), force and torque (24 B each): 64 B.
+    The decoded reader needs about 1.5 kB per message. Measured as the growth of the peak from a
+    bag of 10,000 to one of 40,000 messages; at this size the block buffers (4096 messages per
+    topic) and the decompressed MCAP chunks are not amortized yet, hence the 200 B bound (the
+    10-minute benchmark: 99 B per message for 93 B of arrays).
+    """
+    _long_bag(tmp_path / 'short', store, 10_000)
+    _long_bag(tmp_path / 'long', store, 40_000)
+    small, _ = _peak(tmp_path / 'short')
+    large, arrays = _peak(tmp_path / 'long')
+    np.testing.assert_array_equal(arrays['/w']['wrench.force'][:, 0], np.arange(40_000))
+    per_message = (large - small) / 30_000
+    assert per_message < 200, f'{per_message:.0f} B per message'
