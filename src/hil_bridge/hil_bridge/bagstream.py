@@ -5,9 +5,10 @@
 
 * the arrays of a topic are allocated once, with the message count of the bag's metadata (grown
   by half when a time window or a wrong count makes that too small);
-* messages are read as their CDR bytes and collected in blocks of :data:`BLOCK` messages per
-  topic; the byte offsets of every field are computed once per topic from the message definition
-  stored in the bag and the first message (CDR: OMG DDS-XTYPES, plain CDR version 1, which
+* messages are read as their CDR bytes, cut out of the MCAP chunks with numpy (or collected in
+  blocks of :data:`BLOCK` messages per topic from the ``rosbags`` reader for other bags); the
+  byte offsets of every field are computed once per topic from the message definition stored
+  in the bag and the first message (CDR: OMG DDS-XTYPES, plain CDR version 1, which
   rosbag2 writes), and the fields of a whole block are cut out of the bytes with numpy;
 * a message whose strings or sequences have other lengths than the first one's (for example a
   controller that changed its variant) is decoded on its own with the ``rosbags`` deserializer,
@@ -461,16 +462,49 @@ class _Topic:
                 if len(index):
                     self._put_fast(base, index, block, timestamps, k)
         for i in np.flatnonzero(~fast):
-            msg = self.store.deserialize_cdr(bytes(raws[i]), self.msgtype)
-            row = _message_row(msg, self.msgtype, timestamps[i])
-            self.stamp[base + i] = row.pop('stamp')
-            for key, value in row.items():
-                if isinstance(value, str):
-                    value = self.strings.setdefault(value, value)
-                elif isinstance(value, list):
-                    value = self.strings.setdefault(tuple(value), value)
-                sample = value if isinstance(value, (str, list)) else np.asarray([value])
-                self._column(key, sample).put(base + i, value, self.n + k)
+            self._put_decoded(base + i, bytes(raws[i]), timestamps[i], self.n + k)
+        self.n += k
+
+    def _put_decoded(self, row_index: int, raw: bytes, timestamp: int, total: int) -> None:
+        """One message decoded by the rosbags deserializer into row ``row_index``."""
+        msg = self.store.deserialize_cdr(raw, self.msgtype)
+        row = _message_row(msg, self.msgtype, int(timestamp))
+        self.stamp[row_index] = row.pop('stamp')
+        for key, value in row.items():
+            if isinstance(value, str):
+                value = self.strings.setdefault(value, value)
+            elif isinstance(value, list):
+                value = self.strings.setdefault(tuple(value), value)
+            sample = value if isinstance(value, (str, list)) else np.asarray([value])
+            self._column(key, sample).put(row_index, value, total)
+
+    def add_block(self, timestamps: np.ndarray, block: np.ndarray) -> None:
+        """Messages of one length at once: ``block`` (k x length bytes), their bag times."""
+        self.flush()  # what came before, first
+        k = len(block)
+        if self.layout is None:
+            try:
+                self.layout = _Layout(self.store, self.msgtype, block[0].tobytes())
+            except (_UnsupportedError, KeyError, IndexError, ValueError):
+                self.layout = False
+        layout = self.layout
+        if not layout or layout.length != block.shape[1]:
+            self.raws = [block[i].tobytes() for i in range(k)]
+            self.timestamps = [int(t) for t in timestamps]
+            self.flush()
+            return
+        self._reserve(k)
+        base = self.n
+        template = np.frombuffer(layout.raw, np.uint8)
+        ok = np.all(block[:, :2] == template[:2], axis=1)
+        for offset in layout.prefixes:
+            ok &= np.all(block[:, offset:offset + 4] == template[offset:offset + 4], axis=1)
+        index = np.flatnonzero(ok)
+        if len(index):
+            self._put_fast(base, index, block if len(index) == k else block[index],
+                           timestamps, k)
+        for i in np.flatnonzero(~ok):
+            self._put_decoded(base + i, block[i].tobytes(), timestamps[i], self.n + k)
         self.n += k
 
     def _put_fast(self, base, index, block, timestamps, k) -> None:
@@ -528,14 +562,16 @@ class _Topic:
 
 
 def _chunk_messages(reader, conns, start_ns, stop_ns):
-    """Messages of an indexed MCAP rosbag2 bag, chunk by chunk: lists of (connection, time, data).
+    """Messages of an indexed MCAP rosbag2 bag, per chunk and connection.
 
-    The records of each chunk are walked with ``struct`` over the decompressed bytes (the
-    ``rosbags`` reader builds a file object and a tuple per message, most of the reading time).
-    Messages come in the order of the ``rosbags`` reader (chunks in time order, a chunk's
-    messages sorted by time), so the arrays are the same. ``None`` when the bag is not one this
-    handles (another storage, several files, message compression, chunks overlapping in time):
-    then the ``rosbags`` reader is used.
+    Yields ``(connection, times, block, raws)``: the messages' bag times and either their bytes
+    as one ``block`` (n x length, when they have one length) or a list ``raws``. The records of
+    each chunk are walked with ``struct`` over the decompressed bytes and the messages are cut
+    out with one numpy gather (the ``rosbags`` reader builds a file object and a tuple per
+    message, most of the reading time). Per connection they come in the order of the ``rosbags``
+    reader (chunks in time order, a chunk's messages sorted by time), so the arrays are the same.
+    ``None`` when the bag is not one this handles (another storage, several files, message
+    compression, chunks overlapping in time): then the ``rosbags`` reader is used.
     """
     import struct
 
@@ -580,19 +616,30 @@ def _chunk_messages(reader, conns, start_ns, stop_ns):
             bio.seek(chunk.chunk_start_offset + 9 + 40 + len(chunk.compression))
             raw = decompress(bio.read(chunk.compressed_size), chunk.compression,
                              chunk.uncompressed_size, crc)
-            view = memoryview(raw)
-            pos, end, out = 0, len(raw), []
+            found: dict[int, list] = {cid: [] for cid in cmap}
+            pos, end = 0, len(raw)
             while pos < end:
                 op, size = record(raw, pos)
                 pos += 9
                 if op == 0x05:
                     channel, _, log_time = message(raw, pos)
-                    conn = cmap.get(channel)
-                    if conn is not None and lo <= log_time < hi:
-                        out.append((log_time, conn, view[pos + 22:pos + size]))
+                    rows = found.get(channel)
+                    if rows is not None and lo <= log_time < hi:
+                        rows.append((log_time, pos + 22, size - 22))
                 pos += size
-            out.sort(key=lambda m: m[0])
-            yield out
+            data = np.frombuffer(raw, np.uint8)
+            for cid, rows in found.items():
+                if not rows:
+                    continue
+                rows = np.array(rows, dtype=np.int64)
+                rows = rows[np.argsort(rows[:, 0], kind='stable')]  # as the rosbags reader
+                times, starts, sizes = rows[:, 0], rows[:, 1], rows[:, 2]
+                if np.all(sizes == sizes[0]):
+                    block = data[starts[:, None] + np.arange(int(sizes[0]))]
+                    yield cmap[cid], times, block, None
+                else:
+                    yield cmap[cid], times, None, [raw[a:a + n] for a, n in
+                                                   zip(starts, sizes, strict=True)]
 
     return generate()
 
@@ -641,9 +688,12 @@ def read_arrays(
         chunks = None if keep_messages or not conns else _chunk_messages(
             reader, conns, start_ns, stop_ns)
         if chunks is not None:
-            for chunk in chunks:
-                for timestamp, conn, raw in chunk:
-                    states[conn.id].add(timestamp, raw)
+            for conn, times, block, raws in chunks:
+                if block is not None:
+                    states[conn.id].add_block(times, block)
+                else:
+                    for timestamp, raw in zip(times, raws, strict=True):
+                        states[conn.id].add(int(timestamp), raw)
         else:
             for conn, timestamp, raw in reader.messages(connections=conns, start=start_ns,
                                                         stop=stop_ns):
