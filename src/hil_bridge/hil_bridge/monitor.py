@@ -247,6 +247,10 @@ class MonitorNode:
         from rcl_interfaces.msg import ParameterEvent
         from rclpy.qos import qos_profile_parameter_events, qos_profile_sensor_data
 
+        # Imported here, not in a callback: its imports (scipy) take seconds on a busy machine.
+        from hil_bridge import graph_client
+
+        self._device_nodes = graph_client.DEVICE_NODES
         self.node = node
         self.view = LoopView()
         self._param_clients: dict = {}
@@ -290,13 +294,11 @@ class MonitorNode:
 
     def _discover(self) -> None:
         """Find the device node and read the VE's and controllers' parameters once."""
-        from hil_bridge.graph_client import DEVICE_NODES
-
         names = {(ns.rstrip('/') + '/' + n) for n, ns in
                  self.node.get_node_names_and_namespaces()}
         if not self.view.device:
             for name in sorted(names):
-                if name.rsplit('/', 1)[-1] in DEVICE_NODES:
+                if name.rsplit('/', 1)[-1] in self._device_nodes:
                     self.view.device = name
         for name in sorted(names):
             short = name.rsplit('/', 1)[-1]
