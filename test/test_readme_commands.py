@@ -13,6 +13,8 @@ Convention (README.md, "Contributing: command blocks"):
   - ``timeout=S``: the block must finish within S seconds (default 120);
   - ``stop-after=S``: the block runs a foreground program that runs until Ctrl-C: after S
     seconds what the block started gets SIGINT (Ctrl-C), then the checks apply;
+  - ``stop-when="REGEX"``: with ``stop-after``, the S seconds count from when the output first
+    matches (the program says it is ready; a busy machine may take long to start it);
   - ``new-session``: stop everything the earlier blocks left running first;
 
 * the blocks of one file run in order in one bash session (variables and programs started with
@@ -45,7 +47,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 MARKER = re.compile(r'^\s*<!--\s*readme-test:(.*?)-->\s*$')
 FENCE = re.compile(r'^(\s*)```(\S*)\s*$')
-KEYS = {'skip', 'expect', 'file', 'timeout', 'stop-after', 'new-session'}
+KEYS = {'skip', 'expect', 'file', 'timeout', 'stop-after', 'stop-when', 'new-session'}
 DEFAULT_TIMEOUT_S = 120.0
 SENTINEL = '__readme_block_done__'
 
@@ -136,16 +138,19 @@ class Session:
         except psutil.NoSuchProcess:
             return set()
 
-    def run(self, text: str, timeout: float, stop_after: float | None) -> tuple[int | None, str]:
+    def run(self, text: str, timeout: float, stop_after: float | None,
+            stop_when: str | None = None) -> tuple[int | None, str]:
         """Type ``text``; returns (exit status of its last command or None on timeout, output)."""
         before = self.children()
         self.proc.stdin.write(f'{text}\necho "{SENTINEL} $?"\n')
         self.proc.stdin.flush()
         out: list[str] = []
         deadline = time.monotonic() + timeout
-        interrupt_at = time.monotonic() + stop_after if stop_after else None
+        interrupt_at = time.monotonic() + stop_after if stop_after and not stop_when else None
         while True:
             now = time.monotonic()
+            if stop_when and interrupt_at is None and re.search(stop_when, ''.join(out)):
+                interrupt_at, stop_when = now + stop_after, None
             if interrupt_at and now >= interrupt_at:
                 for pid in self.children() - before:
                     _signal_tree(pid, signal.SIGINT)
@@ -215,6 +220,8 @@ def test_markers_are_well_formed():
                 float(block.options.get('timeout', DEFAULT_TIMEOUT_S))
                 if 'stop-after' in block.options:
                     float(block.options['stop-after'])
+                elif 'stop-when' in block.options:
+                    pytest.fail(f'{block.where}: stop-when needs stop-after')
     assert runnable >= 3, 'the README has no command block that is run'
 
 
@@ -248,7 +255,8 @@ def test_command_blocks_work_as_written(doc, tmp_path):
             stop_after = block.options.get('stop-after')
             t0 = time.monotonic()
             status, output = session.run(block.text, timeout,
-                                         float(stop_after) if stop_after else None)
+                                         float(stop_after) if stop_after else None,
+                                         block.options.get('stop-when'))
             print(f'{block.where}: exit {status} after {time.monotonic() - t0:.1f} s')
             ran += 1
             problems = []
