@@ -66,7 +66,8 @@ def test_plot_of_a_rig_bag_without_ground_truth(tmp_path):
         rec.put('/device/timing', ns, bytes(store.serialize_cdr(t['haptic_msgs/msg/LoopTiming'](
             header=header, clock_mode='realtime', sample=k, missed_commands=0,
             deadline_misses=k // 100, lateness=1e-5 * (k % 7), command_age_samples=1,
-            refused_commands=0), 'haptic_msgs/msg/LoopTiming')))
+            refused_commands=0, samples_stepped=k, samples_not_published=0, late_commands=0,
+            command_timeouts=0), 'haptic_msgs/msg/LoopTiming')))
     rec.close()
     figures, notes, rec = bagplot.plot_bag(bag)
     assert {p.name for p in figures} == {'tool_path.png', 'timing.png'}

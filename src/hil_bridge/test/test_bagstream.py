@@ -85,7 +85,9 @@ def _messages(store, k: int) -> dict:
         force_command=_vec(store, rng.normal(size=3)),
         saturation_predicted=rng.normal(size=2) > 0, loop_latency=1e-4 * k,
         input_age_samples=-(k % 3), jacobian_sigma_min=0.1, singularity_guard_active=k % 2 == 0,
-        condition_names=[] if k % 5 else ['sigma'], condition_holds=np.zeros(0, bool))
+        condition_names=[] if k % 5 else ['sigma'], condition_holds=np.zeros(0, bool),
+        passivity_energy=0.01 * k, passivity_control_active=k % 4 == 0,
+        passivity_damping=0.5 * (k % 3), passivity_dissipated_energy=1e-3 * k)
     return out
 
 
