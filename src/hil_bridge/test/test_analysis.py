@@ -93,7 +93,8 @@ def _state(store, ns, tau):
         term_names=[], terms=np.zeros(0), force_command=_vec(store, [0, 0]),
         saturation_predicted=np.abs(tau) > LIMITS, loop_latency=0.0, input_age_samples=0,
         jacobian_sigma_min=0.1, singularity_guard_active=False, condition_names=[],
-        condition_holds=np.zeros(0, bool))
+        condition_holds=np.zeros(0, bool), passivity_energy=0.0, passivity_control_active=False,
+        passivity_damping=0.0, passivity_dissipated_energy=0.0)
 
 
 def synthetic_signals():
