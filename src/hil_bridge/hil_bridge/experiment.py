@@ -6,7 +6,7 @@ Commands::
     haptic_experiment run SCENARIO [--processes] [--realtime] [--short] [--out DIR]
     haptic_experiment demo [--out DIR] [--short]
     haptic_experiment isotropic [--short] [--out DIR]    (hil_bridge.isotropic_study)
-    haptic_experiment faults [--out DIR] [--short] [--only NAME,...]
+    haptic_experiment faults [--out DIR] [--short] [--only NAME,...] [--realtime | --processes]
     haptic_experiment recover BAG [--out DIR]
     haptic_experiment map MAP [--short | --demo] [--out DIR] [--workers N] [--dask ADDRESS]
 
@@ -769,6 +769,8 @@ def _parser() -> argparse.ArgumentParser:
     faults.add_argument('--short', action='store_true', help='shorter runs, one fault per kind')
     faults.add_argument('--only', default='', help='comma-separated fault names')
     faults.add_argument('--no-plots', action='store_true')
+    faults.add_argument('--realtime', action='store_true', help='device on the wall clock')
+    faults.add_argument('--processes', action='store_true', help='each node a process; SIGKILL')
     recover = sub.add_parser('recover', help='make the bag of a killed recorder readable')
     recover.add_argument('bag', help='bag folder (or its .mcap file)')
     recover.add_argument('--out', default=None, help='new bag folder (default <bag>.recovered)')
@@ -823,6 +825,13 @@ def main(argv: list[str] | None = None) -> int:
             from hil_bridge.faults import print_tables, run_faults
 
             only = tuple(n for n in args.only.split(',') if n) or None
+            if args.realtime or args.processes:
+                from hil_bridge.faults_modes import mode_table, run_mode_faults
+
+                mode = 'realtime' if args.realtime else 'processes'
+                results = run_mode_faults(Path(args.out), mode, only, short=args.short)
+                print(mode_table(results) + f'\nReport: {Path(args.out) / f"report_{mode}.md"}')
+                return 0 if all(r['within_limits'] for r in results) else 1
             results = run_faults(Path(args.out), only, short=args.short,
                                  plots=not args.no_plots)
             print_tables(results)

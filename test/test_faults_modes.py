@@ -1,0 +1,63 @@
+"""The fault suite in realtime (in process) and as processes (SIGKILL), short forms.
+
+Safety properties only, no timing (the machine is shared): the motors reach the safe torque,
+nothing above the limits is applied, the loop recovers with no step beyond the limits, and the
+device's counts add up (every stepped sample published or counted as not published).
+"""
+
+import json
+import signal
+
+import pytest
+
+from hil_bridge.faults_modes import (
+    SHORT_REALTIME,
+    mode_table,
+    run_mode_faults,
+    run_process_fault,
+)
+
+
+@pytest.fixture(scope='module')
+def realtime(tmp_path_factory):
+    out = tmp_path_factory.mktemp('faults_rt')
+    res = run_mode_faults(out, 'realtime', SHORT_REALTIME, short=True)
+    print('\n' + mode_table(res))
+    return out, {r['fault']: r for r in res}
+
+
+def test_realtime_report_written(realtime):
+    out, res = realtime
+    data = json.loads((out / 'metrics_realtime.json').read_text())
+    assert [r['fault'] for r in data] == ['baseline', *SHORT_REALTIME]
+    assert (out / 'report_realtime.md').read_text().count('\n| ') == len(SHORT_REALTIME) + 2
+
+
+def test_realtime_faults_safe_within_limits_and_recovered(realtime):
+    _, res = realtime
+    for name, r in res.items():
+        assert r['within_limits'], name
+        assert r['step_within_limits'], name
+        assert r['recovered'], name
+        assert r['counts_add_up'], (name, r['published_plus_not_published'], r['counts'])
+        if r['expect'] == 'zero':
+            assert r['safe_reached'], name
+            assert r['samples_to_safe'] is not None and r['samples_to_safe'] >= 0, name
+
+
+def test_realtime_counted_where_refused(realtime):
+    _, res = realtime
+    assert res['torque_nan']['guard_counts']['nan'] > 0
+    assert res['estop']['guard_counts']['disabled'] > 0
+    # Without the guard nothing commands the device: it zeroes its motors on its own and counts.
+    assert res['kill_guard']['counts_during']['command_timeouts'] > 0
+
+
+def test_processes_guard_sigkilled(tmp_path):
+    r = run_process_fault('kill_guard', n_samples=120, k0=60, length=15, workdir=tmp_path)
+    print('\n' + mode_table([r]))
+    assert r['victim_returncode'] == -signal.SIGKILL
+    assert r['within_limits'] and r['step_within_limits']
+    assert r['safe_reached'] and r['recovered']
+    assert r['counts']['missed_commands'] >= 1  # the device stepped with zero torque
+    assert r['counts_add_up']
