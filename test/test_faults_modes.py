@@ -53,11 +53,15 @@ def test_realtime_counted_where_refused(realtime):
     assert res['kill_guard']['counts_during']['command_timeouts'] > 0
 
 
-def test_processes_guard_sigkilled(tmp_path):
-    r = run_process_fault('kill_guard', n_samples=120, k0=60, length=15, workdir=tmp_path)
+@pytest.mark.parametrize('fault', ['kill_guard'])  # kill_controller: in the full suite (~35 s)
+def test_processes_node_sigkilled(tmp_path, fault):
+    r = run_process_fault(fault, n_samples=120, k0=60, length=15, workdir=tmp_path)
     print('\n' + mode_table([r]))
     assert r['victim_returncode'] == -signal.SIGKILL
     assert r['within_limits'] and r['step_within_limits']
     assert r['safe_reached'] and r['recovered']
+    assert r['samples_to_torque_again'] is not None  # the restarted node commands again
     assert r['counts']['missed_commands'] >= 1  # the device stepped with zero torque
     assert r['counts_add_up']
+    if fault == 'kill_controller':
+        assert r['guard_counts']['stale'] > 0  # the guard's watchdog zeroed the motors

@@ -16,10 +16,11 @@
 
 In both, what the motors received at sample k is the effort the device publishes on
 ``/joint_states`` for k (the applied torque after the motor model). Reported per fault: the
-samples from the fault until that effort is within ``SAFE_TORQUE_NM`` (10 mNm) of zero, the largest ``|tau|`` during the fault, whether
-it stayed within the guard's limits over the run, whether the loop recovered (torque applied again
-after the fault, the guard passing commands) and the largest step then, and the device's and the
-guard's counts. The recorder is left out of these runs (its faults are covered in lockstep).
+samples from the fault until that effort is within ``SAFE_TORQUE_NM`` (10 mNm) of zero, the
+largest ``|tau|`` during the fault, whether it stayed within the guard's limits over the run,
+whether the loop recovered (torque applied again after the fault, the guard passing commands) and
+the largest step then, and the device's and the guard's counts. The recorder is left out of these
+runs (its faults are covered in lockstep).
 """
 
 from __future__ import annotations
@@ -84,10 +85,10 @@ def _judge(r: dict[str, Any], tau: dict[int, np.ndarray], limits: np.ndarray, k_
     r['samples_to_safe'] = None if expect != 'zero' or safe is None else int(safe - k_fault)
     r['safe_reached'] = expect != 'zero' or safe is not None
     after = [k for k in ks if k >= k_end]
-    again = next((k for k in after if np.any(tau[k] != 0.0)), None)
+    again = next((k for k in after if np.any(np.abs(tau[k]) > SAFE_TORQUE_NM)), None)
     r['samples_to_torque_again'] = None if again is None else int(again - k_end)
     tail = after[-RECOVERY_SAMPLES:]
-    r['recovered'] = bool(tail and np.any([np.any(tau[k] != 0.0) for k in tail[-5:]])
+    r['recovered'] = bool(tail and all(np.any(np.abs(tau[k]) > SAFE_TORQUE_NM) for k in tail[-5:])
                           and r.get('guard_intervention_end') in ('none', 'clip'))
     steps = [np.abs(tau[b] - tau[a]) for a, b in zip(after, after[1:], strict=False)]
     r['max_step_after'] = np.max(steps, axis=0).tolist() if steps else [0.0, 0.0]
@@ -341,7 +342,8 @@ def run_process_fault(fault: str | None, n_samples: int = 300, k0: int = 150, le
 
         def recovered_for(n):
             tau = _series(rec['joints'], s1, period_ns)
-            back = [k for k in sorted(tau) if k >= k_end and np.any(tau[k] != 0.0)]
+            back = [k for k in sorted(tau)
+                    if k >= k_end and np.any(np.abs(tau[k]) > SAFE_TORQUE_NM)]
             return bool(back) and sample() >= max(n_samples, back[0] + n)
         if expect == 'zero':
             spin_until(lambda: recovered_for(RECOVERY_SAMPLES), 'after the fault')
@@ -376,7 +378,10 @@ def run_process_fault(fault: str | None, n_samples: int = 300, k0: int = 150, le
     r['guard_intervention_end'] = rec['status'][-1][1].intervention if rec['status'] else ''
     tau = _series(rec['joints'], period_ns, period_ns)
     _judge(r, tau, limits, k_fault, k_end, expect)
-    r['counts_add_up'] = bool(len(tau) == r['samples_stepped'])  # lockstep: every sample published
+    # Lockstep publishes every sample it steps; the monitor's own queue may drop some.
+    r['counts_add_up'] = bool(int(last.samples_not_published) == 0
+                              and int(last.samples_stepped) == int(last.sample))
+    r['samples_seen'] = len(tau)
     return r
 
 
