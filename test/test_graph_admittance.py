@@ -5,7 +5,7 @@ position) -> force_sensor -> admittance_controller -> torque_guard -> haptic_dev
 dynamics are measured from the device's ground truth: the force of the hand on the device (the
 negative of the interaction force, i.e. what the sensor measures) against the tool's motion.
 
-Figures (printed with -s; seed 003 = Keemink et al. 2018):
+Figures (printed with -s; Keemink et al. 2018 = Keemink et al. 2018):
 
 * pure virtual damping b_v = 40 Ns/m (m_v = 0.05 kg): at constant speed F / v = b_v; the same
   with the virtual environment's M-B-K object as the virtual dynamics (virtual_env in the graph);

@@ -294,7 +294,7 @@ def test_free_space_apparent_inertia_open_loop_and_force_feedback(arm, figures):
     axes[1].set_xlabel('K_F')
     axes[1].set_ylabel('apparent inertia [kg]')
     axes[1].legend()
-    fig.suptitle('free space: apparent tool inertia, open loop and force feedback (seed 000)')
+    fig.suptitle('free space: apparent tool inertia, open loop and force feedback (Bouri 2024)')
     savefig(fig, figures, 'impedance_free_space_inertia.png')
     plt.close(fig)
     for variant, k_f, axis, m_app, expected, _coef, rel_resid, _a, _f in runs:
@@ -307,7 +307,8 @@ def test_free_space_apparent_inertia_open_loop_and_force_feedback(arm, figures):
     assert all(a > b for a, b in zip(ff, ff[1:], strict=False))
 
 
-# --- model feed-forward: Z_d + Z_h - Z_h_hat (seed 000) ------------------------------------------
+# --- model feed-forward: Z_d + Z_h - Z_h_hat (Bouri 2024)
+# ------------------------------------------
 
 ALPHA = 0.5
 
@@ -384,7 +385,8 @@ def test_variant_switch_at_runtime_takes_effect_at_the_next_sample_without_a_mis
     assert list(by_stamp[(k1 + 1) * ms].term_names) == ['environment', 'force_feedback']
 
 
-# --- positive feedback: inertia reduction Z_c = m_c s^2 (seed 004) -------------------------------
+# --- positive feedback: inertia reduction Z_c = m_c s^2 (the inertia-reduction paper)
+# -------------------------------
 
 M_C = 0.4
 

@@ -1,5 +1,5 @@
 # Parameters of the admittance controller (node admittance_controller, executable admittance_node).
-# Defaults: the baseline of Keemink et al. 2018 (seed 003, Table 1), options off. Per-axis values
+# Defaults: the baseline of Keemink et al. 2018 (Table 1), options off. Per-axis values
 # are [x, y] in base_link. See README.md, section "Admittance controller".
 /**:
   ros__parameters:

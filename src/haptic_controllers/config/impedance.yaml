@@ -19,8 +19,8 @@ impedance_controller:
     inertia_reduction: feedback      # positive_feedback: feedback (Z_c = m_c s^2) | feedforward (K_f)
     m_c: 0.0                         # compensated mass [kg], refused at or above m_m + m_h
     m_h: 0.0                         # hand mass assumed in the stability limit [kg]
-    K_f: 0.0                         # feed-forward inertia reduction gain (seed 004)
-    scale_environment: true          # environment scaled by 1 + K_f (seed 004, Fig 7)
+    K_f: 0.0                         # feed-forward inertia reduction gain (the inertia-reduction paper)
+    scale_environment: true          # environment scaled by 1 + K_f (the inertia-reduction paper, Fig 7)
     singularity_sigma_min: 0.01      # [m]
     singularity_damping: 0.01        # [m]
     # Force loops isotropic_force | siso_force (Lee et al. 2004, docs/isotropic_force.md)

@@ -1,6 +1,7 @@
 """Admittance control of the 2-link arm: the framework of Keemink, van der Kooij & Stienen 2018.
 
-Seed 003 (IJRR 2018), Fig. 4 and Appendix 2. The hand's force on the device ``F_hand`` (the
+Keemink et al. 2018 (IJRR 2018), Fig. 4 and Appendix 2. The hand's force on the device ``F_hand``
+(the
 negative of /force_sensor/wrench) goes through
 
 * the force filter ``S_f`` (Butterworth of order ``filter_order``, guideline 2; off by default),
@@ -66,7 +67,7 @@ __all__ = [
     'DEFAULT_TORQUE_LIMITS',
 ]
 
-# Continuous-torque limits of the NSK motors, joint1 and joint2 [Nm] (thesis 001, Appendix A).
+# Continuous-torque limits of the NSK motors, joint1 and joint2 [Nm] (Wen's thesis, Appendix A).
 DEFAULT_TORQUE_LIMITS = (88.2, 9.8)
 # Names of the torque terms, in the order of ControllerOutput.terms.
 TERM_NAMES = ('proportional', 'integral', 'derivative', 'feedforward', 'force_gain')
@@ -92,7 +93,7 @@ def _axis_array(value: float | Sequence[float], n_axes: int, name: str) -> np.nd
 
 @dataclass
 class AdmittanceParams:
-    """Parameters of the admittance law (seed 003 symbols; per-axis values [x, y] in base_link).
+    """Parameters of the admittance law (Keemink et al. 2018 symbols; per-axis [x, y], base_link).
 
     Attributes:
         m_v: virtual inertia per axis [kg], > 0 (eq 4).
@@ -460,7 +461,7 @@ class ControllerOutput:
 
 
 class AdmittanceController:
-    """Admittance controller of the planar arm (seed 003 framework; see the module docstring).
+    """Admittance controller of the planar arm (Keemink et al. 2018; see the module docstring).
 
     Args:
         params: the law's parameters.

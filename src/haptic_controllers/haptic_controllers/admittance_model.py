@@ -1,4 +1,6 @@
-"""Discrete-time single-DOF model of seed 003 with the admittance law of this package (ROS-free).
+"""Discrete-time single-DOF model of Keemink et al. 2018 with this package's admittance law.
+
+ROS-free.
 
 The robot of Fig. 5 / eq 2, ``(m_r + m_ps) vd + b_r v = F_ext + F_c`` (``k_r = 1``), sampled at
 period ``T`` with both forces held over the sample (zero-order hold):
@@ -47,7 +49,7 @@ __all__ = [
 
 @dataclass
 class SingleDofPlant:
-    """Rigid single-DOF robot of seed 003 (Fig. 5, Table 1).
+    """Rigid single-DOF robot of Keemink et al. 2018 (Fig. 5, Table 1).
 
     Attributes:
         m_r: pre-sensor inertia [kg].

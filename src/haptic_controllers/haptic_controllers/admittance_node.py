@@ -6,7 +6,8 @@ carries the force the device applies to the hand), synchronised by exact stamp w
 ``virtual_env``: then the virtual object's position and velocity replace the node's own virtual
 dynamics). When all inputs of one stamp have arrived the torque is published on ``/torque_cmd``
 (sensor_msgs/JointState, effort, same stamp) and the controller's state on ``~/state``
-(haptic_msgs/ControllerState) with the passivity conditions of Keemink et al. 2018 (seed 003,
+(haptic_msgs/ControllerState) with the passivity conditions of Keemink et al. 2018 (Keemink et al.
+2018,
 eqs 7-12, Table 2) for each Cartesian axis at the current configuration. Purely event-driven.
 
 Parameter changes are validated in the on-set callback (``m_v > 0``, gains ``>= 0``, cutoff below
@@ -227,7 +228,7 @@ class AdmittanceNode(Node):
     def _evaluate(
         self, values: dict, discrete: bool = False, keep: bool = True
     ) -> tuple[list[str], list[bool]]:
-        """Seed 003 passivity conditions of each axis at the current configuration.
+        """Keemink et al. 2018 passivity conditions of each axis at the current configuration.
 
         The closed forms are cheap and re-evaluated as the arm moves; the stability of the sampled
         single-DOF loop (``discrete_stable``, which needs the discrete closed loop) only when

@@ -1,6 +1,6 @@
 """Per-sample Butterworth low-pass and filtered derivative (ROS-free).
 
-The thesis (001, section 4.6, eqs 4.10-4.12) low-passes its acceleration estimate with a
+The thesis (section 4.6, eqs 4.10-4.12) low-passes its acceleration estimate with a
 2nd-order Butterworth filter at 20 Hz (1 kHz sampling). These classes design the filter with
 ``scipy.signal.butter`` and run it one sample at a time (second-order sections, transposed direct
 form II), on scalars or on vectors (one filter per element), keeping their state between calls.

@@ -1,19 +1,22 @@
 """Impedance control laws of the haptic workstation (ROS-free core of ``impedance_node``).
 
 One controller, seven variants (parameter ``variant``), all giving joint torques for the planar
-2-link arm of thesis 001 from its joint state and the virtual environment (VE):
+2-link arm of Wen's thesis from its joint state and the virtual environment (VE):
 
-- ``open_loop``: ``tau = J^T F_e`` (thesis eq 3.9). The hand feels ``Z_d + Z_h`` (seed 000).
+- ``open_loop``: ``tau = J^T F_e`` (thesis eq 3.9). The hand feels ``Z_d + Z_h`` (Bouri 2024).
 - ``model_feedforward``: ``tau = J^T F_e + I(q) qdd_hat + N(q, qd) + tau_f(qd)`` with the filtered
   acceleration estimate ``qdd_hat`` and viscous/Coulomb friction estimates ``tau_f``; the hand
-  feels ``Z_d + Z_h - Z_h_hat`` (seed 000, open-loop impedance control with model feed-forward).
-- ``force_feedback``: ``tau = J^T (F_e + K_F (F_e - F_meas))`` (Carignan & Cleary 2000, seed 000),
+  feels ``Z_d + Z_h - Z_h_hat`` (Bouri 2024, open-loop impedance control with model feed-forward).
+- ``force_feedback``: ``tau = J^T (F_e + K_F (F_e - F_meas))`` (Carignan & Cleary 2000, in Bouri
+2024),
   optionally plus the model feed-forward above; the hand feels ``Z_d + (I + K_F)^-1 Z_h``.
 - ``model_based``: computed torque with the VE's M, B, K (thesis ch. 3.3, eqs 3.19, 3.20, 3.11 in
-  the corrected form of ARCHITECTURE.md): ``xdd_d = M^-1 (F_hand - B xd - K (x - x0))`` (given by
+  the corrected form of docs/architecture.md): ``xdd_d = M^-1 (F_hand - B xd - K (x - x0))``
+  (given by
   the VE as its desired acceleration), ``qdd_d = J^-1 (xdd_d - Jdot qd)``,
   ``tau = I(q) qdd_d + N(q, qd) - J^T F_hand`` (+ friction estimate), ``F_hand = -F_meas``.
-- ``positive_feedback``: inertia reduction of seed 004, either by positive feedback of the
+- ``positive_feedback``: inertia reduction of the inertia-reduction paper, either by positive
+feedback of the
   estimated tool acceleration, ``tau = J^T (F_e + m_c xdd_hat)`` (``Z_c = m_c s^2``, stable only
   for ``m_c < m_m + m_h``), or by its feed-forward alternative with the force-sensor gain ``K_f``
   and the environment scaled by ``1 + K_f``: ``tau = J^T ((1 + K_f) F_e + K_f F_hand)``.
@@ -26,7 +29,8 @@ Forces follow the project's convention: ``F_e`` (``/virtual_env/wrench``) and ``
 the hand's force on the tool is ``F_hand = -F_meas``. The arm obeys
 ``I(q) qdd + N(q, qd) = tau + J^T F_hand`` (``haptic_device_sim.arm.ArmModel``).
 
-Stability limit of the positive feedback (seed 004: ``m_c < m_m + m_h``): for the 2-link arm the
+Stability limit of the positive feedback (the inertia-reduction paper: ``m_c < m_m + m_h``): for
+the 2-link arm the
 device mass ``m_m`` is the tool's Cartesian inertia ``Lambda(q) = (J I^-1 J^T)^-1``, a 2x2 matrix.
 Feeding back ``m_c xdd`` (isotropic) leaves ``Lambda(q) + m_h 1 - m_c 1`` as the mass of the
 coupled device and hand, which must stay positive definite in every direction:
@@ -107,7 +111,7 @@ def _pair(value, name: str, nonnegative: bool = True) -> np.ndarray:
 
 @dataclass
 class ImpedanceParams:
-    """Parameters of :class:`ImpedanceController` (names as in the seeds).
+    """Parameters of :class:`ImpedanceController` (names as in the sources).
 
     Attributes:
         variant: one of :data:`VARIANTS`.
@@ -129,7 +133,8 @@ class ImpedanceParams:
         m_c: compensated mass of the positive feedback [kg], below the stability limit.
         m_h: hand mass assumed in the stability limit [kg] (0: hand may let go).
         K_f: force-sensor gain of the feed-forward inertia reduction (>= 0).
-        scale_environment: scale the environment by ``1 + K_f`` (seed 004, Fig 7).
+        scale_environment: scale the environment by ``1 + K_f`` (the inertia-reduction paper, Fig
+        7).
         torque_limits: motor torque limits [N m] for the saturation prediction.
         singularity_sigma_min: smallest singular value of J below which J^-1 is damped [m].
         singularity_damping: damping of the pseudo-inverse at the singularity [m].
@@ -240,7 +245,9 @@ def cartesian_mass_min(arm: ArmModel, q: np.ndarray) -> float:
 
 
 def inertia_reduction_limit(arm: ArmModel, m_h: float = 0.0) -> float:
-    """Workspace-wide stability limit of the positive feedback ``m_m + m_h`` [kg] (seed 004).
+    """Workspace-wide stability limit ``m_m + m_h`` [kg] of the positive feedback.
+
+    From the inertia-reduction paper.
 
     ``m_m = min over theta2 of lambda_min(Lambda(theta2))``, the smallest mass the tool presents
     in any direction anywhere in the workspace. ``Lambda(-theta2)`` is a mirror image of
@@ -266,7 +273,9 @@ def inertia_reduction_limit(arm: ArmModel, m_h: float = 0.0) -> float:
 
 
 class ImpedanceController:
-    """Impedance control laws of seeds 000, 001 (ch. 3.3) and 004; see the module docstring.
+    """Impedance control laws of Bouri 2024, Wen (ch. 3.3) and the inertia-reduction paper.
+
+    See the module docstring.
 
     Args:
         params: the parameters (validated; :class:`ImpedanceError` if invalid).
@@ -324,7 +333,8 @@ class ImpedanceController:
             raise ImpedanceError(
                 f'm_c = {p.m_c:g} kg is at or above the stability limit m_m + m_h = '
                 f'{self._m_m:.4f} + {p.m_h:g} = {limit:.4f} kg (m_m: smallest eigenvalue of the '
-                "tool's Cartesian inertia over the workspace; seed 004 requires m_c < m_m + m_h)"
+                "tool's Cartesian inertia over the workspace; the inertia-reduction paper "
+                'requires m_c < m_m + m_h)'
             )
         try:
             FilteredDerivative(

@@ -1,6 +1,7 @@
 """Passivity of the admittance-controlled single-DOF system of Keemink et al. 2018 (ROS-free).
 
-Seed 003, section 4.2: a single-DOF LTI apparent admittance ``Y_a = N / D`` is passive iff it is
+Keemink et al. 2018, section 4.2: a single-DOF LTI apparent admittance ``Y_a = N / D`` is passive
+iff it is
 stable and ``Re{Y_a(jw)} >= 0`` for all w, i.e. iff the even polynomial
 ``Re{N(jw)} Re{D(jw)} + Im{N(jw)} Im{D(jw)}`` is non-negative; the seed demands, more strictly,
 that each of its coefficients is non-negative. This module gives
@@ -186,7 +187,9 @@ class Rational:
 
 @dataclass
 class AxisModel:
-    """Single-DOF robot and admittance controller of seed 003 (Fig. 5, Table 1; ``k_r = 1``).
+    """Single-DOF robot and admittance controller of Keemink et al. 2018 (Fig. 5, Table 1).
+
+    ``k_r = 1``.
 
     Defaults are Table 1's baseline. Symbols as in
     :class:`~haptic_controllers.admittance.AdmittanceParams`; ``tau_f`` [s] is the time

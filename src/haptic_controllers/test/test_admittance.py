@@ -1,4 +1,5 @@
-"""Admittance law core (seed 003): blocks, arm controller, limits, singularity, parameters."""
+"""Admittance law core (Keemink et al. 2018): blocks, arm controller, limits, singularity,
+parameters."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,5 @@
-"""Single-DOF discrete closed loop of seed 003 (Table 1 system) against the seed's analysis."""
+"""Single-DOF discrete closed loop of Keemink et al. 2018 (Table 1 system) against the seed's
+analysis."""
 
 import numpy as np
 import pytest

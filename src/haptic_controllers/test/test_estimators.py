@@ -1,4 +1,4 @@
-"""Butterworth low-pass and filtered derivative (thesis 001, section 4.6, Table 4.1)."""
+"""Butterworth low-pass and filtered derivative (Wen's thesis, section 4.6, Table 4.1)."""
 
 import numpy as np
 import pytest

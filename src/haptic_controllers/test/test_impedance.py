@@ -1,4 +1,5 @@
-"""Impedance laws against hand computations (thesis 001 eqs 3.9-3.20, 4.4-4.6; seeds 000, 004)."""
+"""Impedance laws against hand computations (Wen's thesis, eqs 3.9-3.20, 4.4-4.6; Bouri 2024; the
+inertia-reduction paper)."""
 
 import numpy as np
 import pytest
@@ -16,7 +17,7 @@ from haptic_controllers.impedance import (
 )
 from haptic_device_sim.arm import ArmModel
 
-# Thesis 001, Appendix A.
+# Wen's thesis, Appendix A.
 L1, L2, M1, M2 = 0.2207, 0.1603, 12.88, 2.5
 
 Q = np.array([0.4, 1.1])
@@ -85,7 +86,7 @@ def test_open_loop_is_jt_fe(arm):
 
 
 def test_model_feedforward_adds_inertia_coriolis_friction(arm):
-    # Seed 000: Z_d + Z_h - Z_h_hat; Z_h_hat = I(q) qdd_hat + N(q, qd) + b qd + f_c sign(qd).
+    # Bouri 2024: Z_d + Z_h - Z_h_hat; Z_h_hat = I(q) qdd_hat + N(q, qd) + b qd + f_c sign(qd).
     b_v, f_c, v_c = np.array([0.3, 0.05]), np.array([0.4, 0.1]), 0.02
     ctrl = make(arm, variant='model_feedforward', viscous_friction=b_v, coulomb_friction=f_c,
                 coulomb_velocity=v_c, inertia_compensation=1.0)
@@ -102,7 +103,7 @@ def test_model_feedforward_adds_inertia_coriolis_friction(arm):
 
 @pytest.mark.parametrize('k_f', [0.0, 0.5, 3.0])
 def test_force_feedback_is_jt_of_fe_plus_kf_error(arm, k_f):
-    # Carignan & Cleary (seed 000): tau = J^T (F_e + K_F (F_e - F_meas)).
+    # Carignan & Cleary, in Bouri 2024: tau = J^T (F_e + K_F (F_e - F_meas)).
     out = make(arm, variant='force_feedback', K_F=k_f).update(
         ImpedanceInputs(q=Q, dq=DQ, f_env=F_E, f_meas=F_MEAS)
     )
@@ -125,7 +126,7 @@ def test_force_feedback_with_model_feedforward_is_the_sum_of_both(arm):
 
 
 def test_model_based_is_corrected_computed_torque(arm):
-    # ARCHITECTURE.md errata of eq 3.18: qdd_d = J^-1 (xdd_d - Jdot qd),
+    # docs/architecture.md errata of eq 3.18: qdd_d = J^-1 (xdd_d - Jdot qd),
     # tau = I qdd_d + N - J^T F_hand, F_hand = -F_meas.
     xdd_d = np.array([0.7, -1.9])
     b_v = np.array([0.2, 0.1])
@@ -156,7 +157,8 @@ def test_model_based_near_singularity_is_bounded_and_flagged(arm):
 
 
 def test_positive_feedback_feeds_back_mc_times_estimated_tool_acceleration(arm):
-    # Seed 004, Z_c = m_c s^2: F = F_e + m_c xdd_hat, xdd_hat = J qdd_hat + Jdot qd (eq 3.14).
+    # The inertia-reduction paper, Z_c = m_c s^2: F = F_e + m_c xdd_hat, xdd_hat = J qdd_hat +
+    # Jdot qd (eq 3.14).
     m_c = 0.5
     ctrl = make(arm, variant='positive_feedback', m_c=m_c)
     ddq = np.array([1.5, 2.5])
@@ -168,7 +170,8 @@ def test_positive_feedback_feeds_back_mc_times_estimated_tool_acceleration(arm):
 
 
 def test_positive_feedforward_variant_scales_the_environment(arm):
-    # Seed 004, Figs 5 and 7: F = (1 + K_f) F_e + K_f F_hand (scaled) or F_e + K_f F_hand.
+    # The inertia-reduction paper, Figs 5 and 7: F = (1 + K_f) F_e + K_f F_hand (scaled) or F_e +
+    # K_f F_hand.
     k_f = 2.0
     jac = jac_hand(Q)
     inputs = ImpedanceInputs(q=Q, dq=DQ, f_env=F_E, f_meas=F_MEAS)
@@ -179,7 +182,8 @@ def test_positive_feedforward_variant_scales_the_environment(arm):
                  scale_environment=False)
     np.testing.assert_allclose(plain.update(inputs).torque, jac.T @ (F_E - k_f * F_MEAS),
                                atol=1e-12)
-    # Seed 004 Fig 8 (gains ganged) is Carignan & Cleary's force feedback with K_F = K_f.
+    # The inertia-reduction paper Fig 8 (gains ganged) is Carignan & Cleary's force feedback with
+    # K_F = K_f.
     ff = make(arm, variant='force_feedback', K_F=k_f)
     np.testing.assert_allclose(scaled.update(inputs).torque, ff.update(inputs).torque,
                                atol=1e-12)
@@ -198,7 +202,8 @@ def test_stability_limit_is_smallest_cartesian_mass_plus_hand(arm):
     m_m = min(lambda_min_hand(q2) for q2 in grid)
     assert inertia_reduction_limit(arm, 0.0) == pytest.approx(m_m, rel=1e-4)
     assert inertia_reduction_limit(arm, 0.4) == pytest.approx(m_m + 0.4, rel=1e-4)
-    # Order of magnitude of seed 004's interface (m_m = 0.86 kg) and at most m2 / 3 + margin.
+    # Order of magnitude of the inertia-reduction paper's interface (m_m = 0.86 kg) and at most m2
+    # / 3 + margin.
     assert 0.5 < m_m < M2 / 3
 
 

@@ -1,4 +1,5 @@
-"""Passivity conditions of seed 003 (eqs 7-12, Table 2, Appendix 3) against the positive-real test.
+"""Passivity conditions of Keemink et al. 2018 (eqs 7-12, Table 2, Appendix 3) against the
+positive-real test.
 
 Two checks per case: (1) the closed forms are the coefficients of the positive-real polynomial
 ``Re{N(jw) conj(D(jw))}`` of the single-DOF ``Y_a`` derived here (up to one positive factor per

@@ -1,6 +1,6 @@
 """Kinematics and rigid-body dynamics of the planar 2-link arm, built by Pinocchio from its URDF.
 
-The arm is the one of thesis 001 (Appendix A, eqs 4.1-4.9). Every package that needs the arm's
+The arm is the one of Wen's thesis (Appendix A, eqs 4.1-4.9). Every package that needs the arm's
 kinematics or dynamics (device, virtual environment, controllers) uses this class with the URDF
 shipped in ``share/haptic_device_sim/urdf/``, so that all of them agree on one model.
 

@@ -1,6 +1,6 @@
 """The simulated haptic device, one sample at a time: plant, sensors and operator (ROS-free).
 
-One sample of the thesis' rig (001, ch. 4): the DSP reads the resolvers and the force sensor at
+One sample of the thesis' rig (ch. 4): the DSP reads the resolvers and the force sensor at
 ``t_k``, the controller's torque command is held over ``[t_k, t_k+1)`` (after
 ``command_delay_steps`` samples of transport delay), the plant (:mod:`haptic_device_sim.plant`)
 integrates the arm with the operator's hand (:mod:`haptic_device_sim.operator`), and the sensors

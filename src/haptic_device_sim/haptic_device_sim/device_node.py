@@ -1,6 +1,7 @@
 """ROS 2 node ``haptic_device``: the simulated NSK arm, its sensors, the operator, the loop clock.
 
-A thin adapter around :class:`haptic_device_sim.device.DeviceSimulator` (ARCHITECTURE.md, "Time"):
+A thin adapter around :class:`haptic_device_sim.device.DeviceSimulator` (docs/architecture.md,
+"Time"):
 
 - ``clock_mode: lockstep``: after ``~/start`` (or with ``autostart``) the node publishes
   ``/clock``, ``joint_states``, ``force_sensor/raw``, ``device/ground_truth`` and ``device/timing``

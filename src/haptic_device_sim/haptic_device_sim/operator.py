@@ -1,6 +1,7 @@
 """The operator's hand: an impedance coupling the tool point to a voluntary motion (ROS-free).
 
-Second-order hand model (seed 004 section II.A, seed 003 Fig. 5: ``Z_h = m_h s^2 + b_h s + k_h``).
+Second-order hand model (the inertia-reduction paper section II.A, Keemink et al. 2018 Fig. 5:
+``Z_h = m_h s^2 + b_h s + k_h``).
 While the hand grips the handle its mass ``m_h`` moves with the tool (the plant carries it as a
 point mass at the tool) and its muscles pull the tool towards the voluntary hand position
 ``x_v(t)``::

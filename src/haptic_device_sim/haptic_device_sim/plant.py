@@ -1,6 +1,6 @@
 """The NSK-driven arm as a plant: torque-mode motors, joint friction, rigid body (ROS-free).
 
-Thesis 001, sections 4.1-4.2 and Appendix A. The arm's dynamics are those of
+Wen's thesis, sections 4.1-4.2 and Appendix A. The arm's dynamics are those of
 :class:`haptic_device_sim.arm.ArmModel` (Pinocchio, ABA), with the operator's gripping hand added
 as a point mass at the tool (``ArmModel.set_tool_payload``)::
 

@@ -1,6 +1,6 @@
 """Sensors of the NSK arm: resolvers, DSP velocity estimate, strain-gauge force sensor (ROS-free).
 
-Thesis 001: resolvers of 614400 and 409600 counts per revolution (section 4.2.3), the 2-D
+Wen's thesis: resolvers of 614400 and 409600 counts per revolution (section 4.2.3), the 2-D
 strain-gauge force sensor at the tool with its calibration (section 5.2, Table 5.1: 0.0165 V/lb and
 0.0183 V/lb, zero-load 0.0903 V and 0.0902 V), read by the 16-bit DS2002 A/D converter over
 [-5 V, +5 V] (section 4.4.1).

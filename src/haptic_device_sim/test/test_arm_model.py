@@ -1,4 +1,4 @@
-"""ArmModel against the thesis' closed forms (001, eqs 4.2-4.6, errata of ARCHITECTURE.md)."""
+"""ArmModel against the thesis' closed forms (eqs 4.2-4.6, errata of docs/architecture.md)."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""Resolvers, DSP velocity and the strain-gauge sensor against thesis 001 (4.2.3, 4.4.1, 5.2)."""
+"""Resolvers, DSP velocity and the strain-gauge sensor against Wen's thesis (4.2.3, 4.4.1, 5.2)."""
 
 import math
 

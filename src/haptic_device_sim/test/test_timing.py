@@ -1,4 +1,4 @@
-"""Sample stamps: integer-ns periods, exact for the thesis' sample rates (001, section 5.4.4)."""
+"""Sample stamps: integer-ns periods, exact for the thesis' sample rates (section 5.4.4)."""
 
 from haptic_device_sim.timing import period_ns, sample_stamp_ns
 

@@ -1,6 +1,6 @@
 <?xml version="1.0"?>
 <!--
-  The planar 2-link arm of the haptic workstation (thesis 001, Appendix A): one arm of the NSK
+  The planar 2-link arm of the haptic workstation (Wen's thesis, Appendix A): one arm of the NSK
   direct-drive dual-arm facility. Links are uniform aluminium bars modelled as thin rods, centre of
   mass at mid-length and inertia m L^2 / 12 about it, which reproduces the thesis' dynamic model
   (eqs 4.5 and 4.6). Joint axes are vertical (z): the arm moves in a horizontal plane, so gravity

@@ -1,5 +1,5 @@
 # force_sensor: calibration, Butterworth low-pass and rotation of the strain-gauge force sensor.
-# Defaults of thesis 001: 2nd-order Butterworth at 20 Hz (section 4.6), K = 0.0165 and
+# Defaults of Wen's thesis: 2nd-order Butterworth at 20 Hz (section 4.6), K = 0.0165 and
 # 0.0183 V/lb (section 5.2, here in V/N), zero-load output 0.0903 and 0.0902 V (Table 5.1).
 /**:                            # the setup's rate: a later -p sample_rate:=... wins
   ros__parameters:

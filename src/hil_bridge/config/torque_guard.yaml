@@ -1,4 +1,4 @@
-# torque_guard: last check before the motors (thesis 001 section 4.7).
+# torque_guard: last check before the motors (Wen's thesis, section 4.7).
 /**:                                    # the setup's rate: a later -p sample_rate:=... wins
   ros__parameters:
     sample_rate: 1000.0                 # [Hz]

@@ -10,7 +10,7 @@ workspace::
                               ('/virtual_env/wrench', 'force'))
     motion_error(f_meas[:, :2], f_ve[:, :2])
 
-Measures (thesis 001, chapter 5):
+Measures (Wen's thesis, chapter 5):
 
 * force error per hold (Table 5.2): ``|(|F_meas| - |F_theory|)| / |F_theory|`` of the forces
   averaged over the end of each hold, in percent;

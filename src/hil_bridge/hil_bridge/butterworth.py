@@ -1,6 +1,6 @@
 """Butterworth low-pass filter run one sample at a time (ROS-free).
 
-Thesis 001, section 4.6, eqs 4.10-4.12: ``H(z) = sum(b_i z^-i) / (1 + sum(a_j z^-j))``, i.e.
+Wen's thesis, section 4.6, eqs 4.10-4.12: ``H(z) = sum(b_i z^-i) / (1 + sum(a_j z^-j))``, i.e.
 ``y(n) = sum_i b(i) x(n - i) - sum_j a(j) y(n - j)``; the coefficients of the 2nd-order filter
 with a 20 Hz cut-off are those of Tables 4.1 (1 kHz) and 5.4 (1000, 800, 500, 200 Hz), which are
 what ``scipy.signal.butter`` (as Matlab's ``butter``) gives for the digital cut-off

@@ -1,6 +1,6 @@
 """Linear calibration of the strain-gauge force sensor, per channel (ROS-free).
 
-Thesis 001, section 5.2: in the elastic range each channel reads ``v = K F + v0`` (Table 5.1:
+Wen's thesis, section 5.2: in the elastic range each channel reads ``v = K F + v0`` (Table 5.1:
 known weights 0-7 lb, mean of 500 readings each). The gain ``K`` [V/N] and offset ``v0`` [V] of
 each channel are fitted by linear least squares, with the coefficient of determination ``R^2``;
 the force is then ``F = (v - v0) / K``. Tare replaces the offsets by the mean of unloaded readings.

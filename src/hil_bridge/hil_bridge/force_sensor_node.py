@@ -3,7 +3,7 @@
 Per sample t_k, when ``/force_sensor/raw`` and ``/joint_states`` of that stamp have both arrived
 (exact-time synchronisation):
 
-1. ``F_m,i = (v_i - offset_v_i) / gain_v_per_n_i`` per channel (thesis 001 section 5.2), in the
+1. ``F_m,i = (v_i - offset_v_i) / gain_v_per_n_i`` per channel (Wen's thesis, section 5.2), in the
    tool frame; it is the force the device applies to the hand (the project's sign convention);
 2. Butterworth low-pass of order ``filter_order`` (0 = off) and cut-off ``cutoff_hz`` at
    ``sample_rate`` (thesis section 4.6, eq 4.12, Tables 4.1 and 5.4), started at steady state on

@@ -67,7 +67,8 @@ WRITER_POLL_S = 0.01
 # the queue.
 CHUNK_PERIOD_S = 0.25
 
-# The loop's topics (ARCHITECTURE.md) and the analysis topics, with their types: the recorder's
+# The loop's topics (docs/architecture.md) and the analysis topics, with their types: the
+# recorder's
 # default selection. The type of a topic that is not listed here is looked up in the ROS graph.
 DEFAULT_TOPICS: dict[str, str] = {
     '/clock': 'rosgraph_msgs/msg/Clock',

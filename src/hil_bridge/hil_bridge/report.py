@@ -1,4 +1,4 @@
-"""Reports of experiment runs: Markdown tables and PNG plots in the style of thesis 001, ch. 5.
+"""Reports of experiment runs: Markdown tables and PNG plots in the style of Wen's thesis, ch. 5.
 
 Plots (matplotlib, Agg backend): per report kind of the scenario,
 
@@ -31,20 +31,20 @@ __all__ = [
     'write_report',
 ]
 
-# Thesis 001 Table 5.3: error [%] per (M [kg], B [Ns/m]).
+# Wen's thesis Table 5.3: error [%] per (M [kg], B [Ns/m]).
 THESIS_TABLE_5_3 = {
     (2.0, 16.0): 31.2, (2.0, 20.0): 22.9, (2.0, 24.0): 17.2, (2.0, 30.0): 14.8,
     (2.0, 32.0): 13.9, (4.0, 18.0): 27.8, (4.0, 24.0): 21.2, (4.0, 30.0): 15.9,
     (4.0, 32.0): 16.8, (4.0, 40.0): 12.8, (4.0, 60.0): 14.0,
 }
-# Thesis 001 Table 5.4: 2nd-order Butterworth at 20 Hz, b1 b2 b3 a2 a3 per sampling rate.
+# Wen's thesis Table 5.4: 2nd-order Butterworth at 20 Hz, b1 b2 b3 a2 a3 per sampling rate.
 THESIS_TABLE_5_4 = {
     1000.0: (0.00362168, 0.00724336, 0.00362168, -1.82269495, 0.83718165),
     800.0: (0.0055427, 0.0110854, 0.0055427, -1.7786317, 0.8008026),
     500.0: (0.01335920, 0.02671840, 0.01335920, -1.64745998, 0.70089678),
     200.0: (0.06745527, 0.13491054, 0.06745527, -1.14298050, 0.41280159),
 }
-# Thesis 001 Table 5.2: (X, Y) [m], theoretical and measured magnitude [N], error [%].
+# Wen's thesis Table 5.2: (X, Y) [m], theoretical and measured magnitude [N], error [%].
 THESIS_TABLE_5_2 = [
     (0.3624, 0.07919, 23.1033, 22.096, 4.36), (0.353, 0.09599, 32.6553, 28.829, 11.72),
     (0.343, 0.1046, 41.087, 36.744, 10.57), (0.3443, 0.1167, 44.043, 40.748, 7.48),

@@ -4,7 +4,7 @@ A scenario (shipped ones in ``share/hil_bridge/scenarios/``) is::
 
     name: static_holds
     title: Static two-spring holds under open-loop impedance
-    reference: thesis 001, Table 5.2 and Fig. 5.7
+    reference: Wen's thesis, Table 5.2 and Fig. 5.7
     controller: impedance              # impedance | admittance
     sample_rate: 1000.0                # [Hz], every node
     params:                            # overrides of the shipped config/<node>.yaml, per node

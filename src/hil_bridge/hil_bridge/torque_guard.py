@@ -1,6 +1,6 @@
 """Torque guard: the last check of a torque command before the motors (ROS-free).
 
-Thesis 001, section 4.7: "only torque commands within the spec limit can be applied" (NSK motors:
+Wen's thesis, section 4.7: "only torque commands within the spec limit can be applied" (NSK motors:
 88.2 Nm and 9.8 Nm, section 4.2.2), and the D/A channels are cleared before every run and must not
 keep a torque after the program stops. Rules, applied in this order to every command:
 

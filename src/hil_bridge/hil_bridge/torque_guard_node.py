@@ -1,4 +1,4 @@
-"""torque_guard node: ``/torque_cmd`` -> checks -> ``/device/torque_cmd`` (thesis 001 section 4.7).
+"""torque_guard node: ``/torque_cmd`` -> checks -> ``/device/torque_cmd`` (Wen, thesis, 4.7).
 
 The rules are those of :class:`hil_bridge.torque_guard.TorqueGuard`. Every command is answered at
 once with a command of the same stamp on ``/device/torque_cmd`` (the command itself, clipped to

@@ -1,9 +1,9 @@
-# The M-B sweep of mb_sweep.yaml under admittance control (seed 003): the measured force drives
+# The M-B sweep of mb_sweep.yaml under admittance control (Keemink et al. 2018): the measured force drives
 # the virtual_env object (M, B, K) whose motion the velocity loop tracks; same operator and
 # metrics, for a side-by-side table with the impedance results.
 name: admittance_mb_sweep
 title: M-B sweep at K = 200 N/m, admittance control
-reference: thesis 001 Table 5.3 (admittance counterpart)
+reference: Wen's thesis Table 5.3 (admittance counterpart)
 controller: admittance
 sample_rate: 1000.0
 params:

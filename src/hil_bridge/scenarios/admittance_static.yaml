@@ -1,4 +1,4 @@
-# The static two-spring holds of static_holds.yaml under admittance control (seed 003): the
+# The static two-spring holds of static_holds.yaml under admittance control (Keemink et al. 2018): the
 # measured force drives the virtual_env's two-spring object, whose motion the velocity loop
 # tracks. Same points and measures, for a side-by-side table with the impedance holds. The hand is
 # softer than in static_holds (800 N/m): with 2000 N/m the coupled hand and admittance loop rings
@@ -7,7 +7,7 @@
 # (k_i = 2000 N/m), and the springs are evaluated at the object, the theory at the tool.
 name: admittance_static
 title: Static two-spring holds, admittance control
-reference: thesis 001 Table 5.2 (admittance counterpart)
+reference: Wen's thesis Table 5.2 (admittance counterpart)
 controller: admittance
 sample_rate: 1000.0
 params:

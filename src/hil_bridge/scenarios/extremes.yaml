@@ -1,4 +1,4 @@
-# Very stiff and very soft environments (thesis 001, section 5.4.6, Figs 5.25, 5.26), model-based
+# Very stiff and very soft environments (Wen's thesis, section 5.4.6, Figs 5.25, 5.26), model-based
 # impedance. Stiff: K = 10000 N/m, the hand (k_h = 3000 N/m) aims 0.1 m deep so that the tool goes
 # about 0.023 m into it (the thesis saw about 220 N, a motor at its torque limit and vibration):
 # saturation counts and stability. Soft:
@@ -7,7 +7,7 @@
 # compensation.
 name: extremes
 title: Very stiff (K = 10000) and very soft (K = 0.01) environments, model-based impedance
-reference: thesis 001 Figs 5.25 and 5.26
+reference: Wen's thesis Figs 5.25 and 5.26
 controller: impedance
 sample_rate: 1000.0
 params:

@@ -1,4 +1,4 @@
-# M-B sweep (thesis 001, section 5.4.3, Table 5.3, Figs 5.14-5.18): model-based closed-loop
+# M-B sweep (Wen's thesis, section 5.4.3, Table 5.3, Figs 5.14-5.18): model-based closed-loop
 # impedance, K = 200 N/m, M = 2 and 4 kg, B over the values of Table 5.3 plus the truly critically
 # damped B = 2 sqrt(K M) (40 and 56.6 N s/m; the thesis calls B = 30 and 44 critical). The error is
 # the force error over the motion, measured force against -(M a + B v + K (x - x0)) at the tool,
@@ -9,7 +9,7 @@
 # law, B = 30): the error follows sqrt(2) (f / f_c) M / Lambda.
 name: mb_sweep
 title: M-B sweep at K = 200 N/m, model-based impedance
-reference: thesis 001 Table 5.3 and Fig 5.18
+reference: Wen's thesis Table 5.3 and Fig 5.18
 controller: impedance
 sample_rate: 1000.0
 params:

@@ -1,4 +1,4 @@
-# Effect of noise (thesis 001, section 5.4.2, Figs 5.9-5.13): model-based closed-loop impedance on
+# Effect of noise (Wen's thesis, section 5.4.2, Figs 5.9-5.13): model-based closed-loop impedance on
 # the M-B-K environment, with the 20 Hz Butterworth filters on the force sensor and on the
 # acceleration the law uses (the VE's desired acceleration), and without them. Reported: range
 # of the acceleration the law asks for, calculated torques against the motor limits (saturation
@@ -6,7 +6,7 @@
 # thesis' (no friction compensation); 'project law' adds the project's friction compensation.
 name: noise_filter
 title: Noise, with and without the Butterworth filters, model-based impedance
-reference: thesis 001 Figs 5.9-5.13
+reference: Wen's thesis Figs 5.9-5.13
 controller: impedance
 sample_rate: 1000.0
 params:

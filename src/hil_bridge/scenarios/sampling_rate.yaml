@@ -1,4 +1,4 @@
-# Sampling rate (thesis 001, section 5.4.4, Table 5.4, Figs 5.19-5.23): the model-based M-B-K run
+# Sampling rate (Wen's thesis, section 5.4.4, Table 5.4, Figs 5.19-5.23): the model-based M-B-K run
 # at 1000, 800, 500 and 200 S/s. Every node runs at the rate; the force sensor's and the
 # controller's 20 Hz Butterworth filters are redesigned for it (coefficients against Table 5.4 in
 # the report). Error: measured force against -(M a + B v + K (x - x0)) at the tool, and the
@@ -6,7 +6,7 @@
 # compensation); 'project law' adds the project's friction compensation.
 name: sampling_rate
 title: Sampling rate 1000 / 800 / 500 / 200 S/s, model-based impedance
-reference: thesis 001 Table 5.4 and Fig 5.23
+reference: Wen's thesis Table 5.4 and Fig 5.23
 controller: impedance
 sample_rate: 1000.0
 params:

@@ -1,8 +1,8 @@
-# Slow motion on the two-spring environment under open-loop impedance (thesis 001, Fig 5.8):
+# Slow motion on the two-spring environment under open-loop impedance (Wen's thesis, Fig 5.8):
 # the hand moves the handle slowly through the springs' field along straight segments.
 name: slow_motion
 title: Slow motion on the two springs, open-loop impedance
-reference: thesis 001 Fig 5.8
+reference: Wen's thesis Fig 5.8
 controller: impedance
 sample_rate: 1000.0
 params:

@@ -1,11 +1,11 @@
-# Static two-spring holds under open-loop impedance control (thesis 001, section 5.3.2).
+# Static two-spring holds under open-loop impedance control (Wen's thesis, section 5.3.2).
 # The operator's hand holds the handle at each point in turn; the hand aims beyond the point by
 # F_e / k_h so that the tool settles on it. The first 8 points are those of Table 5.2; the VE's
 # start point (0.411, 0.0597) m is the one that best reproduces Table 5.2's theoretical magnitudes
 # (virtual_env README). Error per point as in Table 5.2: | |F_meas| - |F_VE| | / |F_VE|.
 name: static_holds
 title: Static two-spring holds, open-loop impedance
-reference: thesis 001 Table 5.2 and Figs 5.5-5.7
+reference: Wen's thesis Table 5.2 and Figs 5.5-5.7
 controller: impedance
 sample_rate: 1000.0
 params:

@@ -1,4 +1,4 @@
-"""Butterworth low-pass core against thesis 001 Tables 4.1 and 5.4 and scipy's lfilter."""
+"""Butterworth low-pass core against Wen's thesis Tables 4.1 and 5.4 and scipy's lfilter."""
 
 import numpy as np
 import pytest

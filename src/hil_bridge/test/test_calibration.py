@@ -1,4 +1,4 @@
-"""Force-sensor calibration against thesis 001 section 5.2 (Table 5.1)."""
+"""Force-sensor calibration against Wen's thesis section 5.2 (Table 5.1)."""
 
 import numpy as np
 import pytest

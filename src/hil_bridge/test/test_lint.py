@@ -1,4 +1,4 @@
-"""The package passes the workspace's ruff configuration (STYLE.md: ruff, line length 99)."""
+"""The package passes the workspace's ruff configuration (ruff.toml: line length 99)."""
 
 import shutil
 import subprocess

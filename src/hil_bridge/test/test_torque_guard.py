@@ -1,4 +1,4 @@
-"""Torque guard core: thesis 001 section 4.7 (limits 88.2 / 9.8 Nm, D/A cleared)."""
+"""Torque guard core: Wen's thesis section 4.7 (limits 88.2 / 9.8 Nm, D/A cleared)."""
 
 import math
 

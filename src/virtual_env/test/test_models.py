@@ -1,4 +1,4 @@
-"""Force laws of the VE models against the seeds' equations (thesis 001, slides 000)."""
+"""Force laws of the VE models against the sources' equations (Wen's thesis, slides 000)."""
 
 import math
 
@@ -7,7 +7,7 @@ import pytest
 
 from virtual_env.models import MBK, TwoSpring, Wall, colgate_passivity_damping, zoh_second_order
 
-# Thesis 001 section 5.3.1: two identical springs, K = 458 N/m, L = 10 cm, at 60 deg.
+# Wen's thesis section 5.3.1: two identical springs, K = 458 N/m, L = 10 cm, at 60 deg.
 SPRING_K = 458.0
 SPRING_L = 0.10
 SPRING_ANGLE_DEG = 60.0
@@ -153,7 +153,7 @@ def test_two_spring_damping_term():
                                atol=1e-12)
 
 
-# Table 5.2 of thesis 001: position (X, Y) [m], theoretical force magnitude [N].
+# Table 5.2 of Wen's thesis: position (X, Y) [m], theoretical force magnitude [N].
 TABLE_5_2 = [
     (0.3624, 0.07919, 23.1033),
     (0.353, 0.09599, 32.6553),

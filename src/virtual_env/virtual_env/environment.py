@@ -11,7 +11,7 @@ Impedance causality: ``F_e(x_tool, xd_tool)``, the model's environment force (se
 :mod:`virtual_env.models`), is what the device must apply to the hand. The inertial term of the
 object is not part of it (it needs the tool's acceleration); model-based control renders it
 through the desired acceleration ``x_dd_d = M^-1 (F_hand + F_e(x_tool, xd_tool))``, for the M-B-K
-model ``M^-1 (F_hand - B xd - K (x - x0))`` (thesis 001 eq 3.19 with the errata).
+model ``M^-1 (F_hand - B xd - K (x - x0))`` (Wen's thesis, eq 3.19 with the errata).
 
 Admittance causality: the virtual object ``M x_dd = F_hand + F_e(x, xd)`` is integrated from the
 measured hand force held over each sample (zero-order hold): exactly (matrix exponential) for

@@ -5,12 +5,12 @@ contact with it (the virtual object, or the tool), which is also the force the d
 to the operator's hand in impedance causality (the project's sign convention). The virtual
 object obeys ``M x_dd = F_hand + F_e`` with ``F_hand`` the force of the hand on the tool.
 
-- :class:`MBK`: ``F_e = -B x_d - K (x - x0)`` per axis, thesis 001 eq 3.10
+- :class:`MBK`: ``F_e = -B x_d - K (x - x0)`` per axis, Wen's thesis eq 3.10
   (``-F_h - B X_d - K (X - X0) = M X_dd``, ``F_h = -F_hand``). At rest ``F_e = K (x0 - x)``.
-- :class:`TwoSpring`: the mass block on two identical springs of thesis 001 section 5.3.1
+- :class:`TwoSpring`: the mass block on two identical springs of Wen's thesis section 5.3.1
   (fig 5.4, eqs 5.1-5.6), exact non-linear geometry, plus the block's viscous damping ``-B x_d``.
 - :class:`Wall`: unilateral spring-damper along a normal with Colgate's discrete damper,
-  ``H(z) = K + B (z - 1) / (T z)`` (lecture slides, seed 000; Colgate & Brown 1994), engaged only
+  ``H(z) = K + B (z - 1) / (T z)`` (lecture slides, Bouri 2024; Colgate & Brown 1994), engaged only
   in penetration.
 
 All positions and forces are (x, y) in base_link, [m] and [N].
@@ -62,7 +62,7 @@ def zoh_second_order(m: float, b: float, k: float, dt: float) -> tuple[np.ndarra
 
 
 class MBK:
-    """Mass-spring-damper environment per axis, thesis 001 eq 3.10.
+    """Mass-spring-damper environment per axis, Wen's thesis eq 3.10.
 
     ``M x_dd + B x_d + K (x - x0) = F_hand``; environment force ``F_e = -B x_d - K (x - x0)``;
     desired acceleration (eq 3.19 with the errata) ``x_dd_d = M^-1 (F_hand - B x_d - K (x - x0))``.
@@ -122,7 +122,7 @@ class MBK:
 
 
 class TwoSpring:
-    """Mass block on two identical springs, thesis 001 section 5.3.1 (fig 5.4), exact geometry.
+    """Mass block on two identical springs, Wen's thesis section 5.3.1 (fig 5.4), exact geometry.
 
     The springs (stiffness ``k``, rest length ``L``) are anchored at
     ``A_1 = s + L (cos a, sin a)`` and ``A_2 = s + L (cos a, -sin a)``, with ``s`` the start point
@@ -184,7 +184,7 @@ class TwoSpring:
 
 
 class Wall:
-    """Unilateral virtual wall with Colgate's discrete damper (seed 000; Colgate & Brown 1994).
+    """Unilateral virtual wall with Colgate's discrete damper (Bouri 2024; Colgate & Brown 1994).
 
     Penetration ``d = max(0, (p_w - x) . n)`` with ``p_w`` a point of the surface and ``n`` the
     outward unit normal. In penetration (``d_k > 0``) the wall pushes along ``n`` with
@@ -260,7 +260,8 @@ class Wall:
 def colgate_passivity_damping(K: float, B: float, dt: float) -> float:
     """Physical damping a device needs to render the wall passively: ``K T / 2 + |B|`` [N s/m].
 
-    Colgate & Schenkel 1995 (slides, seed 000): the sampled wall ``H(z) = K + B (z - 1)/(T z)`` is
+    Colgate & Schenkel 1995 (slides, Bouri 2024): the sampled wall ``H(z) = K + B (z - 1)/(T z)``
+    is
     passive iff the device's own damping ``b > K T / 2 + |B|``.
 
     Args:
