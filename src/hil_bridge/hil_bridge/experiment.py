@@ -153,6 +153,10 @@ def _ve_force(ve: dict[str, Any], x: np.ndarray) -> np.ndarray:
     return np.zeros(2)
 
 
+#: The lockstep device's wall-clock wait for a command in in-process runs [s].
+IN_PROCESS_COMMAND_TIMEOUT_S = 60.0
+
+
 def graph_params(point: RunPoint, realtime: bool = False) -> dict[str, dict[str, Any]]:
     """Parameters of every node of a run point: shipped config, scenario, operator, sample rate."""
     from haptic_device_sim.arm import ArmModel
@@ -275,6 +279,10 @@ def run_in_process(point: RunPoint, bag: Path, realtime: bool = False,
     from haptic_device_sim.lockstep import LockstepGraph
 
     params = graph_params(point, realtime)
+    if not realtime and 'command_timeout' not in point.params.get('haptic_device', {}):
+        # In one process nothing is lost, only late: a loaded machine must not turn a slow
+        # answer into a missed command, which would silently change a lockstep result.
+        params['haptic_device']['command_timeout'] = IN_PROCESS_COMMAND_TIMEOUT_S
     if record:
         params['recorder'] = _recorder_params(bag, realtime)
     classes = _node_classes()
