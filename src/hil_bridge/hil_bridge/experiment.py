@@ -434,16 +434,8 @@ def run_processes(point: RunPoint, bag: Path, realtime: bool = False,
         info['missed_commands'] = timing['missed']
         info['samples'] = timing['sample']
     finally:
-        for name in ['haptic_device', 'force_sensor', 'virtual_env',
-                     f'{point.controller}_controller', 'torque_guard', 'recorder']:
-            proc = procs.get(name)
-            if proc is not None and proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-                try:
-                    proc.wait(timeout=20.0)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait()
+        stop_processes(procs, ['haptic_device', 'force_sensor', 'virtual_env',
+                               f'{point.controller}_controller', 'torque_guard', 'recorder'])
         for log in logs.values():
             log.close()
         executor.shutdown()
@@ -455,6 +447,19 @@ def run_processes(point: RunPoint, bag: Path, realtime: bool = False,
     info['wall_s'] = time.monotonic() - wall0
     info['params_dir'] = str(workdir)
     return info
+
+
+def stop_processes(procs: dict[str, subprocess.Popen], order: list[str]) -> None:
+    """SIGINT each running process of ``procs`` in ``order``; kill it when it lasts 20 s more."""
+    for name in order:
+        proc = procs.get(name)
+        if proc is not None and proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=20.0)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
 
 
 def _wait_graph(node, executor, procs, workdir: Path) -> None:

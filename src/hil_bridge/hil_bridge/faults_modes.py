@@ -256,6 +256,7 @@ def run_process_fault(fault: str | None, n_samples: int = 300, k0: int = 150, le
         _wait_graph,
         executable,
         graph_params,
+        stop_processes,
     )
 
     if fault is not None and fault not in PROCESS_FAULTS:
@@ -351,15 +352,8 @@ def run_process_fault(fault: str | None, n_samples: int = 300, k0: int = 150, le
             spin_until(lambda: sample() >= n_samples, 'after the fault')
         executor.spin_once(timeout_sec=0.05)
     finally:
-        for name in ['haptic_device', 'force_sensor', 'virtual_env', controller, 'torque_guard']:
-            proc = procs.get(name)
-            if proc is not None and proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-                try:
-                    proc.wait(timeout=20.0)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait()
+        stop_processes(procs, ['haptic_device', 'force_sensor', 'virtual_env', controller,
+                               'torque_guard'])
         for log in logs.values():
             log.close()
         executor.shutdown()

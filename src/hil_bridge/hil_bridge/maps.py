@@ -50,7 +50,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from hil_bridge.scenario import NODES, ScenarioError, flatten_params
+from hil_bridge.scenario import NODES, ScenarioError, flatten_params, shipped_dir
 
 __all__ = [
     'KINDS',
@@ -110,21 +110,7 @@ class MapScenario:
 
 def map_dir() -> Path:
     """Shipped map scenarios: ``share/hil_bridge/maps`` or the package sources."""
-    try:
-        from ament_index_python.packages import (
-            PackageNotFoundError,
-            get_package_share_directory,
-        )
-
-        try:
-            path = Path(get_package_share_directory('hil_bridge')) / 'maps'
-            if path.is_dir() and any(path.glob('*.yaml')):
-                return path
-        except PackageNotFoundError:
-            pass
-    except ImportError:
-        pass
-    return Path(__file__).resolve().parents[1] / 'maps'
+    return shipped_dir('maps')
 
 
 def list_maps() -> list[Path]:

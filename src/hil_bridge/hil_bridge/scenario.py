@@ -135,6 +135,11 @@ class RunPoint:
 
 def scenario_dir() -> Path:
     """Shipped scenarios: ``share/hil_bridge/scenarios`` or the package sources."""
+    return shipped_dir('scenarios')
+
+
+def shipped_dir(name: str) -> Path:
+    """``share/hil_bridge/<name>`` when installed with YAML files in it, else the sources' one."""
     try:
         from ament_index_python.packages import (
             PackageNotFoundError,
@@ -142,14 +147,14 @@ def scenario_dir() -> Path:
         )
 
         try:
-            path = Path(get_package_share_directory('hil_bridge')) / 'scenarios'
+            path = Path(get_package_share_directory('hil_bridge')) / name
             if path.is_dir() and any(path.glob('*.yaml')):
                 return path
         except PackageNotFoundError:
             pass
     except ImportError:
         pass
-    return Path(__file__).resolve().parents[1] / 'scenarios'
+    return Path(__file__).resolve().parents[1] / name
 
 
 def list_scenarios() -> list[Path]:
