@@ -127,7 +127,12 @@ def test_processes_mode_runs_every_node_as_its_own_process(tmp_path):
     assert set(point['run']['returncodes']) == {
         'recorder', 'torque_guard', 'impedance_controller', 'virtual_env', 'force_sensor',
         'haptic_device'}
-    assert point['samples'] == round(point['duration'] * point['sample_rate'])
+    # Separate processes discover each other pair by pair: a node whose reader has not yet
+    # matched the device when it starts misses the first sample (the device then counts one
+    # missed command). At most that one start-up sample may be lost; none after it.
+    n = round(point['duration'] * point['sample_rate'])
+    assert n - 1 <= point['samples'] <= n, point['run']
+    assert point['run']['missed_commands'] <= 1, point['run']
     assert len(point['holds']) == 2
     # The recorder, in its own process, found every node and stored its parameters.
     rec = load_bag(tmp_path / point['bag'], ['/recorder/parameters'])

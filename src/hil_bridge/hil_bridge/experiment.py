@@ -102,8 +102,9 @@ ANALYSIS_TOPICS = (
 )
 # Wall time a processes run waits for the graph to come up and match [s].
 PROCESS_STARTUP_TIMEOUT_S = 60.0
-# Counts of endpoints must stay unchanged this long before the device is started [s].
-PROCESS_STABLE_S = 1.5
+# Counts of endpoints must stay unchanged this long before the device is started [s]: one FastDDS
+# heartbeat period (3 s), within which a reader that matched on one side only completes matching.
+PROCESS_STABLE_S = 3.0
 
 
 # --- parameters ----------------------------------------------------------------------------------
