@@ -59,8 +59,9 @@ def test_recorder_killed_bag_recovered_with_bounded_loss(tmp_path):
     rec = load_bag(tmp_path / 'run.recovered')
     got = rec.topics['/joint_states']['position'][:, 0].astype(int)
     # what was published, in order, without a gap, nothing altered (the first few may have
-    # been published before the recorder's subscription was matched on its side)
-    assert got.size > 0 and got[0] <= 20
+    # been published before the recorder's subscription was matched on its side: discovery is
+    # one-sided for a moment, up to 0.5 s of samples here; the loss at the kill is bounded below)
+    assert got.size > 0 and got[0] <= 0.5 * RATE_HZ
     np.testing.assert_array_equal(got, np.arange(got[0], got[0] + got.size))
     lost = k - int(got[-1])
     lost_s = lost / RATE_HZ
