@@ -22,9 +22,9 @@ from sensor_msgs.msg import JointState
 
 from haptic_device_sim.device import DeviceConfig, DeviceSimulator
 from haptic_device_sim.device_node import DeviceNode
-from haptic_device_sim.isolation import init_context
-from haptic_device_sim.lockstep import LockstepGraph
-from haptic_device_sim.ros_util import load_params_file
+from haptic_common.isolation import init_context
+from haptic_common.lockstep import LockstepGraph
+from haptic_common.ros_util import load_params_file
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'src' / 'haptic_device_sim' / 'config' / 'device.yaml'

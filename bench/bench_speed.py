@@ -43,7 +43,7 @@ WARMUP_SAMPLES = 100
 
 def _context():
     try:
-        from haptic_device_sim.isolation import init_context
+        from haptic_common.isolation import init_context
 
         return init_context(None, 'OFF')
     except ImportError:  # code before the isolation module
@@ -206,7 +206,7 @@ def bench_graph(controller: str, n: int, record: bool) -> dict:
     """The whole graph in one process, lockstep, ``n`` samples timed after a warm-up."""
     import rclpy
 
-    from haptic_device_sim.lockstep import LockstepGraph
+    from haptic_common.lockstep import LockstepGraph
     from hil_bridge import experiment
 
     point = _point(controller, n / 1000.0)
@@ -245,7 +245,7 @@ def bench_graph(controller: str, n: int, record: bool) -> dict:
         rclpy.try_shutdown(context=ctx)
         tmp.cleanup()
     # graph.run() ends with a fixed settle (lockstep.SETTLE_S) that is no cost of the samples
-    from haptic_device_sim import lockstep
+    from haptic_common import lockstep
 
     wall -= lockstep.SETTLE_S
     out.update(us_per_sample=wall / n * 1e6, cpu_us_per_sample=cpu / n * 1e6,

@@ -32,7 +32,7 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from haptic_device_sim.lockstep import LockstepGraph
+from haptic_common.lockstep import LockstepGraph
 from hil_bridge import experiment
 from hil_bridge.analysis import load_bag
 from hil_bridge.recorder_node import PARAMETERS_TOPIC, RecorderNode

@@ -36,11 +36,11 @@ from rosidl_parser.definition import (
 )
 from sensor_msgs.msg import JointState
 
+from haptic_common.isolation import isolated_context
+from haptic_common.ros_util import load_params_file, ns_to_stamp
 from haptic_controllers.admittance_node import AdmittanceNode
 from haptic_controllers.impedance_node import ImpedanceNode
 from haptic_device_sim.device_node import DeviceNode
-from haptic_device_sim.isolation import isolated_context
-from haptic_device_sim.ros_util import load_params_file, ns_to_stamp
 from hil_bridge.force_sensor_node import ForceSensorNode
 from hil_bridge.recorder_node import RecorderNode
 from hil_bridge.torque_guard_node import TorqueGuardNode

@@ -25,6 +25,8 @@ import rclpy
 from haptic_msgs.msg import ControllerState, DeviceGroundTruth, GuardStatus
 from rclpy.parameter import Parameter
 
+from haptic_common.lockstep import LockstepGraph
+from haptic_common.ros_util import load_params_file
 from haptic_controllers.admittance import AdmittanceParams
 from haptic_controllers.admittance_model import (
     SingleDofPlant,
@@ -35,8 +37,6 @@ from haptic_controllers.admittance_node import AdmittanceNode
 from haptic_controllers.passivity import AxisModel, arm_axis_models, k_app
 from haptic_device_sim.arm import ArmModel
 from haptic_device_sim.device_node import DeviceNode
-from haptic_device_sim.lockstep import LockstepGraph
-from haptic_device_sim.ros_util import load_params_file
 from hil_bridge.force_sensor_node import ForceSensorNode
 from hil_bridge.torque_guard_node import TorqueGuardNode
 from virtual_env.ve_node import VirtualEnvNode

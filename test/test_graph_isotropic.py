@@ -15,13 +15,13 @@ from geometry_msgs.msg import WrenchStamped
 from haptic_msgs.msg import ControllerState, GuardStatus
 from rclpy.parameter import Parameter
 
+from haptic_common.isolation import isolated_context
+from haptic_common.lockstep import LockstepGraph
+from haptic_common.ros_util import load_params_file
 from haptic_controllers.impedance_node import ImpedanceNode
 from haptic_controllers.isotropic import ImpedanceModel, ModelSchedule, save_models
 from haptic_device_sim.arm import ArmModel
 from haptic_device_sim.device_node import DeviceNode
-from haptic_device_sim.isolation import isolated_context
-from haptic_device_sim.lockstep import LockstepGraph
-from haptic_device_sim.ros_util import load_params_file
 from hil_bridge.force_sensor_node import ForceSensorNode
 from hil_bridge.torque_guard_node import TorqueGuardNode
 from virtual_env.ve_node import VirtualEnvNode

@@ -17,11 +17,11 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
+from haptic_common.lockstep import LockstepGraph
+from haptic_common.ros_util import load_params_file, ns_to_stamp, stamp_to_ns
+from haptic_common.timing import ExactTimeSync
 from haptic_device_sim.device import DeviceSimulator
 from haptic_device_sim.device_node import DeviceNode
-from haptic_device_sim.lockstep import LockstepGraph
-from haptic_device_sim.ros_util import load_params_file, ns_to_stamp, stamp_to_ns
-from haptic_device_sim.timing import ExactTimeSync
 from hil_bridge.force_sensor_node import ForceSensorNode
 from hil_bridge.torque_guard_node import TorqueGuardNode
 from hil_bridge.udp_rig_node import UdpRigNode

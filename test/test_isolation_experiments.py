@@ -17,7 +17,7 @@ import subprocess
 import pytest
 import yaml
 
-from haptic_device_sim.testing import installed
+from haptic_common.testing import installed
 
 SCENARIO = 'slow_motion'
 

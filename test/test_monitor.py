@@ -14,8 +14,8 @@ from types import SimpleNamespace
 import pytest
 from rclpy.node import Node
 
-from haptic_device_sim.isolation import isolated_context
-from haptic_device_sim.lockstep import LockstepGraph
+from haptic_common.isolation import isolated_context
+from haptic_common.lockstep import LockstepGraph
 from hil_bridge import experiment
 from hil_bridge.monitor import LoopView, MonitorNode, parse_set_command, render
 from hil_bridge.scenario import RunPoint

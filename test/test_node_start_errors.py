@@ -9,7 +9,7 @@ import subprocess
 
 import pytest
 
-from haptic_device_sim.testing import installed
+from haptic_common.testing import installed
 
 # (package, executable, parameter override, words the line must hold)
 CASES = [

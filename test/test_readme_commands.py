@@ -24,7 +24,7 @@ Convention (README.md, "Contributing: command blocks"):
 * blocks that call ``ros2`` run only where ros2cli is installed.
 
 The files: README.md, docs/lab.md and every package's README.md. The session runs in a ROS domain
-of its own (``haptic_device_sim.isolation.reserve_domain``).
+of its own (``haptic_common.isolation.reserve_domain``).
 """
 
 from __future__ import annotations
@@ -227,7 +227,7 @@ def test_markers_are_well_formed():
 
 @pytest.mark.parametrize('doc', documents(), ids=lambda p: str(p.relative_to(ROOT)))
 def test_command_blocks_work_as_written(doc, tmp_path):
-    from haptic_device_sim.isolation import process_environ, reserve_domain
+    from haptic_common.isolation import process_environ, reserve_domain
 
     blocks = [b for b in blocks_of(doc) if b.lang == 'bash']
     if not blocks:

@@ -24,10 +24,10 @@ from haptic_msgs.msg import LoopTiming
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from haptic_device_sim.isolation import isolated_context
-from haptic_device_sim.lockstep import LockstepGraph
-from haptic_device_sim.ros_util import stamp_to_ns
-from haptic_device_sim.testing import NodeHarness, RosProcess, installed
+from haptic_common.isolation import isolated_context
+from haptic_common.lockstep import LockstepGraph
+from haptic_common.ros_util import stamp_to_ns
+from haptic_common.testing import NodeHarness, RosProcess, installed
 from hil_bridge import experiment
 from hil_bridge.scenario import load_scenario, run_points
 from hil_bridge.workstation import Workstation, WorkstationError, params_files

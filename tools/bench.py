@@ -11,7 +11,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def main() -> int:
     """Run the benchmarks in a ROS domain leased for this run; 1 if one failed."""
-    from haptic_device_sim.isolation import process_environ, reserve_domain
+    from haptic_common.isolation import process_environ, reserve_domain
 
     lease = reserve_domain()  # no other graph on this machine is heard while measuring
     env = process_environ(lease.domain_id)

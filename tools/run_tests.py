@@ -26,11 +26,11 @@ class _Counter:
 
 def main(argv: list[str]) -> int:
     """Run the tests in a ROS domain leased for this session; return pytest's exit code."""
-    from haptic_device_sim.isolation import process_environ, reserve_domain
+    from haptic_common.isolation import process_environ, reserve_domain
 
     # The session's processes and harnesses share a domain that no other graph on this machine
     # holds (a second test run, a benchmark, an experiment), with localhost discovery; in-process
-    # graphs are isolated further (discovery off, see haptic_device_sim.isolation).
+    # graphs are isolated further (discovery off, see haptic_common.isolation).
     lease = reserve_domain()
     os.environ.update(process_environ(lease.domain_id))
     print(f'make test: ROS domain {lease.domain_id}, discovery '

@@ -28,7 +28,7 @@ DURATION_S = 0.6
 def _context():
     """An rclpy context that hears no other graph."""
     try:
-        from haptic_device_sim.isolation import init_context
+        from haptic_common.isolation import init_context
 
         return init_context(None, 'OFF')
     except ImportError:  # code before the isolation module: discovery off through the environment
@@ -48,7 +48,7 @@ def record(case: str, duration: float = DURATION_S) -> dict[str, np.ndarray]:
     from geometry_msgs.msg import WrenchStamped
     from sensor_msgs.msg import JointState
 
-    from haptic_device_sim.lockstep import LockstepGraph
+    from haptic_common.lockstep import LockstepGraph
     from hil_bridge import experiment
     from hil_bridge.scenario import load_scenario, run_points
 

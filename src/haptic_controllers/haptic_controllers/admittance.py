@@ -47,8 +47,9 @@ import numpy as np
 import scipy.linalg
 import scipy.signal
 
+from haptic_common.linalg import damped_pseudo_inverse
 from haptic_controllers.estimators import HapticControllerError
-from haptic_device_sim.arm import ArmModel, damped_pseudo_inverse
+from haptic_device_sim.arm import ArmModel
 
 __all__ = [
     'AdmittanceError',

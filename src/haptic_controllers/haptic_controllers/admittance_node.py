@@ -27,6 +27,16 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
+from haptic_common.ros_util import (
+    PUBLISHER_DEPTH,
+    TorqueCommand,
+    descriptor,
+    ns_to_stamp,
+    refuse_unnamed_parameters,
+    run_node,
+    stamp_to_ns,
+)
+from haptic_common.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, ExactTimeSync
 from haptic_controllers.admittance import (
     TERM_NAMES,
     AdmittanceController,
@@ -37,16 +47,6 @@ from haptic_controllers.admittance_model import SingleDofPlant, is_discrete_stab
 from haptic_controllers.passivity import arm_axis_models, seed_conditions
 from haptic_controllers.passivity_port import NodePassivity
 from haptic_device_sim.arm import JOINT_NAMES, ArmModel
-from haptic_device_sim.ros_util import (
-    PUBLISHER_DEPTH,
-    TorqueCommand,
-    descriptor,
-    ns_to_stamp,
-    refuse_unnamed_parameters,
-    run_node,
-    stamp_to_ns,
-)
-from haptic_device_sim.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, ExactTimeSync
 
 __all__ = ['AdmittanceNode', 'main', 'NODE_NAME']
 

@@ -53,6 +53,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import optimize
 
+from haptic_common.linalg import damped_pseudo_inverse
 from haptic_controllers.estimators import (
     ButterworthLowPass,
     EstimatorError,
@@ -60,7 +61,7 @@ from haptic_controllers.estimators import (
     HapticControllerError,
 )
 from haptic_controllers.isotropic import FORCE_LOOP_VARIANTS, ForceLoopError, build_force_loop
-from haptic_device_sim.arm import ArmModel, damped_pseudo_inverse
+from haptic_device_sim.arm import ArmModel
 
 __all__ = [
     'VARIANTS',

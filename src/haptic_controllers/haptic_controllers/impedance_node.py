@@ -2,7 +2,7 @@
 
 Subscribes ``/joint_states``, ``/virtual_env/wrench``, ``/force_sensor/wrench`` and
 ``/virtual_env/state``; the inputs the current ``variant`` needs are synchronised by exact stamp
-(``haptic_device_sim.timing.ExactTimeSync``), and when all of one stamp have arrived the torque
+(``haptic_common.timing.ExactTimeSync``), and when all of one stamp have arrived the torque
 is computed and published on ``/torque_cmd`` (sensor_msgs/JointState, effort, same stamp) with the
 controller's state on ``~/state`` (haptic_msgs/ControllerState). Purely event-driven: no timer in
 the loop path, so it runs in lockstep with the simulated device.
@@ -23,6 +23,16 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
+from haptic_common.ros_util import (
+    PUBLISHER_DEPTH,
+    TorqueCommand,
+    descriptor,
+    ns_to_stamp,
+    refuse_unnamed_parameters,
+    run_node,
+    stamp_to_ns,
+)
+from haptic_common.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, ExactTimeSync
 from haptic_controllers.impedance import (
     INERTIA_REDUCTION_MODES,
     JOINT_STATES,
@@ -38,16 +48,6 @@ from haptic_controllers.impedance import (
 )
 from haptic_controllers.passivity_port import NodePassivity
 from haptic_device_sim.arm import JOINT_NAMES, ArmModel
-from haptic_device_sim.ros_util import (
-    PUBLISHER_DEPTH,
-    TorqueCommand,
-    descriptor,
-    ns_to_stamp,
-    refuse_unnamed_parameters,
-    run_node,
-    stamp_to_ns,
-)
-from haptic_device_sim.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, ExactTimeSync
 
 __all__ = ['ImpedanceNode', 'main']
 

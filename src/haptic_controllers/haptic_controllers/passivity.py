@@ -37,8 +37,9 @@ from fractions import Fraction
 import numpy as np
 import scipy.signal
 
+from haptic_common.linalg import damped_pseudo_inverse
 from haptic_controllers.estimators import HapticControllerError
-from haptic_device_sim.arm import ArmModel, damped_pseudo_inverse
+from haptic_device_sim.arm import ArmModel
 
 __all__ = [
     'AxisModel',

@@ -12,9 +12,9 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from sensor_msgs.msg import JointState
 
+from haptic_common.ros_util import descriptor
 from haptic_controllers.tdpa import DEFAULT_DAMPING_MAX, PassivityState, PortPassivity, TdpaError
 from haptic_device_sim.arm import JOINT_NAMES
-from haptic_device_sim.ros_util import descriptor
 
 __all__ = ['NodePassivity']
 

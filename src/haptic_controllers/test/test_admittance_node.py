@@ -9,10 +9,10 @@ from haptic_msgs.msg import ControllerState, VirtualEnvState
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
+from haptic_common.ros_util import load_params_file, ns_to_stamp, stamp_to_ns
+from haptic_common.testing import NodeHarness
 from haptic_controllers.admittance_node import AdmittanceNode
 from haptic_device_sim.arm import ArmModel
-from haptic_device_sim.ros_util import load_params_file, ns_to_stamp, stamp_to_ns
-from haptic_device_sim.testing import NodeHarness
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'admittance.yaml'
 MS = 1_000_000

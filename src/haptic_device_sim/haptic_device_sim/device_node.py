@@ -40,11 +40,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from haptic_device_sim.arm import JOINT_NAMES, TOOL_FRAME, ArmModel
-from haptic_device_sim.device import DeviceConfig, DeviceSimulator
-from haptic_device_sim.errors import DeviceSimError
-from haptic_device_sim.operator import PROFILES
-from haptic_device_sim.ros_util import (
+from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
     descriptor,
     refuse_unnamed_parameters,
@@ -52,7 +48,11 @@ from haptic_device_sim.ros_util import (
     set_stamp,
     stamp_to_ns,
 )
-from haptic_device_sim.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, period_ns
+from haptic_common.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, period_ns
+from haptic_device_sim.arm import JOINT_NAMES, TOOL_FRAME, ArmModel
+from haptic_device_sim.device import DeviceConfig, DeviceSimulator
+from haptic_device_sim.errors import DeviceSimError
+from haptic_device_sim.operator import PROFILES
 
 __all__ = ['DeviceNode', 'main']
 
@@ -200,7 +200,7 @@ class DeviceNode(Node):
         self.pause_at: int | None = None
         self._pending: list[JointState] = []
         # Lockstep: called with the stamp of each sample before it is published (the in-process
-        # graph's shared simulated clock, haptic_device_sim.shared_clock).
+        # graph's shared simulated clock, haptic_common.shared_clock).
         self.clock_listeners: list = []
         self._make_messages()
         if self.get_parameter('autostart').value:

@@ -12,12 +12,12 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from haptic_common.lockstep import LockstepGraph
+from haptic_common.ros_util import load_params_file, stamp_to_ns
+from haptic_common.testing import private_context
 from haptic_device_sim.device import DeviceSimulator
 from haptic_device_sim.device_node import DeviceNode
 from haptic_device_sim.errors import DeviceSimError
-from haptic_device_sim.lockstep import LockstepGraph
-from haptic_device_sim.ros_util import load_params_file, stamp_to_ns
-from haptic_device_sim.testing import private_context
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'device.yaml'
 TAU = (1.0, 0.1)

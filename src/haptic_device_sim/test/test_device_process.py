@@ -12,8 +12,8 @@ import pytest
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from haptic_device_sim.ros_util import stamp_to_ns
-from haptic_device_sim.testing import NodeHarness, RosProcess, installed
+from haptic_common.ros_util import stamp_to_ns
+from haptic_common.testing import NodeHarness, RosProcess, installed
 
 START_TIMEOUT_S = 60.0
 SAMPLES = 20

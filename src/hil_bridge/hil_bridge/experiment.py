@@ -12,7 +12,7 @@ Commands::
 
 In-process (default) every node (device, force_sensor, virtual_env, the controller, torque_guard,
 recorder) lives in one process and is spun by one EventsExecutor in lockstep
-(:class:`haptic_device_sim.lockstep.LockstepGraph`): results do not depend on the machine.
+(:class:`haptic_common.lockstep.LockstepGraph`): results do not depend on the machine.
 ``--processes`` starts each node as its own process from its installed executable
 (``<prefix>/lib/<pkg>/<exe>`` found through the ament index, which is what ``ros2 run`` does) with
 a generated params file, then starts the device with its ``~/start`` service. ``--realtime`` runs
@@ -126,7 +126,7 @@ def _share(package: str) -> Path | None:
 
 def shipped_params(node: str) -> dict[str, Any]:
     """The parameters the shipped ``config/<node>.yaml`` gives ``node`` (flattened names)."""
-    from haptic_device_sim.ros_util import load_params_file
+    from haptic_common.ros_util import load_params_file
 
     package, _, filename = NODES[node]
     share = _share(package)
@@ -276,8 +276,8 @@ def run_in_process(point: RunPoint, bag: Path, realtime: bool = False,
 
     ``record=False`` leaves the recorder out (benchmarks only: nothing to analyse then).
     """
-    from haptic_device_sim.isolation import isolated_context
-    from haptic_device_sim.lockstep import LockstepGraph
+    from haptic_common.isolation import isolated_context
+    from haptic_common.lockstep import LockstepGraph
 
     params = graph_params(point, realtime)
     if not realtime and 'command_timeout' not in point.params.get('haptic_device', {}):
@@ -374,7 +374,7 @@ def run_processes(point: RunPoint, bag: Path, realtime: bool = False,
     from rclpy.executors import SingleThreadedExecutor
     from std_srvs.srv import Trigger
 
-    from haptic_device_sim.isolation import init_context, process_environ, reserve_domain
+    from haptic_common.isolation import init_context, process_environ, reserve_domain
 
     params = graph_params(point, realtime)
     params['recorder'] = _recorder_params(bag, realtime)

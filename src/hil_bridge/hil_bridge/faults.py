@@ -109,7 +109,7 @@ def _make_injector(ctx):
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
-    from haptic_device_sim.ros_util import stamp_to_ns
+    from haptic_common.ros_util import stamp_to_ns
 
     types = {'sensor_msgs/msg/JointState': JointState,
              'geometry_msgs/msg/WrenchStamped': WrenchStamped,
@@ -187,8 +187,8 @@ def run_fault(fault: str | None, out: Path | None = None, n_samples: int = 400,
     from sensor_msgs.msg import JointState
     from std_srvs.srv import SetBool
 
-    from haptic_device_sim.isolation import isolated_context
-    from haptic_device_sim.lockstep import LockstepGraph
+    from haptic_common.isolation import isolated_context
+    from haptic_common.lockstep import LockstepGraph
     from hil_bridge.experiment import _node_classes, _overrides, _recorder_params, graph_params
 
     case = next((f for f in FAULTS if f.name == fault), None)
@@ -554,9 +554,9 @@ def run_udp_fault(fault: str | None, n_samples: int = 300, k0: int = 150, length
 
     from rclpy.parameter import Parameter
 
+    from haptic_common.isolation import isolated_context
+    from haptic_common.lockstep import LockstepGraph
     from haptic_device_sim.device import DeviceSimulator
-    from haptic_device_sim.isolation import isolated_context
-    from haptic_device_sim.lockstep import LockstepGraph
     from hil_bridge.experiment import _node_classes, _overrides, graph_params
     from hil_bridge.udp_protocol import StateFrame, encode_state
     from hil_bridge.udp_rig_node import UdpRigNode

@@ -101,7 +101,7 @@ def _monitor(ctx, depth: int = 1000):
     from haptic_msgs.msg import GuardStatus, LoopTiming
     from sensor_msgs.msg import JointState
 
-    from haptic_device_sim.ros_util import stamp_to_ns
+    from haptic_common.ros_util import stamp_to_ns
 
     node = rclpy.create_node('fault_monitor', context=ctx)
     rec: dict[str, list] = {'joints': [], 'timing': [], 'status': []}
@@ -121,8 +121,8 @@ def run_realtime_fault(fault: str | None, duration_s: float = 3.0, t_fault_s: fl
     """The point in realtime, in process, with one fault over ``[t_fault_s, +length_s)`` wall s."""
     from std_srvs.srv import SetBool
 
-    from haptic_device_sim.isolation import isolated_context
-    from haptic_device_sim.lockstep import LockstepGraph
+    from haptic_common.isolation import isolated_context
+    from haptic_common.lockstep import LockstepGraph
     from hil_bridge.experiment import _node_classes, _overrides, graph_params
 
     if fault is not None and fault not in REALTIME_FAULTS:
@@ -248,7 +248,7 @@ def run_process_fault(fault: str | None, n_samples: int = 300, k0: int = 150, le
     from rclpy.executors import SingleThreadedExecutor
     from std_srvs.srv import SetBool, Trigger
 
-    from haptic_device_sim.isolation import init_context, process_environ, reserve_domain
+    from haptic_common.isolation import init_context, process_environ, reserve_domain
     from hil_bridge.experiment import (
         NODES,
         ScenarioError,

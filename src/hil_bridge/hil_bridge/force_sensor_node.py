@@ -34,8 +34,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from haptic_device_sim.arm import BASE_FRAME, JOINT_NAMES
-from haptic_device_sim.ros_util import (
+from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
     descriptor,
     refuse_unnamed_parameters,
@@ -43,7 +42,8 @@ from haptic_device_sim.ros_util import (
     set_stamp,
     stamp_to_ns,
 )
-from haptic_device_sim.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, ExactTimeSync
+from haptic_common.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, ExactTimeSync
+from haptic_device_sim.arm import BASE_FRAME, JOINT_NAMES
 from hil_bridge.butterworth import (
     MAX_FILTER_ORDER,
     ButterworthLowPass,

@@ -13,7 +13,7 @@ map scenario (shipped ones in ``share/hil_bridge/maps/``) over its grid, once pe
   position along ``direction``.
 
 Every point is a lockstep run of the whole graph (device, force sensor, virtual environment, the
-controller, torque guard) in its own :func:`haptic_device_sim.isolation.isolated_context`, without
+controller, torque guard) in its own :func:`haptic_common.isolation.isolated_context`, without
 a recorder: the device's ground truth is probed (:meth:`LockstepGraph.probe`) and the run is
 classified by :func:`hil_bridge.stability.classify_run`. Points run on a local process pool
 (``--workers``, default: the cores) or on a Dask cluster (``--dask tcp://host:8786``); each
@@ -403,8 +403,8 @@ def run_map_point(task: dict[str, Any]) -> dict[str, Any]:
     from geometry_msgs.msg import WrenchStamped
     from haptic_msgs.msg import DeviceGroundTruth
 
-    from haptic_device_sim.isolation import isolated_context
-    from haptic_device_sim.lockstep import LockstepGraph
+    from haptic_common.isolation import isolated_context
+    from haptic_common.lockstep import LockstepGraph
     from hil_bridge.experiment import _node_classes, _overrides
     from hil_bridge.stability import StabilityError, classify_run, saturation_samples_of
 

@@ -33,7 +33,7 @@ from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
-from haptic_device_sim.ros_util import descriptor, refuse_unnamed_parameters, run_node
+from haptic_common.ros_util import descriptor, refuse_unnamed_parameters, run_node
 from hil_bridge.recorder import (
     DEFAULT_TOPICS,
     STAMPED_TYPES,

@@ -22,8 +22,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 
-from haptic_device_sim.arm import JOINT_NAMES
-from haptic_device_sim.ros_util import (
+from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
     descriptor,
     ns_to_stamp,
@@ -32,7 +31,8 @@ from haptic_device_sim.ros_util import (
     set_stamp,
     stamp_to_ns,
 )
-from haptic_device_sim.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE
+from haptic_common.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE
+from haptic_device_sim.arm import JOINT_NAMES
 from hil_bridge.butterworth import SignalLayerError
 from hil_bridge.torque_guard import (
     DEFAULT_WATCHDOG_TIMEOUT_SAMPLES,

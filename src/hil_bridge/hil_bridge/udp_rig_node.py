@@ -24,7 +24,7 @@ while it owes a frame (a realtime target always; a lockstep target once its newe
 answered, counted from that answer) the loop stops safely: a disabling command (enable = 0,
 D/A at zero) is sent, the status turns to ERROR, and nothing is published until ``~/start`` is
 called again. On shutdown the same disabling command is sent. The node also offers what
-:class:`haptic_device_sim.lockstep.LockstepGraph` needs of a device (``start()``, ``k``,
+:class:`haptic_common.lockstep.LockstepGraph` needs of a device (``start()``, ``k``,
 ``pause_at``, ``resume()``, ``pending_command``).
 
 A receiver thread blocks on the socket and publishes; commands are sent from the executor.
@@ -46,8 +46,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from haptic_device_sim.arm import JOINT_NAMES, TOOL_FRAME
-from haptic_device_sim.ros_util import (
+from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
     descriptor,
     ns_to_stamp,
@@ -55,7 +54,8 @@ from haptic_device_sim.ros_util import (
     run_node,
     stamp_to_ns,
 )
-from haptic_device_sim.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE
+from haptic_common.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE
+from haptic_device_sim.arm import JOINT_NAMES, TOOL_FRAME
 from hil_bridge.butterworth import SignalLayerError
 from hil_bridge.udp_protocol import (
     FLAG_ENABLE,

@@ -320,9 +320,9 @@ class SimTarget:
 
 def device_config_from_params_file(path: str | None, node_name: str = 'haptic_device'):
     """DeviceConfig of a device params file (the parameters device_node would be given)."""
+    from haptic_common.ros_util import load_params_file
     from haptic_device_sim.device import DeviceConfig
     from haptic_device_sim.device_node import _PARAMS  # parameter name -> DeviceConfig field
-    from haptic_device_sim.ros_util import load_params_file
 
     config = DeviceConfig()
     if not path:

@@ -19,7 +19,7 @@ Every other section of the file is a node's, as for ``ros2 run``; it is merged o
 shipped ``config/<node>.yaml`` (the values the per-node executables start from), so the file need
 only say what differs. The clock mode is the device's (``haptic_device.clock_mode``; a UDP rig
 follows its target). In lockstep the nodes' simulated clocks are set by the device directly
-(:mod:`haptic_device_sim.shared_clock`), not over ``/clock``.
+(:mod:`haptic_common.shared_clock`), not over ``/clock``.
 
 SIGINT or SIGTERM: the guard sends its final zero-torque command and waits until every subscriber
 (the device or the rig) acknowledged it, the executor runs a little longer so the device takes it,
@@ -46,8 +46,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
-from haptic_device_sim.ros_util import descriptor, load_params_file
-from haptic_device_sim.shared_clock import SharedSimClock
+from haptic_common.ros_util import descriptor, load_params_file
+from haptic_common.shared_clock import SharedSimClock
 
 __all__ = ['DEVICES', 'CONTROLLERS', 'Workstation', 'main', 'params_files']
 

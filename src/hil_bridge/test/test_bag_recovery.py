@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
 
-from haptic_device_sim.ros_util import ns_to_stamp
-from haptic_device_sim.testing import NodeHarness, RosProcess, installed
+from haptic_common.ros_util import ns_to_stamp
+from haptic_common.testing import NodeHarness, RosProcess, installed
 from hil_bridge.analysis import AnalysisError, load_bag
 from hil_bridge.bag_recovery import RecoveryError, recover_bag
 from hil_bridge.recorder import CHUNK_PERIOD_S, BagRecorder, haptic_typestore

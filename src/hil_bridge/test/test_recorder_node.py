@@ -8,8 +8,8 @@ import pytest
 import yaml
 from rclpy.parameter import Parameter
 
-from haptic_device_sim.ros_util import load_params_file
-from haptic_device_sim.testing import private_context
+from haptic_common.ros_util import load_params_file
+from haptic_common.testing import private_context
 from hil_bridge.recorder import DEFAULT_TOPICS
 from hil_bridge.recorder_node import RecorderNode
 

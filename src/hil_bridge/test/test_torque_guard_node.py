@@ -12,8 +12,8 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 
-from haptic_device_sim.ros_util import load_params_file, ns_to_stamp, stamp_to_ns
-from haptic_device_sim.testing import NodeHarness, RosProcess
+from haptic_common.ros_util import load_params_file, ns_to_stamp, stamp_to_ns
+from haptic_common.testing import NodeHarness, RosProcess
 from hil_bridge.torque_guard_node import TorqueGuardNode
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'torque_guard.yaml'

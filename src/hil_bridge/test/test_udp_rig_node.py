@@ -12,8 +12,8 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from haptic_device_sim.ros_util import ns_to_stamp, stamp_to_ns
-from haptic_device_sim.testing import NodeHarness
+from haptic_common.ros_util import ns_to_stamp, stamp_to_ns
+from haptic_common.testing import NodeHarness
 from hil_bridge.udp_protocol import (
     FLAG_ENABLE,
     FLAG_LOCKSTEP,

@@ -15,11 +15,11 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
+from haptic_common.lockstep import LockstepGraph
+from haptic_common.ros_util import load_params_file
+from haptic_common.testing import private_context
 from haptic_device_sim.arm import ArmModel
 from haptic_device_sim.device_node import DeviceNode
-from haptic_device_sim.lockstep import LockstepGraph
-from haptic_device_sim.ros_util import load_params_file
-from haptic_device_sim.testing import private_context
 from hil_bridge.force_sensor_node import ForceSensorNode
 from virtual_env.models import zoh_second_order
 from virtual_env.ve_node import VirtualEnvNode

@@ -10,9 +10,9 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from haptic_common.ros_util import load_params_file, ns_to_stamp, stamp_to_ns
+from haptic_common.testing import NodeHarness
 from haptic_device_sim.arm import ArmModel
-from haptic_device_sim.ros_util import load_params_file, ns_to_stamp, stamp_to_ns
-from haptic_device_sim.testing import NodeHarness
 from virtual_env.models import zoh_second_order
 from virtual_env.ve_node import VirtualEnvNode
 

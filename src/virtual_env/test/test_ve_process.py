@@ -12,9 +12,9 @@ import pytest
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
+from haptic_common.ros_util import ns_to_stamp, stamp_to_ns
+from haptic_common.testing import NodeHarness, RosProcess, installed
 from haptic_device_sim.arm import ArmModel
-from haptic_device_sim.ros_util import ns_to_stamp, stamp_to_ns
-from haptic_device_sim.testing import NodeHarness, RosProcess, installed
 
 ARM = ArmModel()
 K = 200.0   # ve.yaml

@@ -35,8 +35,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from haptic_device_sim.arm import BASE_FRAME, JOINT_NAMES, ArmModel
-from haptic_device_sim.ros_util import (
+from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
     descriptor,
     ns_to_stamp,
@@ -45,7 +44,8 @@ from haptic_device_sim.ros_util import (
     set_stamp,
     stamp_to_ns,
 )
-from haptic_device_sim.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, ExactTimeSync
+from haptic_common.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, ExactTimeSync
+from haptic_device_sim.arm import BASE_FRAME, JOINT_NAMES, ArmModel
 from virtual_env.environment import ToolSample, VirtualEnvironment
 from virtual_env.models import colgate_passivity_damping
 from virtual_env.params import MODELS, VirtualEnvError, VirtualEnvParameterError, VirtualEnvParams

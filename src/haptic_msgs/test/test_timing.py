@@ -1,6 +1,6 @@
 """Sample stamps: integer-ns periods, exact for the thesis' sample rates (section 5.4.4)."""
 
-from haptic_device_sim.timing import period_ns, sample_stamp_ns
+from haptic_common.timing import period_ns, sample_stamp_ns
 
 
 def test_stamp_periods_are_exact_for_the_thesis_rates():

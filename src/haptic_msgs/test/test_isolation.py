@@ -12,8 +12,8 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from std_msgs.msg import Int32
 
-from haptic_device_sim import isolation
-from haptic_device_sim.isolation import (
+from haptic_common import isolation
+from haptic_common.isolation import (
     IsolationError,
     init_context,
     isolated_context,
@@ -40,7 +40,7 @@ def test_a_lease_held_by_another_process_is_not_given_out(tmp_path, monkeypatch)
     holder = subprocess.Popen(
         [sys.executable, '-c',
          'import sys, time\n'
-         'from haptic_device_sim import isolation\n'
+         'from haptic_common import isolation\n'
          'isolation.LEASED_DOMAINS = range(9, 10)\n'
          f'lease = isolation.reserve_domain({str(tmp_path)!r})\n'
          'print(lease.domain_id, flush=True)\n'

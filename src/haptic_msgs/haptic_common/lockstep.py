@@ -13,8 +13,8 @@ Usage::
 
     import rclpy
     from haptic_device_sim.device_node import DeviceNode
-    from haptic_device_sim.lockstep import LockstepGraph
-    from haptic_device_sim.ros_util import load_params_file
+    from haptic_common.lockstep import LockstepGraph
+    from haptic_common.ros_util import load_params_file
     from sensor_msgs.msg import JointState
 
     ctx = rclpy.Context()
@@ -45,9 +45,8 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-from haptic_device_sim.errors import DeviceSimError
-from haptic_device_sim.ros_util import stamp_to_ns
-from haptic_device_sim.shared_clock import SharedSimClock
+from haptic_common.ros_util import stamp_to_ns
+from haptic_common.shared_clock import SharedSimClock
 
 __all__ = ['LockstepError', 'LockstepGraph', 'message_stamp_ns']
 
@@ -65,7 +64,7 @@ except ImportError:  # pragma: no cover - older rclpy
     EventsExecutor = None
 
 
-class LockstepError(DeviceSimError):
+class LockstepError(ValueError):
     """The graph could not be matched or did not advance in time."""
 
 
@@ -89,7 +88,7 @@ class LockstepGraph:
         context: the rclpy context the nodes were created in (default: the first node's).
         events_executor: use the EventsExecutor when available (else SingleThreadedExecutor).
         share_clock: set the sim-time clocks of the nodes from the device directly instead of
-            over ``/clock`` (:mod:`haptic_device_sim.shared_clock`; same times, fewer deliveries).
+            over ``/clock`` (:mod:`haptic_common.shared_clock`; same times, fewer deliveries).
     """
 
     def __init__(
@@ -135,7 +134,7 @@ class LockstepGraph:
         for node in self.nodes:
             if hasattr(node, 'start') and hasattr(node, 'resume') and hasattr(node, 'k'):
                 return node
-        raise LockstepError('the graph has no device node (haptic_device_sim DeviceNode)')
+        raise LockstepError('the graph has no device node (DeviceNode or UdpRigNode)')
 
     def probe(self, topic: str, msg_type: type) -> list[tuple[int, Any]]:
         """Record every message of ``topic``: returns the list ``[(stamp_ns, msg), ...]`` it fills.

@@ -2,7 +2,7 @@
 
 With ``use_sim_time`` every node's ``TimeSource`` subscribes to ``/clock``: in a graph of five
 nodes each sample then costs one publication and five deliveries only to move the nodes' clocks.
-When the device and its nodes share one process (a :class:`~haptic_device_sim.lockstep.
+When the device and its nodes share one process (a :class:`~haptic_common.lockstep.
 LockstepGraph`, the ``workstation`` executable), :class:`SharedSimClock` takes the nodes' clock
 subscriptions away and sets their ROS clocks to the device's stamp when the device publishes a
 sample, in the same order as before (``/clock`` of sample k is published before the sample's

@@ -12,13 +12,13 @@ Free of pytest and of module-level state:
   as ``ros2 run`` starts it (``<prefix>/lib/<package>/<exe> --ros-args --params-file ...``), with
   its output captured, and stopped with a signal (:meth:`RosProcess.stop`).
 * :func:`private_context`: just a private, initialised context (for tests that build their own
-  graph, e.g. with :class:`haptic_device_sim.lockstep.LockstepGraph`).
+  graph, e.g. with :class:`haptic_common.lockstep.LockstepGraph`).
 
 A failed wait raises ``AssertionError`` with a message, so a test fails (not errors) on it.
 
 Usage, a node test::
 
-    from haptic_device_sim.testing import NodeHarness
+    from haptic_common.testing import NodeHarness
 
     class Harness(NodeHarness):
         def setup(self, overrides=()):
@@ -39,7 +39,7 @@ Usage, a node test::
 An installed executable against a probe node::
 
     import pytest
-    from haptic_device_sim.testing import NodeHarness, RosProcess, installed
+    from haptic_common.testing import NodeHarness, RosProcess, installed
 
     exe, config = installed('virtual_env', 've_node', 'config/ve.yaml', on_missing=pytest.skip)
     with RosProcess(exe, params_file=config) as proc:
@@ -69,7 +69,7 @@ from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.subscription import Subscription
 
-from haptic_device_sim.isolation import isolated_context
+from haptic_common.isolation import isolated_context
 
 __all__ = ['NodeHarness', 'Received', 'RosProcess', 'installed', 'private_context']
 
@@ -78,7 +78,7 @@ __all__ = ['NodeHarness', 'Received', 'RosProcess', 'installed', 'private_contex
 def private_context() -> Iterator[Context]:
     """A new ``rclpy.Context``, initialised, shut down when the block ends.
 
-    Its discovery is off (:func:`haptic_device_sim.isolation.isolated_context`): the nodes created
+    Its discovery is off (:func:`haptic_common.isolation.isolated_context`): the nodes created
     in it hear each other and no other graph on this machine or network.
 
     Usage, a pytest fixture::

@@ -1,0 +1,33 @@
+"""Tests of the damped Jacobian inverse (Nakamura and Hanafusa 1986, damped least squares)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from haptic_common.linalg import damped_pseudo_inverse
+
+
+def test_plain_inverse_away_from_the_singularity() -> None:
+    jac = np.array([[0.3, -0.1], [0.2, 0.4]])
+    inv, damped = damped_pseudo_inverse(jac, sigma_min=0.01, damping=0.01)
+    assert not damped
+    np.testing.assert_allclose(inv @ jac, np.eye(2), atol=1e-12)
+
+
+def test_damped_least_squares_below_sigma_min() -> None:
+    # J^T (J J^T + lambda^2 I)^-1 with lambda^2 = (1 - (s/sigma_min)^2) damping^2.
+    jac = np.array([[1.0, 0.0], [0.0, 0.005]])
+    inv, damped = damped_pseudo_inverse(jac, sigma_min=0.01, damping=0.02)
+    lam2 = (1.0 - 0.5**2) * 0.02**2
+    assert damped
+    np.testing.assert_allclose(inv, np.diag([1.0 / (1.0 + lam2), 0.005 / (0.005**2 + lam2)]),
+                               rtol=1e-12)
+
+
+def test_bounded_at_the_singularity() -> None:
+    inv, damped = damped_pseudo_inverse(np.array([[1.0, 1.0], [1.0, 1.0]]), 0.01, 0.01)
+    assert damped
+    assert np.all(np.isfinite(inv))
+    # At s = 0 the gain along the singular direction is 0 and the largest gain is bounded.
+    assert np.linalg.norm(inv, 2) == pytest.approx(2.0 / (4.0 + 1e-4), rel=1e-9)
