@@ -9,12 +9,12 @@ Figures (printed with -s; Keemink et al. 2018 = Keemink et al. 2018):
 
 * pure virtual damping b_v = 40 Ns/m (m_v = 0.05 kg): at constant speed F / v = b_v; the same
   with the virtual environment's M-B-K object as the virtual dynamics (virtual_env in the graph);
-* pure virtual stiffness k_v = 200 N/m (m_v = 0.2 kg): the apparent stiffness is the seed's
+* pure virtual stiffness k_v = 200 N/m (m_v = 0.2 kg): the apparent stiffness is Keemink et al.'s
   k_app = (1/k_v + 1/k_i)^-1 (section 5.4), about 9 % below k_v with Table 1's k_i = 2000 N/m
   and 2 % below with k_i = 10000 N/m;
 * virtual inertia m_v = 2 kg (Table 1) along y, where the arm's Cartesian inertia is 6.79 kg:
   apparent inertia at 1 Hz with feedback only and with the feed-forward of guideline 1, against
-  the single-DOF discrete model of the seed with the arm's inertia.
+  the single-DOF discrete model of Keemink et al. 2018 with the arm's inertia.
 """
 
 from pathlib import Path
@@ -172,7 +172,7 @@ def test_pure_virtual_stiffness(k_i):
     k_rendered = -w * z.imag
     expected = k_app(AxisModel(k_v=k_v, k_i=k_i))
     print(f'\npure stiffness (k_i = {k_i:g} N/m): k_v = {k_v} N/m, rendered {k_rendered:.1f} N/m '
-          f'(error {k_rendered / k_v - 1.0:+.2%}); seed k_app = (1/k_v + 1/k_i)^-1 = '
+          f'(error {k_rendered / k_v - 1.0:+.2%}); Keemink et al. k_app = (1/k_v + 1/k_i)^-1 = '
           f'{expected:.1f} N/m (rendered vs k_app {k_rendered / expected - 1.0:+.2%}); '
           f'in-phase part {z.real:.2f} Ns/m')
     assert k_rendered == pytest.approx(expected, rel=0.03)
@@ -184,8 +184,8 @@ def test_virtual_inertia_below_the_arms():
     # m_v = 2 kg along y, where the arm's Cartesian inertia at q0 is 6.79 kg (the hand's 1 kg is
     # beyond the sensor, part of the operator). The operator moves its hand 10 mm along y at
     # 1 Hz; apparent inertia Im{Z}/w and damping Re{Z}. Compared with the single-DOF discrete
-    # model of the seed (m_r = Lambda_yy, b_r = (J^-T B J^-1)_yy, m_ps = 0, the force sensor's
-    # 2nd-order 20 Hz Butterworth), feedback only and with guideline 1's feed-forward.
+    # model of Keemink et al. 2018 (m_r = Lambda_yy, b_r = (J^-T B J^-1)_yy, m_ps = 0, the force
+    # sensor's 2nd-order 20 Hz Butterworth), feedback only and with guideline 1's feed-forward.
     m_v, freq = 2.0, 1.0
     w = 2.0 * np.pi * freq
     lam_yy = ARM.cartesian_inertia(Q0)[1, 1]
@@ -223,8 +223,8 @@ def test_virtual_inertia_below_the_arms():
     (m_fb, st_fb), (m_ff, st_ff) = found.values()
     # Feed-forward brings the rendered inertia closer to m_v (guideline 1).
     assert abs(m_ff - m_v) < abs(m_fb - m_v)
-    # The node's passivity report (seed eqs 7-10, y axis with the arm's inertia): feedback only
-    # violates eqs 7 and 8; the feed-forward case meets eqs 9 and 10.
+    # The node's passivity report (Keemink et al. 2018, eqs 7-10, y axis with the arm's inertia):
+    # feedback only violates eqs 7 and 8; the feed-forward case meets eqs 9 and 10.
     c_fb, c_ff = conditions(st_fb), conditions(st_ff)
     assert not c_fb['y.eq7_c_m1'] and not c_fb['y.eq8_c_m2']
     assert c_ff['y.eq9_g1'] and c_ff['y.eq10_g2']

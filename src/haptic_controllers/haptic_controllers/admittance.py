@@ -1,4 +1,4 @@
-"""Admittance control of the 2-link arm: the framework of Keemink, van der Kooij & Stienen 2018.
+"""Admittance control of the 2-link arm: the framework of Keemink et al. 2018.
 
 Keemink et al. 2018 (IJRR 2018), Fig. 4 and Appendix 2. The hand's force on the device ``F_hand``
 (the
@@ -18,12 +18,12 @@ Jacobian ``qd_d = J^+ v_ref``. The joint velocity loop is
     C_fb = k_p + k_i / s + k_d s / (tau_d s + 1),      C_ff = mu_ff s + beta_ff,
 
 i.e. eq 6 (PI, with the band-limited D term of guideline 6) and the feed-forward of guideline 1,
-with Cartesian gains (the seed's units, Ns/m and N/m) so that the joint gain matrices are
-``J^T k J``. The integral term is accumulated as a joint torque and frozen while a joint's torque
-is at its limit and the increment would push it further (anti-windup, conditional
-integration). Every option defaults to the seed's baseline (Table 1: ``m_v = 2 kg``,
-``k_p = 100 Ns/m``, ``k_i = 2000 N/m``, no feed-forward, no filter, no compensation, no lead,
-no D term). The arm is direct drive:
+with Cartesian gains (the units of Keemink et al. 2018, Ns/m and N/m) so that the joint gain
+matrices are ``J^T k J``. The integral term is accumulated as a joint torque and frozen while a
+joint's torque is at its limit and the increment would push it further (anti-windup, conditional
+integration). Every option defaults to the baseline of Keemink et al. 2018 (Table 1:
+``m_v = 2 kg``, ``k_p = 100 Ns/m``, ``k_i = 2000 N/m``, no feed-forward, no filter, no
+compensation, no lead, no D term). The arm is direct drive:
 transmission ratio ``k_r = 1``.
 
 Discretisation (sample period ``T``), shared with :mod:`haptic_controllers.admittance_model`:
@@ -174,7 +174,10 @@ class AdmittanceParams:
 def force_filter_coefficients(
     order: int, cutoff_hz: float, sample_rate: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Butterworth low-pass ``S_f = B_n^-1`` (seed section 6.2), bilinear; order 0: ``S_f = 1``."""
+    """Butterworth low-pass ``S_f = B_n^-1`` (Keemink et al. 2018, section 6.2), bilinear.
+
+    Order 0: ``S_f = 1``.
+    """
     if order == 0:
         return np.array([1.0]), np.array([1.0])
     b, a = scipy.signal.butter(int(order), float(cutoff_hz), btype='low', fs=float(sample_rate))
@@ -241,7 +244,9 @@ class LinearFilter:
 
 
 class VirtualDynamics:
-    """Virtual dynamics ``m_v xdd + b_v xd + k_v (x - x0) = F_in`` per axis (seed eq 4, App. 2).
+    """Virtual dynamics ``m_v xdd + b_v xd + k_v (x - x0) = F_in`` per axis.
+
+    Keemink et al. 2018, eq 4 and Appendix 2.
 
     Discretised exactly with the force held over the sample (zero-order hold):
     ``[x; v]_{k+1} = Phi [x; v]_k + Gamma F_k``. The velocity reference of sample k is the

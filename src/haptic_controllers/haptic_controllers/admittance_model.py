@@ -124,7 +124,9 @@ def discrete_poles(y: Rational) -> np.ndarray:
 
 
 def is_discrete_stable(params: AdmittanceParams, plant: SingleDofPlant, dt: float) -> bool:
-    """Uncoupled stability of the sampled loop (seed section 4.2, condition 1, in discrete time).
+    """Uncoupled stability of the sampled loop, in discrete time.
+
+    Keemink et al. 2018, section 4.2, condition 1.
 
     All poles of ``Y_a(z)`` inside the unit circle, or on it at ``z = 1`` (the free virtual
     inertia), with a relative tolerance of 1e-6.

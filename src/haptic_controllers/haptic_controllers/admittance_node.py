@@ -44,7 +44,7 @@ from haptic_controllers.admittance import (
     AdmittanceParams,
 )
 from haptic_controllers.admittance_model import SingleDofPlant, is_discrete_stable
-from haptic_controllers.passivity import arm_axis_models, seed_conditions
+from haptic_controllers.passivity import arm_axis_models, closed_form_conditions
 from haptic_controllers.passivity_port import NodePassivity
 from haptic_device_sim.arm import JOINT_NAMES, ArmModel
 
@@ -60,7 +60,7 @@ WARN_PERIOD_S = 1.0
 
 # ROS parameter -> (default, description, descriptor keywords). Per-axis values are [x, y].
 _LAW = {
-    'm_v': ([2.0, 2.0], 'virtual inertia per axis [kg] (> 0), seed eq 4', {}),
+    'm_v': ([2.0, 2.0], 'virtual inertia per axis [kg] (> 0), Keemink et al. 2018, eq 4', {}),
     'b_v': ([0.0, 0.0], 'virtual damping per axis [Ns/m] (>= 0), guideline 4', {}),
     'k_v': ([0.0, 0.0], 'virtual stiffness per axis [N/m] (>= 0), section 5.4', {}),
     'k_p': (100.0, 'proportional velocity gain [Ns/m] (>= 0), eq 6', {}),
@@ -261,7 +261,7 @@ class AdmittanceNode(Node):
                 self._discrete_stable = stable
         names, holds = [], []
         for i, (axis, model) in enumerate(zip(AXES, models, strict=True)):
-            for cond in seed_conditions(model):
+            for cond in closed_form_conditions(model):
                 names.append(f'{axis}.{cond.name}')
                 holds.append(cond.holds)
             names.append(f'{axis}.discrete_stable')

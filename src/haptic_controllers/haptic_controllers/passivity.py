@@ -3,14 +3,15 @@
 Keemink et al. 2018, section 4.2: a single-DOF LTI apparent admittance ``Y_a = N / D`` is passive
 iff it is
 stable and ``Re{Y_a(jw)} >= 0`` for all w, i.e. iff the even polynomial
-``Re{N(jw)} Re{D(jw)} + Im{N(jw)} Im{D(jw)}`` is non-negative; the seed demands, more strictly,
-that each of its coefficients is non-negative. This module gives
+``Re{N(jw)} Re{D(jw)} + Im{N(jw)} Im{D(jw)}`` is non-negative; Keemink et al. 2018 demand, more
+strictly, that each of its coefficients is non-negative. This module gives
 
 * :func:`continuous_admittance`: ``Y_a(s)`` of the single-DOF model (Fig. 4 / Appendix 2 with
   ideal sensors, ``k_r = 1``) for every option of the admittance law;
 * :func:`positive_real_coefficients` and :func:`is_positive_real`: the numerical test;
-* :func:`seed_conditions`: the seed's closed-form conditions (eqs 7-12, Table 2, Appendix 3)
-  that apply to the active options, each re-derived (see the notes on each condition);
+* :func:`closed_form_conditions`: the closed-form conditions of Keemink et al. 2018 (eqs 7-12,
+  Table 2, Appendix 3) that apply to the active options, each re-derived (see the notes on each
+  condition);
 * :func:`arm_axis_models`: the single-DOF robot of each Cartesian axis of the arm at a
   configuration (inertia from :class:`haptic_device_sim.arm.ArmModel`).
 
@@ -24,7 +25,7 @@ Re-derivations that differ from the extracted text (the tests check the forms us
   ``K_i b_v``; the condition ``b_v >= 0`` is the same.
 * The positive-real polynomial does not depend on ``m_ps`` in any of these cases.
 * Guideline 1: with the force gain acting on the measured force (as in Appendix 2 and in the
-  seed's ``m_app``), eqs 9 and 10 hold unchanged; Appendix 3's ``g_2`` is
+  ``m_app`` of Keemink et al.), eqs 9 and 10 hold unchanged; Appendix 3's ``g_2`` is
   ``(beta_ff - b_r) K_i m_v`` (eq 10 is ``g_2 / m_v``).
 """
 
@@ -50,7 +51,7 @@ __all__ = [
     'positive_real_coefficients',
     'is_positive_real',
     'is_stable',
-    'seed_conditions',
+    'closed_form_conditions',
     'm_app',
     'k_app',
     'arm_axis_models',
@@ -261,7 +262,9 @@ AXIS_FIELDS = (
 
 
 def continuous_admittance(m: AxisModel) -> Rational:
-    """``Y_a(s) = v / F_ext`` of the single-DOF model with every option (seed Appendix 2).
+    """``Y_a(s) = v / F_ext`` of the single-DOF model with every option.
+
+    Keemink et al. 2018, Appendix 2.
 
     ``(m_r + m_ps) s v + b_r v = F_ext + F_c``, ``F_m = S_f (F_ext - m_ps s v)``,
     ``v_d = Y_v (F_m + mu_c s v / (tau_c s + 1))``,
@@ -303,7 +306,7 @@ def positive_real_coefficients(y: Rational) -> np.ndarray:
 
 
 def is_stable(y: Rational) -> bool:
-    """Seed section 4.2, conditions 1 and 2 (on the reduced ``Y_a``).
+    """Keemink et al. 2018, section 4.2, conditions 1 and 2 (on the reduced ``Y_a``).
 
     No pole in the right half-plane; on the imaginary axis only a simple pole at ``s = 0`` with
     a positive residue (a free inertia).
@@ -380,14 +383,15 @@ def _active_options(m: AxisModel) -> list[str]:
     return opts
 
 
-def seed_conditions(m: AxisModel) -> list[Condition]:
-    """The seed's passivity conditions that apply to the model's active options.
+def closed_form_conditions(m: AxisModel) -> list[Condition]:
+    """The passivity conditions of Keemink et al. 2018 that apply to the model's active options.
 
     Without options (PI loop): Table 2 / Appendix 3 for the virtual elements present. With one
-    option and a pure virtual inertia (the setting the seed analyses each guideline in): that
+    option and a pure virtual inertia (the setting Keemink et al. analyse each guideline in): that
     guideline's conditions. With several options, or an option combined with virtual damping or
-    stiffness, the seed gives no closed form; then only ``m_v > 0`` and the numerical positive-real
-    test of :func:`continuous_admittance` (condition ``positive_real_numeric``) are returned.
+    stiffness, Keemink et al. give no closed form; then only ``m_v > 0`` and the numerical
+    positive-real test of :func:`continuous_admittance` (condition ``positive_real_numeric``) are
+    returned.
     Each condition is ``value >= 0``.
     """
     kp, ki, kd, br, mr, mv = m.k_p, m.k_i, m.k_d, m.b_r, m.m_r, m.m_v
@@ -434,7 +438,7 @@ def seed_conditions(m: AxisModel) -> list[Condition]:
             Condition(
                 'positive_real_numeric',
                 1.0 if is_positive_real(continuous_admittance(m)) else -1.0,
-                'section 4.2, Re{Y_a(jw)} >= 0 (no closed form in the seed for this combination)',
+                'section 4.2, Re{Y_a(jw)} >= 0 (no closed form in the paper for this combination)',
             )
         )
         return conds
@@ -523,7 +527,9 @@ def arm_axis_models(
     sigma_min: float = 0.02,
     damping: float = 0.02,
 ) -> list[AxisModel]:
-    """Single-DOF models of the x and y axes of the arm at ``q`` (seed's single-DOF form).
+    """Single-DOF models of the x and y axes of the arm at ``q``.
+
+    The single-DOF form of Keemink et al. 2018.
 
     ``m_r`` of axis i is the diagonal element of the Cartesian inertia ``(J I^-1 J^T)^-1``
     (the inertia felt along the axis while the other axis is held by its loop) and ``b_r`` the

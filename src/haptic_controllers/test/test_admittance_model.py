@@ -1,4 +1,4 @@
-"""Single-DOF discrete closed loop of Keemink et al. 2018 (Table 1 system) against the seed's
+"""Single-DOF discrete closed loop of Keemink et al. 2018 (Table 1 system) against the paper's
 analysis."""
 
 import numpy as np

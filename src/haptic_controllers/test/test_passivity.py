@@ -14,10 +14,10 @@ from haptic_controllers.admittance import AdmittanceParams
 from haptic_controllers.passivity import (
     AxisModel,
     arm_axis_models,
+    closed_form_conditions,
     continuous_admittance,
     is_positive_real,
     positive_real_coefficients,
-    seed_conditions,
 )
 from haptic_device_sim.arm import ArmModel
 
@@ -25,10 +25,10 @@ KP, KI, BR, MR = 100.0, 2000.0, 5.0, 10.0  # Table 1
 
 
 def conds(model):
-    return {c.name: c for c in seed_conditions(model)}
+    return {c.name: c for c in closed_form_conditions(model)}
 
 
-# (model, [(condition, power of w^2 it is the coefficient of, factor the seed divided by)])
+# (model, [(condition, power of w^2 it is the coefficient of, factor Keemink et al. divided by)])
 CASES = {
     'eq7_8_inertia': (AxisModel(), [('eq7_c_m1', 2, 'm_v'), ('eq8_c_m2', 1, 'm_v')]),
     'guideline4_damping': (
@@ -60,9 +60,9 @@ def test_closed_forms_are_the_positive_real_coefficients(case):
     found = conds(model)
     ratios = []
     for name, power, factor in table:
-        seed_value = found[name].value * (model.m_v if factor == 'm_v' else factor)
-        assert seed_value != 0.0
-        ratios.append(c[power] / seed_value)
+        paper_value = found[name].value * (model.m_v if factor == 'm_v' else factor)
+        assert paper_value != 0.0
+        ratios.append(c[power] / paper_value)
     # One positive common factor for all the coefficients of a case.
     assert ratios[0] > 0.0
     np.testing.assert_allclose(ratios, ratios[0], rtol=1e-9)
@@ -177,14 +177,14 @@ def test_mass_spring_damper_needs_damping(b_v, passive):
     # Table 2: a virtual spring with a virtual mass (m_v on the eq 7 bound) is passive only with
     # enough damping (lambda_2 >= 0); k_i = 0 keeps the K_i terms out.
     m = AxisModel(m_v=10.0, k_v=1000.0, k_i=0.0, b_v=b_v)
-    assert all(c.holds for c in seed_conditions(m)) == passive
+    assert all(c.holds for c in closed_form_conditions(m)) == passive
     assert conds(m)['table2_lambda2'].holds == passive
     assert is_positive_real(continuous_admittance(m)) == passive
 
 
 def test_combinations_fall_back_to_the_numerical_test():
     m = AxisModel(G_f=1.0, k_a=0.01)
-    names = [c.name for c in seed_conditions(m)]
+    names = [c.name for c in closed_form_conditions(m)]
     assert names == ['m_v_positive', 'positive_real_numeric']
 
 

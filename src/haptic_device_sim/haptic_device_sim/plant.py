@@ -13,7 +13,7 @@ as a point mass at the tool (``ArmModel.set_tool_payload``)::
 
 Each sample is integrated in ``substeps`` equal substeps of classical Runge-Kutta 4 on the smooth
 part, positions advanced with ``pinocchio.integrate``, followed by the Coulomb friction impulse
-(time-stepping friction in the style of Stewart & Trinkle 1996: the friction impulse of a substep
+(time-stepping friction in the style of Stewart and Trinkle 1996: the friction impulse of a substep
 is the one that stops the joint if it can, else the full ``tau_c h`` against the motion). Such a
 model sticks exactly at rest and does not chatter at any step size, unlike ``sign(qd)``.
 

@@ -171,7 +171,7 @@ class StrainGauge:
         self.noise_std_v = float(noise_std_v)
 
     def reset(self) -> None:
-        """Restart the noise sequence from the seed."""
+        """Restart the noise sequence from its seed (the ``seed`` parameter)."""
         self._rng = np.random.default_rng(self.seed)
         self._noise: list[float] = []
 

@@ -1,9 +1,9 @@
 # ez-width of admittance control (Keemink et al. 2018, section 4.3, Figs 6b, 8-12): the hand's
 # stiffness k_h x damping b_h at m_h = 1 kg for which the coupled system stays stable. The arm is
 # excited along y at the start pose, where its Cartesian inertia (6.8 kg) is above the virtual
-# inertia m_v = 2 kg: the inertia reduction of the seed's baseline (Table 1: k_p = 100 N s/m,
-# k_i = 2000 N/m). Force-sensor filter and noise off (the seed's ideal sensor); the options of the
-# seed's figures are the conditions.
+# inertia m_v = 2 kg: the inertia reduction of the baseline of Keemink et al. 2018 (Table 1: k_p = 100 N s/m,
+# k_i = 2000 N/m). Force-sensor filter and noise off (the paper's ideal sensor); the options of the
+# paper's figures are the conditions.
 name: ezwidth_admittance
 title: ez-width of admittance control (Table 1 baseline and options), arm along y
 reference: Keemink et al. 2018, section 4.3 and Figs 6b, 8-12

@@ -1,4 +1,4 @@
-"""Force laws of the VE models against the sources' equations (Wen's thesis, slides 000)."""
+"""Force laws of the VE models against the sources' equations (Wen, thesis; Bouri 2024)."""
 
 import math
 
@@ -260,7 +260,7 @@ def test_wall_with_an_oblique_normal():
 
 
 def test_colgate_passivity_damping_equals_the_frequency_condition():
-    """Colgate & Schenkel 1995 (slides 000).
+    """Colgate and Schenkel 1997 (as presented in Bouri 2024).
 
     sup_w T / (2 (1 - cos wT)) Re{(1 - e^-jwT) H(e^jwT)} = K T / 2 + |B|.
     """

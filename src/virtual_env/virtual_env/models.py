@@ -10,7 +10,7 @@ object obeys ``M x_dd = F_hand + F_e`` with ``F_hand`` the force of the hand on 
 - :class:`TwoSpring`: the mass block on two identical springs of Wen's thesis section 5.3.1
   (fig 5.4, eqs 5.1-5.6), exact non-linear geometry, plus the block's viscous damping ``-B x_d``.
 - :class:`Wall`: unilateral spring-damper along a normal with Colgate's discrete damper,
-  ``H(z) = K + B (z - 1) / (T z)`` (lecture slides, Bouri 2024; Colgate & Brown 1994), engaged only
+  ``H(z) = K + B (z - 1) / (T z)`` (Bouri 2024; Colgate and Brown 1994), engaged only
   in penetration.
 
 All positions and forces are (x, y) in base_link, [m] and [N].
@@ -184,7 +184,7 @@ class TwoSpring:
 
 
 class Wall:
-    """Unilateral virtual wall with Colgate's discrete damper (Bouri 2024; Colgate & Brown 1994).
+    """Unilateral virtual wall with Colgate's discrete damper (Bouri 2024; Colgate and Brown 1994).
 
     Penetration ``d = max(0, (p_w - x) . n)`` with ``p_w`` a point of the surface and ``n`` the
     outward unit normal. In penetration (``d_k > 0``) the wall pushes along ``n`` with
@@ -260,9 +260,8 @@ class Wall:
 def colgate_passivity_damping(K: float, B: float, dt: float) -> float:
     """Physical damping a device needs to render the wall passively: ``K T / 2 + |B|`` [N s/m].
 
-    Colgate & Schenkel 1995 (slides, Bouri 2024): the sampled wall ``H(z) = K + B (z - 1)/(T z)``
-    is
-    passive iff the device's own damping ``b > K T / 2 + |B|``.
+    Colgate and Schenkel 1997 (as presented in Bouri 2024): the sampled wall
+    ``H(z) = K + B (z - 1)/(T z)`` is passive iff the device's own damping ``b > K T / 2 + |B|``.
 
     Args:
         K: wall stiffness [N/m].

@@ -165,7 +165,7 @@ class VirtualEnvNode(Node):
             b = colgate_passivity_damping(p.wall_K, p.wall_B, 1.0 / self.sample_rate)
             text += (f': K = {p.wall_K:g} N/m, B = {p.wall_B:g} N s/m at {self.sample_rate:g} Hz '
                      f'is passive on a device with physical damping b > {b:.4g} N s/m '
-                     '(Colgate & Schenkel 1995)')
+                     '(Colgate and Schenkel 1997)')
         self.get_logger().info(text)
 
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
