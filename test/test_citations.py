@@ -3,7 +3,7 @@ the repository.
 
 A reader of the repository has docs/references.md, not the extracted texts or the design notes
 the project was built from: a citation such as "seed 003" or a design file's name means nothing to
-them. Every tracked text file is scanned; every "Author et al. YEAR" / "Author and Author YEAR"
+them. Every tracked (or new, not ignored) text file is scanned; every "Author et al. YEAR" / "Author and Author YEAR"
 citation must be a short form of docs/references.md.
 """
 
@@ -39,7 +39,7 @@ CITATION = re.compile(
 
 def tracked_files() -> list[Path]:
     try:
-        out = subprocess.run(['git', 'ls-files', '-z'], cwd=ROOT, check=True,
+        out = subprocess.run(['git', 'ls-files', '-z', '--cached', '--others', '--exclude-standard'], cwd=ROOT, check=True,
                              capture_output=True).stdout.decode()
         files = [ROOT / f for f in out.split('\0') if f]
     except (OSError, subprocess.CalledProcessError):  # not a git checkout: the source tree
@@ -101,6 +101,8 @@ def test_every_author_year_citation_is_in_the_references():
     assert ('Keemink', '2018') in known and ('Wen,', 'thesis') not in known
     missing = []
     for path in tracked_files():
+        if path == ROOT / 'docs' / 'references.md':
+            continue  # the list itself (its venues read like citations)
         text = _text(path)
         if text is None:
             continue

@@ -1,6 +1,6 @@
 """Every command block a user is meant to type, run as written, with the outcome it promises.
 
-Convention (README.md, "Contributing: command blocks"):
+Convention (docs/install.md, "Contributing: command blocks"):
 
 * only fenced blocks tagged ``bash`` are commands to type; other blocks (no tag, ``python``,
   ``yaml``, ``text``) are not run;

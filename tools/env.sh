@@ -21,7 +21,7 @@ if [[ -f "${_haptic_install}/local_setup.sh" ]]; then
   # The lab commands by name (haptic_ctl, haptic_monitor, haptic_experiment, udp_sim_target).
   export PATH="${_haptic_install}/hil_bridge/lib/hil_bridge${PATH:+:${PATH}}"
 fi
-# DDS discovery stays on this machine unless a lab asks for more (README: "Two workstations on one
-# network"); a graph on another host is not heard, whatever its domain.
+# DDS discovery stays on this machine unless a lab asks for more (docs/architecture.md, "Isolation: graphs kept apart"):
+# a graph on another host is not heard, whatever its domain.
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 unset _haptic_root _haptic_ros _haptic_install

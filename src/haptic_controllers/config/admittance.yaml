@@ -1,6 +1,6 @@
 # Parameters of the admittance controller (node admittance_controller, executable admittance_node).
 # Defaults: the baseline of Keemink et al. 2018 (Table 1), options off. Per-axis values
-# are [x, y] in base_link. See README.md, section "Admittance controller".
+# are [x, y] in base_link. See the package README, "Admittance controller".
 /**:
   ros__parameters:
     sample_rate: 1000.0              # [Hz], 50..10000

@@ -1,5 +1,5 @@
 # Parameters of the simulated device (node haptic_device, executable device_node).
-# Defaults and their sources: README.md, section "Device (haptic_device_sim)".
+# Defaults and their sources: the package README (src/haptic_device_sim/README.md).
 # Values of the setup (rate, clock, start) are under /**, so that a later -p override or a lab
 # file (share/hil_bridge/config/lab/) wins over them; the node's own values under haptic_device.
 /**:

@@ -54,7 +54,7 @@ MAX_OPERATOR_FORCE_N = 1000.0
 
 @dataclass
 class DeviceConfig:
-    """Parameters of the simulated device (units in the names' docs; defaults: README).
+    """Parameters of the simulated device (units in the names' docs; defaults: the package README).
 
     Attributes:
         urdf_path: URDF of the arm; '' = the shipped one.

@@ -1,4 +1,4 @@
-# udp_rig: the graph's side of a rig's real-time I/O target (README, "UDP frame").
+# udp_rig: the graph's side of a rig's real-time I/O target (hil_bridge README, "UDP frame").
 # The conversion parameters are those of the device (haptic_device) and of the thesis' boards.
 /**:                                 # the setup's values: a later -p override wins
   ros__parameters:

@@ -2,7 +2,7 @@
 
 It replaces ``device_node`` (node ``haptic_device``) on hardware and publishes the same loop
 topics, so that the rest of the graph cannot tell which one runs. For every new state frame
-(protocol of :mod:`hil_bridge.udp_protocol`, README "UDP frame"):
+(protocol of :mod:`hil_bridge.udp_protocol`, hil_bridge README, "UDP frame"):
 
 - ``/clock`` (when the target reports lockstep stepping), ``/joint_states`` (resolver counts
   unwrapped and converted to [rad]; velocity as the DSP estimates it, the backward difference of

@@ -25,7 +25,7 @@ from hil_bridge.rendered_impedance import (
 
 FS = 1000.0
 # The arm's Cartesian inertia along x at the start pose: m2 / 3 (a uniform link 2 along y,
-# link 1 along x; README, positive-feedback limit) [kg].
+# link 1 along x; haptic_controllers README, inertia reduction) [kg].
 LAMBDA_X = 2.5 / 3.0
 
 

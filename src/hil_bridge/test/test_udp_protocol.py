@@ -34,7 +34,7 @@ def test_frame_sizes_are_the_documented_ones():
 def test_state_layout_by_hand():
     frame = StateFrame(7, 123_000_000, (0xABCDEF, 5), (-3, 32767), 6, 2, FLAG_LOCKSTEP)
     data = encode_state(frame)
-    # README table: offsets, big-endian
+    # hil_bridge README table: offsets, big-endian
     assert data[0:4] == b'HAPT' and data[4] == 1 and data[5] == 1
     assert struct.unpack('!H', data[6:8])[0] == FLAG_LOCKSTEP
     assert struct.unpack('!I', data[8:12])[0] == 7

@@ -1,7 +1,7 @@
 # virtual_env (executable ve_node): M-B-K environment, two-spring mass and virtual wall.
 # Values of Wen's thesis: M-B-K of section 5.4.3 (K = 200 N/m, M = 2 kg, B = 40 N s/m critically
 # damped: B = 2 sqrt(K M)), two springs of section 5.3.1 (458 N/m, 0.10 m, 60 deg).
-# Per-axis values: a number or [x, y] (base_link). See README.md, "Virtual environment".
+# Per-axis values: a number or [x, y] (base_link). See the package README.
 /**:
   ros__parameters:
     sample_rate: 1000.0          # [Hz], 50..10000
