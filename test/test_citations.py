@@ -3,8 +3,8 @@ the repository.
 
 A reader of the repository has docs/references.md, not the extracted texts or the design notes
 the project was built from: a citation such as "seed 003" or a design file's name means nothing to
-them. Every tracked (or new, not ignored) text file is scanned; every "Author et al. YEAR" / "Author and Author YEAR"
-citation must be a short form of docs/references.md.
+them. Every tracked (or new, not ignored) text file is scanned; every "Author et al. YEAR" /
+"Author and Author YEAR" citation must be a short form of docs/references.md.
 """
 
 from __future__ import annotations
@@ -39,8 +39,8 @@ CITATION = re.compile(
 
 def tracked_files() -> list[Path]:
     try:
-        out = subprocess.run(['git', 'ls-files', '-z', '--cached', '--others', '--exclude-standard'], cwd=ROOT, check=True,
-                             capture_output=True).stdout.decode()
+        out = subprocess.run(['git', 'ls-files', '-z', '--cached', '--others', '--exclude-standard'],
+                             cwd=ROOT, check=True, capture_output=True).stdout.decode()
         files = [ROOT / f for f in out.split('\0') if f]
     except (OSError, subprocess.CalledProcessError):  # not a git checkout: the source tree
         files = [p for p in ROOT.rglob('*')
