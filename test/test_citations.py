@@ -39,8 +39,8 @@ CITATION = re.compile(
 
 def tracked_files() -> list[Path]:
     try:
-        out = subprocess.run(['git', 'ls-files', '-z', '--cached', '--others', '--exclude-standard'],
-                             cwd=ROOT, check=True, capture_output=True).stdout.decode()
+        cmd = ['git', 'ls-files', '-z', '--cached', '--others', '--exclude-standard']
+        out = subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True).stdout.decode()
         files = [ROOT / f for f in out.split('\0') if f]
     except (OSError, subprocess.CalledProcessError):  # not a git checkout: the source tree
         files = [p for p in ROOT.rglob('*')
