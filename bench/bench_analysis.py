@@ -106,8 +106,8 @@ _CHILD = r'''
 import json, resource, sys, time
 import numpy as np
 import rosbags.highlevel
-from hil_bridge.analysis import load_bag
-from hil_bridge.bagstream import read_decoded
+from hil_bridge.workbench.analysis import load_bag
+from hil_bridge.workbench.bagstream import read_decoded
 base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 args = json.loads(sys.argv[1])
 t0 = time.monotonic()
@@ -136,7 +136,7 @@ _EXPERIMENT = r'''
 import resource, sys
 import matplotlib
 matplotlib.use('Agg')
-from hil_bridge.experiment import main
+from hil_bridge.workbench.experiment import main
 rc = main(['run', sys.argv[1], '--out', sys.argv[2]])
 print('PEAK_KB', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, 'RC', rc)
 '''
@@ -145,7 +145,7 @@ print('PEAK_KB', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, 'RC', rc)
 def _experiment_peak(tmp: Path, seconds: float) -> float:
     import yaml
 
-    from hil_bridge.scenario import list_scenarios
+    from hil_bridge.workbench.scenario import list_scenarios
 
     source = next(p for p in list_scenarios() if p.stem == 'slow_motion')
     spec = yaml.safe_load(source.read_text())

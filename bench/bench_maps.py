@@ -24,7 +24,7 @@ def main() -> int:
     parser.add_argument('--points', type=int, default=8, help='points per case')
     parser.add_argument('--duration', type=float, default=1.5, help='simulated s per point')
     args = parser.parse_args()
-    from hil_bridge import maps
+    from hil_bridge.workbench import maps
 
     sc = maps.load_map('zwidth_open_loop')
     setup = maps.condition_setup(sc, sc.conditions[0])

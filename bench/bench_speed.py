@@ -56,7 +56,7 @@ def _context():
 
 
 def _point(controller: str, seconds: float, sample_rate: float = 1000.0):
-    from hil_bridge.scenario import RunPoint
+    from hil_bridge.workbench.scenario import RunPoint
 
     params = {'virtual_env': {'model': 'mbk', 'K': 200.0, 'B': 40.0, 'M': 2.0}}
     if controller == 'impedance':
@@ -132,8 +132,8 @@ def bench_cores(controller: str, n: int) -> tuple[float, float]:
     """Wall and CPU microseconds per sample of the loop's cores in the loop's order (no ROS)."""
     import rclpy
 
-    from hil_bridge import experiment
     from hil_bridge.butterworth import ButterworthLowPass
+    from hil_bridge.workbench import experiment
 
     point = _point(controller, n / 1000.0)
     params = experiment.graph_params(point, False)
@@ -207,7 +207,7 @@ def bench_graph(controller: str, n: int, record: bool) -> dict:
     import rclpy
 
     from haptic_common.lockstep import LockstepGraph
-    from hil_bridge import experiment
+    from hil_bridge.workbench import experiment
 
     point = _point(controller, n / 1000.0)
     params = experiment.graph_params(point, False)
@@ -255,7 +255,7 @@ def bench_graph(controller: str, n: int, record: bool) -> dict:
 
 def bench_processes(controller: str, seconds: float) -> dict:
     """One process per node, lockstep, recorder on (``haptic_experiment --processes``)."""
-    from hil_bridge import experiment
+    from hil_bridge.workbench import experiment
 
     with tempfile.TemporaryDirectory() as tmp:
         info = experiment.run_processes(_point(controller, seconds), Path(tmp) / 'runs' / 'bag')
@@ -274,7 +274,7 @@ def bench_workstation(case: str, sample_rate: float, seconds: float) -> dict:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile
 
-    from hil_bridge.experiment import executable
+    from hil_bridge.workbench.experiment import executable
 
     data = yaml.safe_load((ROOT / 'src' / 'hil_bridge' / 'config' /
                            'workstation_realtime.yaml').read_text())

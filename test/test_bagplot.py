@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hil_bridge import bagplot, experiment
 from hil_bridge.recorder import BagRecorder, haptic_typestore
+from hil_bridge.workbench import bagplot, experiment
 
 PLOTS = {'forces.png', 'tool_path.png', 'torques.png', 'timing.png'}
 

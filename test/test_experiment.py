@@ -15,9 +15,9 @@ import math
 import numpy as np
 import pytest
 
-from hil_bridge import experiment
-from hil_bridge.analysis import load_bag
-from hil_bridge.scenario import ScenarioError, list_scenarios, load_scenario, run_points
+from hil_bridge.workbench import experiment
+from hil_bridge.workbench.analysis import load_bag
+from hil_bridge.workbench.scenario import ScenarioError, list_scenarios, load_scenario, run_points
 
 SCENARIOS = [p.stem for p in list_scenarios()]
 

@@ -33,10 +33,10 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from haptic_common.lockstep import LockstepGraph
-from hil_bridge import experiment
-from hil_bridge.analysis import load_bag
 from hil_bridge.recorder_node import PARAMETERS_TOPIC, RecorderNode
-from hil_bridge.scenario import RunPoint
+from hil_bridge.workbench import experiment
+from hil_bridge.workbench.analysis import load_bag
+from hil_bridge.workbench.scenario import RunPoint
 
 N_SAMPLES = 600
 LOOP_TOPICS = {

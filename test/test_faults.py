@@ -10,7 +10,7 @@ import json
 
 import pytest
 
-from hil_bridge.faults import (
+from hil_bridge.workbench.faults import (
     FAULT_NAMES,
     RIG_TARGET_TIMEOUT_S,
     SHORT_FAULTS,

@@ -10,7 +10,7 @@ import signal
 
 import pytest
 
-from hil_bridge.faults_modes import (
+from hil_bridge.workbench.faults_modes import (
     SHORT_REALTIME,
     mode_table,
     run_mode_faults,

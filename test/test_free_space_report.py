@@ -14,9 +14,9 @@ import re
 import numpy as np
 import yaml
 
-from hil_bridge import experiment, report
-from hil_bridge.analysis import hold_table
-from hil_bridge.finite import finite_metrics
+from hil_bridge.workbench import experiment, report
+from hil_bridge.workbench.analysis import hold_table
+from hil_bridge.workbench.finite import finite_metrics
 
 FREE_SPACE = {
     'name': 'free_space',

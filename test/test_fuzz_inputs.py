@@ -15,7 +15,6 @@ import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
-from hil_bridge.analysis import AnalysisError, load_bag
 from hil_bridge.calibration import CalibrationError, fit_calibration
 from hil_bridge.recorder import BagRecorder, RecordingError, cdr_stamp_ns, haptic_typestore
 from hil_bridge.udp_protocol import (
@@ -32,6 +31,7 @@ from hil_bridge.udp_protocol import (
     encode_command,
     encode_state,
 )
+from hil_bridge.workbench.analysis import AnalysisError, load_bag
 
 KEY = b'fuzzing key of 32 bytes, shared!'
 U32 = st.integers(0, 2**32 - 1)

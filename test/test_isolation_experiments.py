@@ -34,7 +34,7 @@ def _strip_wall(value):
 
 def _scenario(tmp_path):
     """The shipped scenario with a command timeout no load reaches."""
-    from hil_bridge.scenario import scenario_dir
+    from hil_bridge.workbench.scenario import scenario_dir
 
     data = yaml.safe_load((scenario_dir() / f'{SCENARIO}.yaml').read_text())
     data['params']['haptic_device']['command_timeout'] = 60.0

@@ -1,4 +1,4 @@
-"""Stability maps end to end (hil_bridge.maps): a small Z-width map, resume, pool vs Dask.
+"""Stability maps end to end (hil_bridge.workbench.maps): small Z-width map, resume, pool or Dask.
 
 The map points are lockstep runs of the whole graph, so a point's result does not depend on
 where it ran: one at a time in this process, two at once on the local process pool (concurrent
@@ -14,8 +14,8 @@ import json
 import numpy as np
 import pytest
 
-from hil_bridge import maps
-from hil_bridge.scenario import ScenarioError
+from hil_bridge.workbench import maps
+from hil_bridge.workbench.scenario import ScenarioError
 
 TINY = """
 name: tiny_wall

@@ -16,9 +16,9 @@ from rclpy.node import Node
 
 from haptic_common.isolation import isolated_context
 from haptic_common.lockstep import LockstepGraph
-from hil_bridge import experiment
 from hil_bridge.monitor import LoopView, MonitorNode, parse_set_command, render
-from hil_bridge.scenario import RunPoint
+from hil_bridge.workbench import experiment
+from hil_bridge.workbench.scenario import RunPoint
 
 
 def _point() -> RunPoint:

@@ -9,7 +9,7 @@ settles. A point of the map runner is used (isolated lockstep graph, ground trut
 
 import pytest
 
-from hil_bridge import maps
+from hil_bridge.workbench import maps
 
 K_UNSTABLE = 20000.0
 

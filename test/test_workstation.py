@@ -28,8 +28,8 @@ from haptic_common.isolation import isolated_context
 from haptic_common.lockstep import LockstepGraph
 from haptic_common.ros_util import stamp_to_ns
 from haptic_common.testing import NodeHarness, RosProcess, installed
-from hil_bridge import experiment
-from hil_bridge.scenario import load_scenario, run_points
+from hil_bridge.workbench import experiment
+from hil_bridge.workbench.scenario import load_scenario, run_points
 from hil_bridge.workstation import Workstation, WorkstationError, params_files
 
 DATA = Path(__file__).resolve().parent / 'data'

@@ -32,7 +32,7 @@ setup(
             'udp_rig_node = hil_bridge.udp_rig_node:main',
             'udp_sim_target = hil_bridge.udp_sim_target:main',
             'recorder_node = hil_bridge.recorder_node:main',
-            'haptic_experiment = hil_bridge.experiment:main',
+            'haptic_experiment = hil_bridge.workbench.experiment:main',
             'workstation = hil_bridge.workstation:entry',
             'haptic_ctl = hil_bridge.ctl:main',
             'haptic_monitor = hil_bridge.monitor:main',

@@ -49,8 +49,8 @@ def record(case: str, duration: float = DURATION_S) -> dict[str, np.ndarray]:
     from sensor_msgs.msg import JointState
 
     from haptic_common.lockstep import LockstepGraph
-    from hil_bridge import experiment
-    from hil_bridge.scenario import load_scenario, run_points
+    from hil_bridge.workbench import experiment
+    from hil_bridge.workbench.scenario import load_scenario, run_points
 
     point = run_points(load_scenario(CASES[case]), short=True)[0]
     point = dataclasses.replace(point, duration=duration)

@@ -13,10 +13,10 @@ counts are reported by :meth:`BagRecorder.stats` and stored in the bag's custom 
 A recording survives its recorder: the writer closes the MCAP chunk it fills and flushes it to the
 file every ``chunk_period_s`` (0.25 s), so a recorder killed with SIGKILL (no ``metadata.yaml``,
 no MCAP summary) leaves every message but those of the last ``chunk_period_s`` and of the queue in
-complete chunks, which :func:`hil_bridge.bag_recovery.recover_bag` (``haptic_experiment recover
-BAG``) writes into a readable bag. A write that fails for lack of space (or any other ``OSError``)
-stops the recording: :attr:`BagRecorder.failed` says why, every later message is dropped and
-counted, and the loop is not affected.
+complete chunks, which :func:`hil_bridge.workbench.bag_recovery.recover_bag` (``haptic_experiment
+recover BAG``) writes into a readable bag. A write that fails for lack of space (or any other
+``OSError``) stops the recording: :attr:`BagRecorder.failed` says why, every later message is
+dropped and counted, and the loop is not affected.
 
 Usage::
 
@@ -43,7 +43,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
-from hil_bridge.butterworth import SignalLayerError
+from hil_bridge.errors import SignalLayerError
 
 __all__ = [
     'BAG_VERSION',

@@ -79,10 +79,10 @@ def params_files(args: Sequence[str]) -> list[Path]:
 
 
 def _shipped(node: str) -> dict[str, Any]:
-    from hil_bridge.experiment import shipped_params
+    from hil_bridge.workbench.experiment import shipped_params
 
     if node == 'udp_rig':
-        from hil_bridge.scenario import NODES
+        from hil_bridge.workbench.scenario import NODES
 
         NODES.setdefault('udp_rig', ('hil_bridge', 'udp_rig_node', 'udp_rig.yaml'))
     return shipped_params(node)
@@ -93,7 +93,7 @@ def _node_class(name: str) -> type:
         from hil_bridge.udp_rig_node import UdpRigNode
 
         return UdpRigNode
-    from hil_bridge.experiment import _node_classes
+    from hil_bridge.workbench.experiment import _node_classes
 
     return _node_classes()[name]
 

@@ -1,7 +1,7 @@
 # Why the M-B sweep's error does (not) depend on B (Wen, thesis, section 5.4.3, Table 5.3):
 # model-based impedance at K = 200 N/m, M = 2 kg. (1) The rendered impedance over frequency,
 # simulated (fundamentals of the interaction force and the tool motion along x) against the
-# linear model F = -Z_d X / [1 + (M / Lambda - 1)(1 - H)] of hil_bridge.rendered_impedance, for
+# linear model F = -Z_d X / [1 + (M / Lambda - 1)(1 - H)] of hil_bridge.workbench.rendered_impedance, for
 # the thesis' law (no friction compensation; the residual friction enters the model as the
 # damping it amounts to) and the project's law (friction compensated), hand 1 cm at 1-8 Hz.
 # (2) The additive error levels at which the error falls with B as in Table 5.3: the rig's joint

@@ -12,7 +12,15 @@ import numpy as np
 import pytest
 import yaml
 
-from hil_bridge.analysis import (
+from hil_bridge.recorder import (
+    BAG_VERSION,
+    BagRecorder,
+    RecordingError,
+    cdr_stamp_ns,
+    haptic_typestore,
+    parameter_event_cdr,
+)
+from hil_bridge.workbench.analysis import (
     AnalysisError,
     acceleration_estimate,
     aligned,
@@ -24,14 +32,6 @@ from hil_bridge.analysis import (
     saturation_count,
     signal_range,
     windows_from_durations,
-)
-from hil_bridge.recorder import (
-    BAG_VERSION,
-    BagRecorder,
-    RecordingError,
-    cdr_stamp_ns,
-    haptic_typestore,
-    parameter_event_cdr,
 )
 
 FS = 1000.0

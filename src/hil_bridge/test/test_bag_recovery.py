@@ -11,9 +11,9 @@ from sensor_msgs.msg import JointState
 
 from haptic_common.ros_util import ns_to_stamp
 from haptic_common.testing import NodeHarness, RosProcess, installed
-from hil_bridge.analysis import AnalysisError, load_bag
-from hil_bridge.bag_recovery import RecoveryError, recover_bag
 from hil_bridge.recorder import CHUNK_PERIOD_S, BagRecorder, haptic_typestore
+from hil_bridge.workbench.analysis import AnalysisError, load_bag
+from hil_bridge.workbench.bag_recovery import RecoveryError, recover_bag
 
 MS = 1_000_000
 RATE_HZ = 500.0

@@ -14,10 +14,10 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from hil_bridge import bagstream
-from hil_bridge.analysis import AnalysisError, load_bag
-from hil_bridge.bagstream import read_arrays, read_decoded
 from hil_bridge.recorder import BagRecorder, haptic_typestore, parameter_event_cdr
+from hil_bridge.workbench import bagstream
+from hil_bridge.workbench.analysis import AnalysisError, load_bag
+from hil_bridge.workbench.bagstream import read_arrays, read_decoded
 
 TOPICS = {
     '/clock': 'rosgraph_msgs/msg/Clock',

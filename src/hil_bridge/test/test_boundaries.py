@@ -1,4 +1,4 @@
-"""Analytic stability boundaries (hil_bridge.boundaries) against hand-checked points.
+"""Analytic stability boundaries (hil_bridge.workbench.boundaries) against hand-checked points.
 
 - Colgate's line ``b > K T / 2 + |B|`` (Colgate and Schenkel 1997, Bouri 2024).
 - The sampled spring on an undamped mass: with ``a = K T^2 / (2 m)`` the characteristic
@@ -6,7 +6,7 @@
   ``T^2 (z + 1) / (2 m (z - 1)^2)``), so ``|z| = sqrt(1 + a) > 1`` for every K > 0: a pure
   sampled spring is never stable (Bouri 2024: passivity needs physical damping).
 - The exact boundary of the loop with damping, lag and delay, checked by stepping the sampled
-  loop sample by sample and fitting the growth of its envelope (hil_bridge.stability).
+  loop sample by sample and fitting the growth of its envelope (hil_bridge.workbench.stability).
 - The phase margin of ``Z_h Y_a`` (Keemink et al. 2018, section 4.3) for ``Y_a = T / (m (1 -
   z^-1))`` and ``Z_h = b_h``: crossover at ``sin(w T / 2) = b_h T / (2 m)``, phase margin
   ``90 deg + w T / 2``.
@@ -20,14 +20,14 @@ import pytest
 
 from haptic_controllers.passivity import Rational
 from haptic_device_sim.arm import ArmModel
-from hil_bridge.boundaries import (
+from hil_bridge.workbench.boundaries import (
     BoundaryError,
     LinearWallLoop,
     colgate_k_max,
     device_along_normal,
     ez_phase_margin,
 )
-from hil_bridge.stability import classify_run
+from hil_bridge.workbench.stability import classify_run
 
 T = 1e-3
 START = (0.0, math.pi / 2)

@@ -1,4 +1,4 @@
-"""The chapter 5 error measures (hil_bridge.chapter5) on signals with known answers.
+"""The chapter 5 error measures (hil_bridge.workbench.chapter5) on signals with known answers.
 
 Definitions: docs/chapter5.md. The magnitude error is Table 5.2's comparison of magnitudes
 (Wen, thesis, Table 5.2: ``| |F_meas| - |F_theory| | / |F_theory|``) taken over a motion; the
@@ -11,8 +11,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hil_bridge.analysis import AnalysisError
-from hil_bridge.chapter5 import magnitude_motion_error, rig_tool_acceleration, three_errors
+from hil_bridge.workbench.analysis import AnalysisError
+from hil_bridge.workbench.chapter5 import (
+    magnitude_motion_error,
+    rig_tool_acceleration,
+    three_errors,
+)
 
 FS = 1000.0
 

@@ -12,7 +12,12 @@ import pytest
 from haptic_controllers.identification import fit_second_order
 from haptic_controllers.impedance import ImpedanceParams
 from haptic_controllers.isotropic import ImpedanceModel, ModelSchedule, save_models
-from hil_bridge.isotropic_study import WEIGHT_CORNER_HZ, StudyConfig, identify_pose, metric_run
+from hil_bridge.workbench.isotropic_study import (
+    WEIGHT_CORNER_HZ,
+    StudyConfig,
+    identify_pose,
+    metric_run,
+)
 
 # Coulomb friction off (the identification targets); the default hand (b_h = 10 N s/m, its
 # resonance at 2.8 Hz lightly damped, where the per-axis loops lose the force).

@@ -1,4 +1,4 @@
-"""The model-based law's linear model (hil_bridge.rendered_impedance) against hand-checked values.
+"""The model-based law's linear model (hil_bridge.workbench.rendered_impedance), hand-checked.
 
 The law is Wen, thesis, eqs 3.11, 3.17-3.20 (errata form) with the force sensor's 2nd-order
 Butterworth ``H`` (thesis section 4.6) on the hand force it feeds back; the linear model is
@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hil_bridge.rendered_impedance import (
+from hil_bridge.workbench.rendered_impedance import (
     RenderedImpedanceError,
     coulomb_damping,
     desired_impedance,

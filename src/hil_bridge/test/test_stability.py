@@ -1,4 +1,4 @@
-"""Classification of one run (hil_bridge.stability) on synthetic oscillations.
+"""Classification of one run (hil_bridge.workbench.stability) on synthetic oscillations.
 
 The envelope of ``A exp(sigma t) sin(2 pi f t)`` has the growth rate ``sigma`` exactly; the fit
 must return it (tolerance 2 %, the Hilbert envelope of a sampled sinusoid over whole cycles), and
@@ -8,7 +8,7 @@ the class must follow its sign (Bouri 2024: a wall that trembles is unstable; st
 import numpy as np
 import pytest
 
-from hil_bridge.stability import (
+from hil_bridge.workbench.stability import (
     StabilityError,
     classify_run,
     penetration,
@@ -87,8 +87,8 @@ def test_classification_from_a_recording():
     # The arrays load_bag gives: ground truth when recorded, else the resolver angles through
     # the forward kinematics; saturation from the motor torques of /joint_states.
     from haptic_device_sim.arm import ArmModel
-    from hil_bridge.analysis import Recording
-    from hil_bridge.stability import classify_recording
+    from hil_bridge.workbench.analysis import Recording
+    from hil_bridge.workbench.stability import classify_recording
 
     arm = ArmModel()
     x0 = arm.forward_kinematics(np.array([0.0, np.pi / 2]))

@@ -52,7 +52,7 @@ def free_space_error(f_meas: np.ndarray, f_theory: np.ndarray) -> dict:
 
     Returns:
         ``rmse`` = ``rms(|F_meas - F_theory|)`` [N], ``max_abs`` [N], ``rms_theory`` [N]: the
-        figures of :func:`hil_bridge.analysis.motion_error` that need no reference.
+        figures of :func:`hil_bridge.workbench.analysis.motion_error` that need no reference.
     """
     f_meas = np.asarray(f_meas, dtype=float)
     f_theory = np.asarray(f_theory, dtype=float)

@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from hil_bridge.butterworth import SignalLayerError
+from hil_bridge.workbench.errors import WorkbenchError
 
 __all__ = [
     'CONTROLLERS',
@@ -69,7 +69,7 @@ PROFILES = ('hold', 'sinusoid', 'waypoints')
 THEORIES = ('ve_wrench', 'mbk')
 
 
-class ScenarioError(SignalLayerError):
+class ScenarioError(WorkbenchError):
     """A scenario file is missing, malformed or names something unknown."""
 
 
@@ -154,7 +154,7 @@ def shipped_dir(name: str) -> Path:
             pass
     except ImportError:
         pass
-    return Path(__file__).resolve().parents[1] / name
+    return Path(__file__).resolve().parents[2] / name
 
 
 def list_scenarios() -> list[Path]:

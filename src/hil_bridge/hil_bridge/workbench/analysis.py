@@ -4,7 +4,7 @@ ROS-free: bags are read with the ``rosbags`` reader, which decodes every type (h
 included) from the definitions stored in the bag, so a notebook needs neither ROS nor the
 workspace::
 
-    from hil_bridge.analysis import load_bag, aligned, hold_table, motion_error
+    from hil_bridge.workbench.analysis import load_bag, aligned, hold_table, motion_error
     rec = load_bag('results/static_holds/bag')
     t, f_meas, f_ve = aligned(rec, ('/force_sensor/wrench', 'force'),
                               ('/virtual_env/wrench', 'force'))
@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from hil_bridge.butterworth import SignalLayerError
+from hil_bridge.workbench.errors import WorkbenchError
 
 __all__ = [
     'AnalysisError',
@@ -48,7 +48,7 @@ __all__ = [
     'windows_from_durations',
 ]
 
-class AnalysisError(SignalLayerError):
+class AnalysisError(WorkbenchError):
     """A bag, topic or field is missing, or the data do not allow the measure."""
 
 
@@ -95,8 +95,8 @@ def load_bag(
     """Read a rosbag2 bag into arrays by topic (module docstring), streamed.
 
     The arrays of each topic are preallocated from the bag's message counts and filled block by
-    block from the messages' bytes (:mod:`hil_bridge.bagstream`), so memory grows by the arrays,
-    not by one Python object per message.
+    block from the messages' bytes (:mod:`hil_bridge.workbench.bagstream`), so memory grows by the
+    arrays, not by one Python object per message.
 
     Args:
         path: bag folder (with ``metadata.yaml``).
@@ -132,7 +132,7 @@ def load_bag(
 
 def _load_bag(path: Path, topics: Iterable[str] | None, keep_messages: bool,
               start: float | None, stop: float | None) -> Recording:
-    from hil_bridge.bagstream import read_arrays
+    from hil_bridge.workbench.bagstream import read_arrays
 
     rec = Recording(path=path)
     info = yaml.safe_load((path / 'metadata.yaml').read_text()) or {}

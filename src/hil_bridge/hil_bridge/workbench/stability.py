@@ -30,7 +30,7 @@ of that scatter: 1.5 s (a 35 % amplitude change) in the maps (docs/stability_map
 
 Usage::
 
-    from hil_bridge.stability import classify_run
+    from hil_bridge.workbench.stability import classify_run
     c = classify_run(t, penetration, saturation_samples=3)
     c.label, c.growth_rate, c.frequency_hz
 """
@@ -42,7 +42,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from hil_bridge.butterworth import SignalLayerError
+from hil_bridge.workbench.errors import WorkbenchError
 
 __all__ = [
     'CLASSES',
@@ -73,7 +73,7 @@ MIN_CONTACT_CYCLES = 1.5
 LATE_FRACTION = 0.4
 
 
-class StabilityError(SignalLayerError):
+class StabilityError(WorkbenchError):
     """Arrays that cannot be classified (lengths, too few samples, non-uniform time)."""
 
 
@@ -276,7 +276,7 @@ def classify_recording(
     rec, wall_position: Sequence[float], wall_normal: Sequence[float],
     torque_limits: Sequence[float] = (88.2, 9.8), settle_s: float = 0.0, **kwargs
 ) -> Classification:
-    """Classify a recorded wall run (:func:`hil_bridge.analysis.load_bag` result).
+    """Classify a recorded wall run (:func:`hil_bridge.workbench.analysis.load_bag` result).
 
     Penetration from ``/device/ground_truth`` (tool position) when recorded, else from the
     resolver angles of ``/joint_states`` through the arm's forward kinematics; saturation: samples

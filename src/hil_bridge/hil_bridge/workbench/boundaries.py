@@ -1,7 +1,7 @@
 """Analytic stability boundaries of the virtual wall and of admittance control (ROS-free).
 
 Three boundaries, computed from the project's own models, to draw on the simulated maps
-(:mod:`hil_bridge.maps`):
+(:mod:`hil_bridge.workbench.maps`):
 
 * **Colgate's passivity line** (Colgate and Schenkel 1997, as presented in Bouri 2024): the
   sampled wall ``H(z) = K + B (z - 1) / (T z)`` on a device of physical damping ``b`` is passive
@@ -50,7 +50,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hil_bridge.butterworth import SignalLayerError
+from hil_bridge.workbench.errors import WorkbenchError
 
 __all__ = [
     'BoundaryError',
@@ -73,7 +73,7 @@ EZ_W_MIN = 1e-3
 EZ_W_POINTS = 4000
 
 
-class BoundaryError(SignalLayerError):
+class BoundaryError(WorkbenchError):
     """Invalid arguments to a boundary computation (the message says what is allowed)."""
 
 

@@ -148,7 +148,7 @@ def _make_injector(ctx):
 
 
 def _point(scenario: str = 'static_holds'):
-    from hil_bridge.scenario import load_scenario, run_points
+    from hil_bridge.workbench.scenario import load_scenario, run_points
 
     return run_points(load_scenario(scenario), form='short')[0]
 
@@ -189,7 +189,12 @@ def run_fault(fault: str | None, out: Path | None = None, n_samples: int = 400,
 
     from haptic_common.isolation import isolated_context
     from haptic_common.lockstep import LockstepGraph
-    from hil_bridge.experiment import _node_classes, _overrides, _recorder_params, graph_params
+    from hil_bridge.workbench.experiment import (
+        _node_classes,
+        _overrides,
+        _recorder_params,
+        graph_params,
+    )
 
     case = next((f for f in FAULTS if f.name == fault), None)
     if fault is not None and case is None:
@@ -557,10 +562,10 @@ def run_udp_fault(fault: str | None, n_samples: int = 300, k0: int = 150, length
     from haptic_common.isolation import isolated_context
     from haptic_common.lockstep import LockstepGraph
     from haptic_device_sim.device import DeviceSimulator
-    from hil_bridge.experiment import _node_classes, _overrides, graph_params
     from hil_bridge.udp_protocol import StateFrame, encode_state
     from hil_bridge.udp_rig_node import UdpRigNode
     from hil_bridge.udp_sim_target import DeviceTargetModel, LinkFaults, SimTarget
+    from hil_bridge.workbench.experiment import _node_classes, _overrides, graph_params
 
     case = next((f for f in UDP_FAULTS if f.name == fault), None)
     if fault is not None and case is None:

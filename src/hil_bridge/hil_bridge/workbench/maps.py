@@ -15,20 +15,20 @@ map scenario (shipped ones in ``share/hil_bridge/maps/``) over its grid, once pe
 Every point is a lockstep run of the whole graph (device, force sensor, virtual environment, the
 controller, torque guard) in its own :func:`haptic_common.isolation.isolated_context`, without
 a recorder: the device's ground truth is probed (:meth:`LockstepGraph.probe`) and the run is
-classified by :func:`hil_bridge.stability.classify_run`. Points run on a local process pool
-(``--workers``, default: the cores) or on a Dask cluster (``--dask tcp://host:8786``); each
+classified by :func:`hil_bridge.workbench.stability.classify_run`. Points run on a local process
+pool (``--workers``, default: the cores) or on a Dask cluster (``--dask tcp://host:8786``); each
 result is appended to ``points.jsonl`` under a key of everything that defines the run, so a map
 that is extended or resumed computes only the points it has not seen.
 
-Per condition the analytic boundaries of :mod:`hil_bridge.boundaries` are computed for the same
-device (the arm's ``Lambda(q)`` and joint friction along the normal, the hand, the sample rate,
-the delay, the motor lag, the velocity filter) and drawn on the map; the output folder holds
+Per condition the analytic boundaries of :mod:`hil_bridge.workbench.boundaries` are computed for
+the same device (the arm's ``Lambda(q)`` and joint friction along the normal, the hand, the sample
+rate, the delay, the motor lag, the velocity filter) and drawn on the map; the output folder holds
 ``map_<condition>.png``, ``points.csv``, ``map.json`` and ``report.md`` (Z-width figures and the
 agreement of the simulated classes with each boundary).
 
 Usage::
 
-    from hil_bridge.maps import load_map, run_map
+    from hil_bridge.workbench.maps import load_map, run_map
     summary = run_map(load_map('zwidth_open_loop'), 'results/zwidth', form='short')
 """
 
@@ -50,7 +50,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from hil_bridge.scenario import NODES, ScenarioError, flatten_params, shipped_dir
+from hil_bridge.workbench.scenario import NODES, ScenarioError, flatten_params, shipped_dir
 
 __all__ = [
     'KINDS',
@@ -283,7 +283,7 @@ def condition_list(sc: MapScenario, form: str = 'full') -> list[tuple[int, dict[
 def condition_setup(sc: MapScenario, condition: dict[str, Any], form: str = 'full'
                     ) -> dict[str, Any]:
     """Sample rate, duration and node parameters of a condition (without the grid's values)."""
-    from hil_bridge.experiment import shipped_params
+    from hil_bridge.workbench.experiment import shipped_params
 
     f = _form(sc, form)
     rate = float(condition.get('sample_rate', sc.sample_rate))
@@ -385,7 +385,7 @@ def map_tasks(sc: MapScenario, form: str = 'full') -> list[dict[str, Any]]:
 
 
 def _signal(task: dict[str, Any], pos: np.ndarray) -> np.ndarray:
-    from hil_bridge.stability import penetration
+    from hil_bridge.workbench.stability import penetration
 
     sig = task['signal']
     if sig['kind'] == 'penetration':
@@ -405,8 +405,8 @@ def run_map_point(task: dict[str, Any]) -> dict[str, Any]:
 
     from haptic_common.isolation import isolated_context
     from haptic_common.lockstep import LockstepGraph
-    from hil_bridge.experiment import _node_classes, _overrides
-    from hil_bridge.stability import StabilityError, classify_run, saturation_samples_of
+    from hil_bridge.workbench.experiment import _node_classes, _overrides
+    from hil_bridge.workbench.stability import StabilityError, classify_run, saturation_samples_of
 
     wall0 = time.monotonic()
     ident = {k: task[k] for k in ('key', 'condition', 'label', 'ix', 'iy', 'x', 'y')
@@ -579,7 +579,7 @@ def _device_params(params: dict[str, dict[str, Any]]) -> dict[str, Any]:
 def analytic_wall(sc: MapScenario, setup: dict[str, Any]):
     """The device along the normal and the linear loop of a wall condition."""
     from haptic_device_sim.arm import ArmModel
-    from hil_bridge.boundaries import LinearWallLoop, device_along_normal
+    from hil_bridge.workbench.boundaries import LinearWallLoop, device_along_normal
 
     dev_p = _device_params(setup['params'])
     q0 = dev_p.get('initial_position', [0.0, math.pi / 2])
@@ -601,7 +601,7 @@ def analytic_admittance(sc: MapScenario, setup: dict[str, Any]):
     from haptic_controllers.admittance import AdmittanceParams
     from haptic_controllers.admittance_model import SingleDofPlant, discrete_admittance
     from haptic_device_sim.arm import ArmModel
-    from hil_bridge.boundaries import device_along_normal
+    from hil_bridge.workbench.boundaries import device_along_normal
 
     dev_p = _device_params(setup['params'])
     ctrl = setup['params']['admittance_controller']
@@ -639,7 +639,7 @@ def analyse_condition(sc: MapScenario, setup: dict[str, Any], xs: np.ndarray, ys
                       results: list[dict[str, Any]], refined: dict[str, Any] | None = None
                       ) -> dict[str, Any]:
     """Analytic boundaries of a condition and the agreement of the simulated classes with them."""
-    from hil_bridge.boundaries import colgate_k_max, ez_phase_margin
+    from hil_bridge.workbench.boundaries import colgate_k_max, ez_phase_margin
 
     cls = np.full((len(ys), len(xs)), 'missing', dtype=object)
     for r in results:
@@ -799,7 +799,7 @@ def run_map(sc: MapScenario | str | Path, out: Path | str, form: str = 'full',
             workers: int | None = None, dask_address: str | None = None, client=None,
             progress: bool = True, plots: bool = True) -> dict[str, Any]:
     """Run (or resume) a map, analyse it, write ``points.csv``, ``map.json``, PNGs, report.md."""
-    from hil_bridge import maps_report
+    from hil_bridge.workbench import maps_report
 
     if not isinstance(sc, MapScenario):
         sc = load_map(sc)
@@ -917,7 +917,7 @@ def add_map_parser(sub) -> None:
 
 def map_command(args) -> int:
     """Run ``haptic_experiment map``; prints the summary table."""
-    from hil_bridge.maps_report import summary_lines
+    from hil_bridge.workbench.maps_report import summary_lines
 
     if args.map is None:
         for path in list_maps():
@@ -950,7 +950,7 @@ DEMO_MAPS = ('zwidth_open_loop', 'ezwidth_admittance')
 
 def run_demo_maps(out: Path | str, short: bool = False) -> str:
     """Run the demo maps into ``out/<map>``; returns their summary tables as Markdown."""
-    from hil_bridge.maps_report import summary_lines
+    from hil_bridge.workbench.maps_report import summary_lines
 
     lines = ['## Stability maps', '']
     for name in DEMO_MAPS:

@@ -38,7 +38,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import signal
 
-from hil_bridge.butterworth import SignalLayerError
+from hil_bridge.workbench.errors import WorkbenchError
 
 __all__ = [
     'RenderedImpedanceError',
@@ -54,7 +54,7 @@ __all__ = [
 ]
 
 
-class RenderedImpedanceError(SignalLayerError):
+class RenderedImpedanceError(WorkbenchError):
     """Bad input to the linear model; the message says what is allowed."""
 
 

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hil_bridge.analysis import AnalysisError, Recording, load_bag
+from hil_bridge.workbench.analysis import AnalysisError, Recording, load_bag
 
 __all__ = ['MAX_POINTS', 'PLOT_TOPICS', 'main', 'plot_bag', 'tool_path']
 
@@ -58,7 +58,7 @@ def _t0(rec: Recording) -> float:
 def _save(fig, out: Path, name: str) -> Path:
     import matplotlib.pyplot as plt
 
-    from hil_bridge.report import _fit_titles
+    from hil_bridge.workbench.report import _fit_titles
 
     _fit_titles(fig)
     fig.tight_layout()

@@ -1,7 +1,7 @@
 """The fault suite in its other modes: ``haptic_experiment faults --realtime`` and ``--processes``.
 
-``hil_bridge.faults`` injects every fault into the lockstep graph in process. Here the same point
-(first hold of ``static_holds``) runs
+``hil_bridge.workbench.faults`` injects every fault into the lockstep graph in process. Here the
+same point (first hold of ``static_holds``) runs
 
 - **realtime, in process** (``--realtime``): the device steps on the wall clock and applies its
   newest command; when that command is older than ``command_timeout`` it zeroes its motors and
@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from hil_bridge.faults import _fmt, _guard_counts, _make_injector, _point, _Window
+from hil_bridge.workbench.faults import _fmt, _guard_counts, _make_injector, _point, _Window
 
 __all__ = ['REALTIME_FAULTS', 'PROCESS_FAULTS', 'run_realtime_fault', 'run_process_fault',
            'run_mode_faults', 'mode_table']
@@ -123,7 +123,7 @@ def run_realtime_fault(fault: str | None, duration_s: float = 3.0, t_fault_s: fl
 
     from haptic_common.isolation import isolated_context
     from haptic_common.lockstep import LockstepGraph
-    from hil_bridge.experiment import _node_classes, _overrides, graph_params
+    from hil_bridge.workbench.experiment import _node_classes, _overrides, graph_params
 
     if fault is not None and fault not in REALTIME_FAULTS:
         raise ValueError(f'unknown realtime fault {fault!r}; one of {", ".join(REALTIME_FAULTS)}')
@@ -249,7 +249,7 @@ def run_process_fault(fault: str | None, n_samples: int = 300, k0: int = 150, le
     from std_srvs.srv import SetBool, Trigger
 
     from haptic_common.isolation import init_context, process_environ, reserve_domain
-    from hil_bridge.experiment import (
+    from hil_bridge.workbench.experiment import (
         NODES,
         ScenarioError,
         _nest,

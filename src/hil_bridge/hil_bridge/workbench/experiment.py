@@ -5,7 +5,7 @@ Commands::
     haptic_experiment list
     haptic_experiment run SCENARIO [--processes] [--realtime] [--short] [--out DIR]
     haptic_experiment demo [--out DIR] [--short]
-    haptic_experiment isotropic [--short] [--out DIR]    (hil_bridge.isotropic_study)
+    haptic_experiment isotropic [--short] [--out DIR]    (hil_bridge.workbench.isotropic_study)
     haptic_experiment faults [--out DIR] [--short] [--only NAME,...] [--realtime | --processes]
     haptic_experiment recover BAG [--out DIR]
     haptic_experiment map MAP [--short | --demo] [--out DIR] [--workers N] [--dask ADDRESS]
@@ -19,7 +19,7 @@ a generated params file, then starts the device with its ``~/start`` service. ``
 the device on the wall clock (``clock_mode: realtime``) instead of in lockstep.
 
 The output folder of a scenario holds one bag per run point (``bags/<label>``), ``metrics.json``,
-``report.md`` and the PNG plots (:mod:`hil_bridge.report`).
+``report.md`` and the PNG plots (:mod:`hil_bridge.workbench.report`).
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from hil_bridge.analysis import (
+from hil_bridge.workbench.analysis import (
     acceleration_estimate,
     fit_impedance,
     hold_table,
@@ -47,9 +47,9 @@ from hil_bridge.analysis import (
     saturation_count,
     signal_range,
 )
-from hil_bridge.bag_recovery import RecoveryError, recover_bag
-from hil_bridge.finite import ZERO_REFERENCE, finite_metrics, free_space_error
-from hil_bridge.scenario import (
+from hil_bridge.workbench.bag_recovery import RecoveryError, recover_bag
+from hil_bridge.workbench.finite import ZERO_REFERENCE, finite_metrics, free_space_error
+from hil_bridge.workbench.scenario import (
     NODES,
     RunPoint,
     Scenario,
@@ -131,7 +131,7 @@ def shipped_params(node: str) -> dict[str, Any]:
     package, _, filename = NODES[node]
     share = _share(package)
     candidates = ([share / 'config' / filename] if share else []) + [
-        Path(__file__).resolve().parents[2] / package / 'config' / filename
+        Path(__file__).resolve().parents[3] / package / 'config' / filename
     ]
     for path in candidates:
         if path.is_file():
@@ -628,7 +628,7 @@ def analyse_point(point: RunPoint, bag: Path, params: dict[str, dict[str, Any]]
     metrics['motion_peak_m'] = float(np.max(np.linalg.norm(x - x[0], axis=1)))
     metrics['stable'] = bool(np.all(np.isfinite(f_meas)) and metrics['f_meas_peak_n'] < 1e4)
     if point.theory == 'mbk':  # chapter 5: three errors side by side, the law's linear model
-        from hil_bridge.chapter5 import chapter5_metrics
+        from hil_bridge.workbench.chapter5 import chapter5_metrics
 
         more, more_series = chapter5_metrics(point, rec, common, series, params)
         metrics.update(more)
@@ -680,9 +680,9 @@ def run_scenario(
     """Run every point of a scenario, analyse, write ``metrics.json``, ``report.md``, plots.
 
     ``form`` (``'full'``, ``'short'``, ``'demo'``) overrides ``short``
-    (:func:`hil_bridge.scenario.run_points`).
+    (:func:`hil_bridge.workbench.scenario.run_points`).
     """
-    from hil_bridge import report
+    from hil_bridge.workbench import report
 
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
@@ -740,7 +740,7 @@ def _json_default(value):
 
 def run_demo(out: Path, short: bool = False, processes: bool = False) -> list[dict[str, Any]]:
     """Run the default selection, print a summary table and where the report is."""
-    from hil_bridge import report
+    from hil_bridge.workbench import report
 
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
@@ -748,7 +748,7 @@ def run_demo(out: Path, short: bool = False, processes: bool = False) -> list[di
     for name in DEMO_SCENARIOS:
         summaries.append(run_scenario(name, out / name, processes=processes,
                                       form='short' if short else 'demo'))
-    from hil_bridge.maps import run_demo_maps
+    from hil_bridge.workbench.maps import run_demo_maps
 
     map_text = run_demo_maps(out, short=short)  # one Z-width and one ez-width map
     wall = time.monotonic() - t0
@@ -788,7 +788,7 @@ def _parser() -> argparse.ArgumentParser:
     recover = sub.add_parser('recover', help='make the bag of a killed recorder readable')
     recover.add_argument('bag', help='bag folder (or its .mcap file)')
     recover.add_argument('--out', default=None, help='new bag folder (default <bag>.recovered)')
-    from hil_bridge import bagplot
+    from hil_bridge.workbench import bagplot
 
     bagplot.add_arguments(sub.add_parser(
         'plot', help='standard plots of any recording (forces, tool path, torques, timing)'))
@@ -799,7 +799,7 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser('isotropic', add_help=False,
                    help='isotropic force control study (Lee et al. 2004): identification, '
                    'MIMO and SISO force loops, isotropic bandwidth (isotropic --help)')
-    from hil_bridge.maps import add_map_parser
+    from hil_bridge.workbench.maps import add_map_parser
 
     add_map_parser(sub)
     return parser
@@ -810,11 +810,11 @@ def main(argv: list[str] | None = None) -> int:
     import matplotlib
 
     matplotlib.use('Agg')
-    from hil_bridge import report
+    from hil_bridge.workbench import report
 
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ['isotropic']:
-        from hil_bridge.isotropic_study import main as isotropic_main
+        from hil_bridge.workbench.isotropic_study import main as isotropic_main
 
         return isotropic_main(argv[1:])
     args = _parser().parse_args(argv)
@@ -836,11 +836,11 @@ def main(argv: list[str] | None = None) -> int:
                   f'Report: {out / "report.md"}')
             return 0
         if args.command == 'faults':
-            from hil_bridge.faults import print_tables, run_faults
+            from hil_bridge.workbench.faults import print_tables, run_faults
 
             only = tuple(n for n in args.only.split(',') if n) or None
             if args.realtime or args.processes:
-                from hil_bridge.faults_modes import mode_table, run_mode_faults
+                from hil_bridge.workbench.faults_modes import mode_table, run_mode_faults
 
                 mode = 'realtime' if args.realtime else 'processes'
                 results = run_mode_faults(Path(args.out), mode, only, short=args.short)
@@ -855,11 +855,11 @@ def main(argv: list[str] | None = None) -> int:
             print(recover_bag(args.bag, args.out).summary())
             return 0
         if args.command == 'map':
-            from hil_bridge.maps import map_command
+            from hil_bridge.workbench.maps import map_command
 
             return map_command(args)
         if args.command == 'plot':
-            from hil_bridge import bagplot
+            from hil_bridge.workbench import bagplot
 
             return bagplot.main(args)
         run_demo(Path(args.out), short=args.short, processes=args.processes)

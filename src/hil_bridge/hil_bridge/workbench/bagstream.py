@@ -1,7 +1,7 @@
 """Streaming reader of rosbag2 bags into preallocated numpy arrays, one per topic and field.
 
-:func:`hil_bridge.analysis.load_bag` is built on :func:`read_arrays`. Memory grows by the arrays
-(tens of bytes per message), not by Python objects:
+:func:`hil_bridge.workbench.analysis.load_bag` is built on :func:`read_arrays`. Memory grows by the
+arrays (tens of bytes per message), not by Python objects:
 
 * the arrays of a topic are allocated once, with the message count of the bag's metadata (grown
   by half when a time window or a wrong count makes that too small);
@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hil_bridge.butterworth import SignalLayerError
+from hil_bridge.workbench.errors import WorkbenchError
 
 __all__ = ['BLOCK', 'BagReadError', 'flatten_message', 'read_arrays', 'read_decoded']
 
@@ -45,7 +45,7 @@ _BASE = {
 _CDR_HEADER = 4
 
 
-class BagReadError(SignalLayerError):
+class BagReadError(WorkbenchError):
     """A message cannot be read with the layout of its topic (a bug or a corrupted bag)."""
 
 

@@ -1,4 +1,4 @@
-"""Figures and report of a stability map (:mod:`hil_bridge.maps`).
+"""Figures and report of a stability map (:mod:`hil_bridge.workbench.maps`).
 
 One PNG per condition in the style of the K-B plots of Bouri 2024 (Colgate and Brown 1994) and
 the ez-width plots of Keemink et al. 2018: every simulated point coloured by its class (stable,
@@ -34,7 +34,7 @@ def plot_map(sc, summary: dict[str, Any], results: list[dict[str, Any]], out: Pa
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
-    from hil_bridge.maps import CLASS_COLOURS
+    from hil_bridge.workbench.maps import CLASS_COLOURS
 
     figures = []
     xname, yname = summary['axes']

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hil_bridge.chapter5 import chapter5_plots, chapter5_report_lines
+from hil_bridge.workbench.chapter5 import chapter5_plots, chapter5_report_lines
 
 __all__ = [
     'THESIS_TABLE_5_3',

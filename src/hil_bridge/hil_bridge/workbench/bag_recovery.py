@@ -19,7 +19,7 @@ import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from hil_bridge.butterworth import SignalLayerError
+from hil_bridge.workbench.errors import WorkbenchError
 
 __all__ = ['RecoveryError', 'RecoveryReport', 'recover_bag', 'scan_mcap']
 
@@ -31,7 +31,7 @@ _U32 = struct.Struct('<I')
 _U64 = struct.Struct('<Q')
 
 
-class RecoveryError(SignalLayerError):
+class RecoveryError(WorkbenchError):
     """The bag cannot be recovered (no MCAP file, not MCAP, or the output exists)."""
 
 

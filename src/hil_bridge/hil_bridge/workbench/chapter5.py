@@ -13,7 +13,7 @@ Definitions (docs/chapter5.md), over the motion after ``settle_s``, with ``F_mea
 * ``error_magnitude``: ``100 rms(|F_meas| - |F_t|) / rms(|F_t|)``, the magnitude comparison of
   Table 5.2 (``| |F_meas| - |F_theory| | / |F_theory|``) taken sample by sample over the motion.
 
-For the model-based impedance law, the linear model of :mod:`hil_bridge.rendered_impedance`
+Model-based impedance law: the linear model of :mod:`hil_bridge.workbench.rendered_impedance`
 predicts the force on the hand from the recorded tool motion, the arm's ``Lambda(q)``, the force
 filter and the residual friction; ``model_force_error_percent`` is
 ``100 rms(F_model - F_true) / rms(F_true)`` against the simulator's interaction force.
@@ -25,8 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from hil_bridge.analysis import AnalysisError, acceleration_estimate, motion_error
-from hil_bridge.rendered_impedance import (
+from hil_bridge.workbench.analysis import AnalysisError, acceleration_estimate, motion_error
+from hil_bridge.workbench.rendered_impedance import (
     RenderedImpedanceError,
     filter_error,
     fundamental,
@@ -66,7 +66,8 @@ def rig_tool_acceleration(t: np.ndarray, q: np.ndarray, dq: np.ndarray, cutoff_h
     """Tool acceleration as a rig estimates it: ``J(q) qdd_hat + Jdot(q, qd) qd`` [m/s^2].
 
     ``qdd_hat``: backward difference of the measured joint velocity, Butterworth-filtered
-    (:func:`hil_bridge.analysis.acceleration_estimate`); ``q, dq`` from ``/joint_states``.
+    (:func:`hil_bridge.workbench.analysis.acceleration_estimate`); ``q, dq`` from
+    ``/joint_states``.
     """
     from haptic_device_sim.arm import ArmModel
 
@@ -120,7 +121,7 @@ def chapter5_metrics(point, rec, common: np.ndarray, series: dict, params: dict
 
     Args:
         point: the run point (its ``settle_s``, ``sample_rate``, ``controller``).
-        rec: the run's :class:`hil_bridge.analysis.Recording`.
+        rec: the run's :class:`hil_bridge.workbench.analysis.Recording`.
         common: stamps [ns] common to ground truth, sensor and VE force (the series' samples).
         series: the aligned series of ``experiment.analyse_point`` (``t, x, v, a, f_meas,
             f_theory, f_true``).
@@ -366,7 +367,7 @@ def chapter5_plots(kind: str, results: list[dict], out) -> list:
     """
     import matplotlib.pyplot as plt
 
-    from hil_bridge.rendered_impedance import filter_error as fe
+    from hil_bridge.workbench.rendered_impedance import filter_error as fe
 
     figs = []
     pts = [r for r in results if 'error_project_percent' in r]
@@ -386,7 +387,7 @@ def chapter5_plots(kind: str, results: list[dict], out) -> list:
         keys = [('error_project_percent', 'project (true acceleration)'),
                 ('error_thesis_percent', 'thesis-style (filtered estimate)'),
                 ('error_magnitude_percent', 'magnitude (Table 5.2 kind)')]
-        from hil_bridge.report import THESIS_TABLE_5_3
+        from hil_bridge.workbench.report import THESIS_TABLE_5_3
 
         for ax, (key, title) in zip(axes, keys, strict=True):
             for law, style in (('thesis law', 'o-'), ('project law', 's--')):
@@ -476,7 +477,7 @@ def chapter5_plots(kind: str, results: list[dict], out) -> list:
             rows = sorted(rows, key=lambda r: r['B'])
             ax.plot([r['B'] for r in rows], [r['error_thesis_percent'] for r in rows], 'o-',
                     label=name)
-        from hil_bridge.report import THESIS_TABLE_5_3
+        from hil_bridge.workbench.report import THESIS_TABLE_5_3
 
         for m, style in ((2.0, 'k:'), (4.0, 'k--')):
             th = sorted((b, v) for (mm, b), v in THESIS_TABLE_5_3.items() if mm == m)
