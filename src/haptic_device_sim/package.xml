@@ -19,6 +19,7 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>pinocchio</exec_depend>
   <!-- pinocchio: from PyPI (requirements/), no rosdep key on every platform -->
 
   <test_depend>python3-pytest</test_depend>

@@ -3,7 +3,7 @@
 <package format="3">
   <name>hil_bridge</name>
   <version>0.1.0</version>
-  <description>Signal layer between the haptic control graph and real or simulated hardware: force-sensor conditioning, torque guard, UDP rig bridge, rosbag2 recording, experiments and analysis.</description>
+  <description>Signal layer between the haptic control graph and real or simulated hardware: force-sensor conditioning, torque guard, UDP rig bridge, rosbag2 recording, workstation, haptic_ctl and haptic_monitor; and the experiment workbench (hil_bridge.workbench: haptic_experiment, scenarios, analysis, reports, stability maps, fault suites).</description>
   <maintainer email="haptic-workstation@example.org">Haptic workstation maintainers</maintainer>
   <license>Apache-2.0</license>
 
@@ -25,7 +25,11 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- rosbags: from PyPI (requirements/), no rosdep key on every platform -->
+  <!-- rosbags: PyPI only (requirements/), hence the rosdep pip key -->
+  <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- python-control: Z-width boundaries; dask.distributed: stability maps on a cluster -->
+  <exec_depend>python3-control</exec_depend>
+  <exec_depend>python3-dask</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

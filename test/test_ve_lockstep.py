@@ -24,7 +24,7 @@ from hil_bridge.force_sensor_node import ForceSensorNode
 from virtual_env.models import zoh_second_order
 from virtual_env.ve_node import VirtualEnvNode
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[1] / 'src'
 VE_CONFIG = ROOT / 'virtual_env' / 'config' / 've.yaml'
 DEVICE_CONFIG = ROOT / 'haptic_device_sim' / 'config' / 'device.yaml'
 SENSOR_CONFIG = ROOT / 'hil_bridge' / 'config' / 'force_sensor.yaml'
