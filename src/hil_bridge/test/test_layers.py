@@ -1,9 +1,10 @@
 """The two layers of hil_bridge: the signal layer and the experiment workbench.
 
 The signal layer is the nodes a lab's loop runs and their cores; the experiment workbench
-(hil_bridge.workbench) runs and analyses experiments on them. The workbench uses the signal layer, not the other way round: no signal-layer module imports the
-workbench, apart from the workstation, which looks up the loop's node classes and their shipped
-parameters there when it starts. Each layer has its own error base, both ``ValueError``.
+(hil_bridge.workbench) runs and analyses experiments on them. The workbench uses the signal
+layer, not the other way round: no signal-layer module imports the workbench, apart from the
+workstation, which looks up the loop's node classes and their shipped parameters there when it
+starts. Each layer has its own error base, both ``ValueError``.
 """
 
 from __future__ import annotations
