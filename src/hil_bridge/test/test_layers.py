@@ -62,6 +62,16 @@ def test_signal_layer_does_not_import_the_workbench(module):
         assert not lazy, f'hil_bridge.{module} imports {lazy}'
 
 
+@pytest.mark.parametrize('module', sorted(set(SIGNAL) - LAZY_WORKBENCH_USERS))
+def test_signal_layer_runs_without_controllers_or_virtual_env(module):
+    tree = ast.parse((PACKAGE / f'{module}.py').read_text())
+    found = {n.module.split('.')[0] for n in ast.walk(tree)
+             if isinstance(n, ast.ImportFrom) and n.level == 0 and n.module}
+    found |= {a.name.split('.')[0] for n in ast.walk(tree) if isinstance(n, ast.Import)
+              for a in n.names}
+    assert not found & {'haptic_controllers', 'virtual_env'}, f'hil_bridge.{module}'
+
+
 def _errors(package: str, modules: list[str]) -> list[type]:
     out = []
     for name in modules:
