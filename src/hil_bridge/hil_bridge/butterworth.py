@@ -25,9 +25,8 @@ import math
 import numpy as np
 from scipy.signal import butter, lfilter_zi
 
-from hil_bridge.errors import SignalLayerError
-
 __all__ = [
+    'SignalLayerError',
     'FilterConfigError',
     'ButterworthLowPass',
     'design_butterworth',
@@ -37,6 +36,10 @@ __all__ = [
 
 # Highest order accepted: beyond it the transfer-function form loses precision at low cut-offs.
 MAX_FILTER_ORDER = 8
+
+
+class SignalLayerError(ValueError):
+    """Base of the errors of the signal layer: filter, calibration, torque guard, UDP frames."""
 
 
 class FilterConfigError(SignalLayerError):

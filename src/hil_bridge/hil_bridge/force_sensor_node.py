@@ -47,6 +47,7 @@ from haptic_device_sim.arm import BASE_FRAME, JOINT_NAMES
 from hil_bridge.butterworth import (
     MAX_FILTER_ORDER,
     ButterworthLowPass,
+    SignalLayerError,
     validate_filter_params,
 )
 from hil_bridge.calibration import (
@@ -57,7 +58,6 @@ from hil_bridge.calibration import (
     load_calibration,
     save_calibration,
 )
-from hil_bridge.errors import SignalLayerError
 
 __all__ = ['ForceSensorNode', 'main']
 

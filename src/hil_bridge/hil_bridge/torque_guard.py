@@ -31,7 +31,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from hil_bridge.errors import SignalLayerError
+from hil_bridge.butterworth import SignalLayerError
 
 __all__ = [
     'GuardConfigError',

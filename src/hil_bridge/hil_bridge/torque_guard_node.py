@@ -33,7 +33,7 @@ from haptic_common.ros_util import (
 )
 from haptic_common.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE
 from haptic_device_sim.arm import JOINT_NAMES
-from hil_bridge.errors import SignalLayerError
+from hil_bridge.butterworth import SignalLayerError
 from hil_bridge.torque_guard import (
     DEFAULT_WATCHDOG_TIMEOUT_SAMPLES,
     THESIS_TORQUE_LIMITS_NM,

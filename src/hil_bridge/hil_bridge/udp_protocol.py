@@ -67,7 +67,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hil_bridge.errors import SignalLayerError
+from hil_bridge.butterworth import SignalLayerError
 
 __all__ = [
     'FrameError',

@@ -56,7 +56,7 @@ from haptic_common.ros_util import (
 )
 from haptic_common.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE
 from haptic_device_sim.arm import JOINT_NAMES, TOOL_FRAME
-from hil_bridge.errors import SignalLayerError
+from hil_bridge.butterworth import SignalLayerError
 from hil_bridge.udp_protocol import (
     FLAG_ENABLE,
     FLAG_LOCKSTEP,

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from hil_bridge.errors import SignalLayerError
+from hil_bridge.butterworth import SignalLayerError
 from hil_bridge.workbench.errors import WorkbenchError
 
 PACKAGE = Path(__file__).resolve().parents[1] / 'hil_bridge'
@@ -48,10 +48,10 @@ def _workbench_imports(path: Path) -> tuple[list[str], list[str]]:
 
 def test_the_modules_are_split_between_the_layers():
     assert {'force_sensor_node', 'torque_guard_node', 'udp_rig_node', 'recorder_node',
-            'workstation', 'butterworth', 'errors'} <= set(SIGNAL)
+            'workstation', 'butterworth'} <= set(SIGNAL)
     assert {'experiment', 'scenario', 'analysis', 'report', 'maps', 'stability', 'faults',
             'errors'} <= set(WORKBENCH)
-    assert not set(SIGNAL) & (set(WORKBENCH) - {'errors'}), 'a module in both layers'
+    assert not set(SIGNAL) & set(WORKBENCH), 'a module in both layers'
 
 
 @pytest.mark.parametrize('module', SIGNAL)
@@ -94,9 +94,9 @@ def test_workbench_errors_derive_from_workbench_error():
 
 
 def test_signal_layer_errors_are_not_workbench_errors():
-    errors = _errors('hil_bridge', [m for m in SIGNAL if m != 'errors'])
+    errors = _errors('hil_bridge', SIGNAL)
     names = {cls.__name__ for cls in errors}
-    assert {'FilterConfigError', 'CalibrationError', 'GuardConfigError', 'FrameError',
+    assert {'SignalLayerError', 'CalibrationError', 'GuardConfigError', 'FrameError',
             'RecordingError', 'GraphClientError'} <= names
     for cls in errors:
         assert not issubclass(cls, WorkbenchError), f'{cls.__module__}.{cls.__name__}'
