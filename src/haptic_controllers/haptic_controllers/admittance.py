@@ -47,6 +47,7 @@ import numpy as np
 import scipy.linalg
 import scipy.signal
 
+from haptic_common.filters import ButterworthLowPass, design_butterworth
 from haptic_common.linalg import damped_pseudo_inverse
 from haptic_controllers.estimators import HapticControllerError
 from haptic_device_sim.arm import ArmModel
@@ -176,12 +177,10 @@ def force_filter_coefficients(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Butterworth low-pass ``S_f = B_n^-1`` (Keemink et al. 2018, section 6.2), bilinear.
 
-    Order 0: ``S_f = 1``.
+    Order 0: ``S_f = 1``. The transfer function of the filter :class:`ReferenceGenerator` runs
+    (:class:`haptic_common.filters.ButterworthLowPass`).
     """
-    if order == 0:
-        return np.array([1.0]), np.array([1.0])
-    b, a = scipy.signal.butter(int(order), float(cutoff_hz), btype='low', fs=float(sample_rate))
-    return np.asarray(b, dtype=float), np.asarray(a, dtype=float)
+    return design_butterworth(int(order), float(cutoff_hz), float(sample_rate))
 
 
 def first_order_lowpass_coefficients(tau: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -338,8 +337,8 @@ class ReferenceGenerator:
         self.m_v = _axis_array(params.m_v, n_axes, 'm_v')
         self.mu_c = _axis_array(params.mu_c, n_axes, 'mu_c')
         self.k_a = float(params.k_a)
-        self.force_filter = LinearFilter(
-            *force_filter_coefficients(int(params.filter_order), params.cutoff_hz, sr), n_axes
+        self.force_filter = ButterworthLowPass(
+            int(params.filter_order), params.cutoff_hz, sr, n_channels=n_axes
         )
         self.acc_diff = LinearFilter(*derivative_coefficients(1.0, 0.0, dt), n_axes)
         self.acc_lowpass = LinearFilter(
@@ -369,10 +368,7 @@ class ReferenceGenerator:
 
     def take_state(self, other: ReferenceGenerator) -> None:
         """Continue from the state of ``other`` (after a parameter change: no jump)."""
-        if self.force_filter.z.shape == other.force_filter.z.shape:
-            self.force_filter.z[:] = other.force_filter.z
-        else:
-            self.force_filter.reset(other.last_f_m)
+        self.force_filter.take_state(other.force_filter)
         self.last_f_m = other.last_f_m.copy()
         self.acc_diff.z[:] = other.acc_diff.z
         self.acc_lowpass.z[:] = other.acc_lowpass.z

@@ -1,9 +1,10 @@
 """Per-sample Butterworth low-pass and filtered derivative (ROS-free).
 
 The thesis (section 4.6, eqs 4.10-4.12) low-passes its acceleration estimate with a
-2nd-order Butterworth filter at 20 Hz (1 kHz sampling). These classes design the filter with
-``scipy.signal.butter`` and run it one sample at a time (second-order sections, transposed direct
-form II), on scalars or on vectors (one filter per element), keeping their state between calls.
+2nd-order Butterworth filter at 20 Hz (1 kHz sampling). The low-pass is the workstation's one
+Butterworth, :class:`haptic_common.filters.ButterworthLowPass` (scipy-designed, second-order
+sections, per-sample state; the name here is the same object); :class:`FilteredDerivative` runs
+it on a backward difference, on scalars or on vectors (one filter per element).
 
 Usage::
 
@@ -15,7 +16,8 @@ Usage::
 from __future__ import annotations
 
 import numpy as np
-from scipy import signal
+
+from haptic_common.filters import ButterworthLowPass, FilterConfigError
 
 __all__ = ['HapticControllerError', 'EstimatorError', 'ButterworthLowPass', 'FilteredDerivative']
 
@@ -26,74 +28,6 @@ class HapticControllerError(ValueError):
 
 class EstimatorError(HapticControllerError):
     """A filter was given a design it cannot have (cutoff at or above Nyquist, bad order)."""
-
-
-# Lowest cut-off accepted, as a fraction of the sample rate: far lower ones make the steady-state
-# solve of the design singular (scipy.signal.sosfilt_zi: LinAlgError at 1e-9 and below).
-MIN_CUTOFF_RATIO = 1e-4
-
-
-def _validate(sample_rate: float, cutoff_hz: float, order: int) -> None:
-    if not np.isfinite(sample_rate) or sample_rate <= 0.0:
-        raise EstimatorError(f'sample_rate must be a positive number of Hz, got {sample_rate}')
-    nyquist = 0.5 * sample_rate
-    floor = MIN_CUTOFF_RATIO * sample_rate
-    if not np.isfinite(cutoff_hz) or not floor <= cutoff_hz < nyquist:
-        raise EstimatorError(
-            f'cutoff_hz must lie in [{floor:g}, {nyquist:g}) Hz (below Nyquist at '
-            f'{sample_rate:g} Hz; below 1e-4 sample_rate the design is numerically singular), '
-            f'got {cutoff_hz}'
-        )
-    if int(order) != order or not 1 <= order <= 8:
-        raise EstimatorError(f'order must be an integer in [1, 8], got {order}')
-
-
-class ButterworthLowPass:
-    """Butterworth low-pass ``H(z) = sum b_i z^-i / (1 + sum a_j z^-j)`` (thesis eqs 4.10-4.11).
-
-    Designed by ``scipy.signal.butter(order, cutoff_hz, fs=sample_rate)`` as second-order
-    sections. The first sample initialises the state at steady state for that input, so a
-    constant input passes without a transient.
-
-    Args:
-        sample_rate: sampling frequency [Hz].
-        cutoff_hz: -3 dB cut-off frequency [Hz], below the Nyquist frequency.
-        order: filter order (1..8).
-    """
-
-    def __init__(self, sample_rate: float, cutoff_hz: float, order: int = 2) -> None:
-        _validate(sample_rate, cutoff_hz, order)
-        self.sample_rate = float(sample_rate)
-        self.cutoff_hz = float(cutoff_hz)
-        self.order = int(order)
-        self.sos = signal.butter(self.order, self.cutoff_hz, fs=self.sample_rate, output='sos')
-        # Steady-state state of each section for a unit step input, shape (n_sections, 2).
-        self._zi_unit = signal.sosfilt_zi(self.sos)
-        self._z: np.ndarray | None = None
-
-    @property
-    def ba(self) -> tuple[np.ndarray, np.ndarray]:
-        """Transfer-function coefficients ``(b, a)`` with ``a[0] = 1`` (thesis Table 4.1)."""
-        return signal.sos2tf(self.sos)
-
-    def reset(self) -> None:
-        """Forget the state; the next sample initialises it again."""
-        self._z = None
-
-    def update(self, x: float | np.ndarray) -> float | np.ndarray:
-        """Filter one sample ``x`` (scalar or vector); returns the filtered sample, same shape."""
-        xa = np.asarray(x, dtype=float)
-        scalar = xa.ndim == 0
-        v = xa.reshape(-1)
-        if self._z is None or self._z.shape[2] != v.size:
-            self._z = self._zi_unit[:, :, None] * v[None, None, :]
-        z = self._z
-        for i, (b0, b1, b2, _a0, a1, a2) in enumerate(self.sos):
-            y = b0 * v + z[i, 0]
-            z[i, 0] = b1 * v - a1 * y + z[i, 1]
-            z[i, 1] = b2 * v - a2 * y
-            v = y
-        return float(v[0]) if scalar else v.reshape(xa.shape)
 
 
 class FilteredDerivative:
@@ -109,7 +43,12 @@ class FilteredDerivative:
     """
 
     def __init__(self, sample_rate: float, cutoff_hz: float, order: int = 2) -> None:
-        self.lowpass = ButterworthLowPass(sample_rate, cutoff_hz, order)
+        if isinstance(order, bool) or int(order) != order or not 1 <= order:
+            raise EstimatorError(f'order must be an integer in [1, 8], got {order}')
+        try:
+            self.lowpass = ButterworthLowPass(order, cutoff_hz, sample_rate, n_channels=None)
+        except FilterConfigError as exc:
+            raise EstimatorError(str(exc)) from exc
         self.sample_rate = self.lowpass.sample_rate
         self._previous: np.ndarray | None = None
 

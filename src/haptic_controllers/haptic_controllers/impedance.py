@@ -53,6 +53,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import optimize
 
+from haptic_common.filters import FilterConfigError
 from haptic_common.linalg import damped_pseudo_inverse
 from haptic_controllers.estimators import (
     ButterworthLowPass,
@@ -343,9 +344,10 @@ class ImpedanceController:
             )
             if p.desired_acceleration_cutoff_hz != 0.0:
                 ButterworthLowPass(
-                    p.sample_rate, p.desired_acceleration_cutoff_hz, p.acceleration_filter_order
+                    p.acceleration_filter_order, p.desired_acceleration_cutoff_hz, p.sample_rate,
+                    n_channels=None,
                 )
-        except EstimatorError as exc:
+        except (EstimatorError, FilterConfigError) as exc:
             raise ImpedanceError(f'acceleration filter: {exc}') from exc
         if p.variant in FORCE_LOOP_VARIANTS:
             try:
@@ -372,7 +374,8 @@ class ImpedanceController:
             )
             self._xdd_filter = (
                 ButterworthLowPass(
-                    p.sample_rate, p.desired_acceleration_cutoff_hz, p.acceleration_filter_order
+                    p.acceleration_filter_order, p.desired_acceleration_cutoff_hz, p.sample_rate,
+                    n_channels=None,
                 )
                 if p.desired_acceleration_cutoff_hz > 0.0
                 else None

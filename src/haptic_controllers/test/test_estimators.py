@@ -18,7 +18,7 @@ def test_coefficients_match_thesis_table_4_1():
         20.0: ([0.00362, 0.0072, 0.00362], [-1.8226, 0.83718]),
     }
     for cutoff, (b_ref, a_ref) in table.items():
-        b, a = ButterworthLowPass(1000.0, cutoff, 2).ba
+        b, a = ButterworthLowPass(2, cutoff, 1000.0).ba
         assert a[0] == pytest.approx(1.0)
         # The table is rounded to 4 decimals (b at 10 Hz: 0.000945 printed as 0.0009).
         np.testing.assert_allclose(b, b_ref, rtol=0.0, atol=1e-4)
@@ -28,7 +28,7 @@ def test_coefficients_match_thesis_table_4_1():
 def test_per_sample_update_equals_lfilter_on_vectors():
     rng = np.random.default_rng(3)
     x = rng.normal(size=(400, 2))
-    lp = ButterworthLowPass(1000.0, 35.0, 3)
+    lp = ButterworthLowPass(3, 35.0, 1000.0, n_channels=None)
     y = np.array([lp.update(row) for row in x])
     # The first sample initialises the state at steady state for x[0] (scipy's lfilter_zi).
     b, a = signal.butter(3, 35.0, fs=1000.0)
@@ -38,7 +38,7 @@ def test_per_sample_update_equals_lfilter_on_vectors():
 
 
 def test_constant_input_passes_without_transient_and_reset_restarts():
-    lp = ButterworthLowPass(1000.0, 20.0, 2)
+    lp = ButterworthLowPass(2, 20.0, 1000.0, n_channels=None)
     assert all(lp.update(1.5) == pytest.approx(1.5, abs=1e-12) for _ in range(50))
     lp.reset()
     assert lp.update(-2.0) == pytest.approx(-2.0, abs=1e-12)
@@ -75,3 +75,9 @@ def test_filtered_derivative_of_a_slow_sine_is_its_cosine_with_the_filter_delay(
 def test_bad_designs_are_refused_with_reason(fs, fc, order):
     with pytest.raises(EstimatorError, match='must'):
         FilteredDerivative(fs, fc, order)
+
+
+def test_the_low_pass_is_the_workstations_one_butterworth():
+    import haptic_common.filters as shared
+
+    assert ButterworthLowPass is shared.ButterworthLowPass

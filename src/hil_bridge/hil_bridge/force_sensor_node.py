@@ -34,6 +34,12 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from haptic_common.filters import (
+    MAX_FILTER_ORDER,
+    ButterworthLowPass,
+    FilterConfigError,
+    validate_filter_params,
+)
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
     descriptor,
@@ -44,12 +50,7 @@ from haptic_common.ros_util import (
 )
 from haptic_common.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, ExactTimeSync
 from haptic_device_sim.arm import BASE_FRAME, JOINT_NAMES
-from hil_bridge.butterworth import (
-    MAX_FILTER_ORDER,
-    ButterworthLowPass,
-    SignalLayerError,
-    validate_filter_params,
-)
+from hil_bridge.butterworth import SignalLayerError
 from hil_bridge.calibration import (
     THESIS_GAIN_V_PER_N,
     THESIS_ZERO_LOAD_V,
@@ -148,7 +149,7 @@ class ForceSensorNode(Node):
                 int(values['filter_order']), float(values['cutoff_hz']),
                 float(values['sample_rate']))
             self._make_calibration(values)
-        except (SignalLayerError, TypeError) as exc:
+        except (FilterConfigError, SignalLayerError, TypeError) as exc:
             return str(exc)
         return ''
 

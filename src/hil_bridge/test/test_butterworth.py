@@ -148,3 +148,10 @@ def test_failed_set_params_keeps_filter():
         lp.set_params(cutoff_hz=700.0)
     np.testing.assert_array_equal(lp.b, b)
     assert lp.cutoff_hz == 20.0
+
+
+def test_the_filter_is_the_workstations_one_butterworth():
+    import haptic_common.filters as shared
+
+    assert ButterworthLowPass is shared.ButterworthLowPass
+    assert FilterConfigError is shared.FilterConfigError
