@@ -27,6 +27,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
+from haptic_common.joints import joint_state_by_name
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
     TorqueCommand,
@@ -294,10 +295,7 @@ class AdmittanceNode(Node):
 
     @staticmethod
     def _joint_state(msg: JointState) -> tuple[np.ndarray, np.ndarray]:
-        names = list(msg.name)
-        idx = [names.index(n) for n in JOINT_NAMES] if names != list(JOINT_NAMES) else [0, 1]
-        return (np.array([msg.position[i] for i in idx], float),
-                np.array([msg.velocity[i] for i in idx], float))
+        return joint_state_by_name(msg, JOINT_NAMES, what='/joint_states')
 
     def _on_synced(self, stamp_ns: int, msgs: dict) -> None:
         try:

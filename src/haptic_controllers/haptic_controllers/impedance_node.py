@@ -23,6 +23,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
+from haptic_common.joints import JointOrderError, joint_state_by_name
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
     TorqueCommand,
@@ -231,15 +232,10 @@ class ImpedanceNode(Node):
         self._sync.add(name, stamp, msg)
 
     def _joint_state(self, msg: JointState) -> tuple[np.ndarray, np.ndarray]:
-        names = list(msg.name)
-        if names == list(JOINT_NAMES):
-            return np.asarray(msg.position[:2], float), np.asarray(msg.velocity[:2], float)
         try:
-            idx = [names.index(n) for n in JOINT_NAMES]
-        except ValueError as exc:
-            raise ImpedanceError(f'/joint_states has joints {names}; need {JOINT_NAMES}') from exc
-        return (np.asarray([msg.position[i] for i in idx], float),
-                np.asarray([msg.velocity[i] for i in idx], float))
+            return joint_state_by_name(msg, JOINT_NAMES, what='/joint_states')
+        except JointOrderError as exc:
+            raise ImpedanceError(str(exc)) from exc
 
     def _on_synced(self, stamp_ns: int, msgs: dict) -> None:
         core = self.core

@@ -12,6 +12,7 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from sensor_msgs.msg import JointState
 
+from haptic_common.joints import JointOrderError, joint_state_by_name
 from haptic_common.ros_util import descriptor
 from haptic_controllers.tdpa import DEFAULT_DAMPING_MAX, PassivityState, PortPassivity, TdpaError
 from haptic_device_sim.arm import JOINT_NAMES
@@ -57,12 +58,10 @@ class NodePassivity:
         if self._pending is not None:
             self.core.set_params(*self._pending)
             self._pending = None
-        names = list(msg.name)
-        effort = None
-        if len(msg.effort) == len(names) and len(names) >= 2:
-            idx = [0, 1] if names[:2] == list(JOINT_NAMES) else [names.index(n)
-                                                                 for n in JOINT_NAMES]
-            effort = [msg.effort[i] for i in idx]
+        try:
+            (effort,) = joint_state_by_name(msg, JOINT_NAMES, ('effort',))
+        except JointOrderError:
+            effort = None  # no measured torque this sample
         state = self.core.update(q, dq, effort, dt, torque)
         return torque + state.torque_added, state
 

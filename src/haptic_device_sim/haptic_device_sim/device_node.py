@@ -40,6 +40,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from haptic_common.joints import JointOrderError, joint_state_by_name
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
     descriptor,
@@ -484,20 +485,15 @@ class DeviceNode(Node):
             self.samples_not_published += 1
 
     def _valid_command(self, msg: JointState) -> np.ndarray | None:
-        names = tuple(msg.name)
-        effort = msg.effort
-        if len(effort) != 2 or len(names) != 2:
+        try:
+            (effort,) = joint_state_by_name(msg, JOINT_NAMES, ('effort',), exact=True)
+        except JointOrderError:
             self.refused_commands += 1
             return None
-        if not all(math.isfinite(e) for e in effort):
+        if not np.all(np.isfinite(effort)):
             self.refused_commands += 1  # a NaN or an infinity would poison the arm's state
             return None
-        if names == JOINT_NAMES:
-            return np.array(effort, dtype=float)
-        if set(names) == set(JOINT_NAMES):
-            return np.array([effort[names.index(n)] for n in JOINT_NAMES], dtype=float)
-        self.refused_commands += 1
-        return None
+        return effort
 
     def _on_command(self, msg: JointState) -> None:
         stamp = stamp_to_ns(msg.header.stamp)

@@ -29,6 +29,8 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
+from haptic_common.joints import JointOrderError, joint_state_by_name
+
 # Longest time the spin loop waits before it looks at signals again [s].
 SPIN_PERIOD_S = 0.1
 # History depth of the loop's publishers [messages]. Their QoS is reliable keep-last: a writer
@@ -39,6 +41,8 @@ PUBLISHER_DEPTH = 200
 
 __all__ = [
     'PUBLISHER_DEPTH',
+    'JointOrderError',
+    'joint_state_by_name',
     'joint_effort_msg',
     'load_params_file',
     'stamp_to_ns',

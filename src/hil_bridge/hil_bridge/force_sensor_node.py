@@ -40,6 +40,7 @@ from haptic_common.filters import (
     FilterConfigError,
     validate_filter_params,
 )
+from haptic_common.joints import JointOrderError, joint_state_by_name
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
     descriptor,
@@ -187,11 +188,9 @@ class ForceSensorNode(Node):
         self._sync.add('joint_states', stamp_to_ns(msg.header.stamp), msg)
 
     def _joint_angles(self, msg: JointState) -> np.ndarray | None:
-        if list(msg.name) == list(JOINT_NAMES) and len(msg.position) == len(JOINT_NAMES):
-            return np.asarray(msg.position, dtype=float)
         try:
-            return np.array([msg.position[list(msg.name).index(n)] for n in JOINT_NAMES])
-        except (ValueError, IndexError):
+            return joint_state_by_name(msg, JOINT_NAMES, ('position',))[0]
+        except JointOrderError:
             return None
 
     def _on_sample(self, stamp_ns: int, inputs: dict) -> None:

@@ -31,6 +31,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+from haptic_common.joints import JointOrderError, values_by_name
 from hil_bridge.butterworth import SignalLayerError
 
 __all__ = [
@@ -119,7 +120,6 @@ class TorqueGuard:
             if not math.isfinite(lim) or lim <= 0.0:
                 raise GuardConfigError(f'torque limit of {name} must be finite and > 0 Nm: {lim}')
         self.set_params(watchdog_timeout_samples=self.watchdog_timeout_samples)
-        self._index = {n: i for i, n in enumerate(self.joint_names)}
         self.reset()
 
     def reset(self) -> None:
@@ -187,13 +187,11 @@ class TorqueGuard:
         nothing = (math.nan,) * n
         if len(effort) != n or (names and len(names) != len(effort)):
             return self._zero(stamp_ns, nothing, 'length')
-        if names:
-            if sorted(names) != sorted(self.joint_names):
-                return self._zero(stamp_ns, nothing, 'names')
-            ordered = [0.0] * n
-            for name, e in zip(names, effort, strict=True):
-                ordered[self._index[name]] = e
-            effort = ordered
+        try:
+            effort = values_by_name(names, effort, self.joint_names, field='effort', exact=True,
+                                    unnamed=True).tolist()
+        except JointOrderError:
+            return self._zero(stamp_ns, nothing, 'names')
         requested = tuple(effort)
         if any(math.isnan(e) for e in effort):
             return self._zero(stamp_ns, requested, 'nan')

@@ -33,7 +33,6 @@ A receiver thread blocks on the socket and publishes; commands are sent from the
 from __future__ import annotations
 
 import array
-import math
 import socket
 import threading
 import time
@@ -46,6 +45,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from haptic_common.joints import JointOrderError, joint_state_by_name
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
     descriptor,
@@ -415,16 +415,12 @@ class UdpRigNode(Node):
 
     # --- commands --------------------------------------------------------------------------------
     def _valid_effort(self, msg: JointState) -> np.ndarray | None:
-        names, effort = tuple(msg.name), list(msg.effort)
-        if len(effort) != len(JOINT_NAMES) or (names and len(names) != len(effort)):
+        try:
+            (effort,) = joint_state_by_name(msg, JOINT_NAMES, ('effort',), exact=True,
+                                            unnamed=True)
+        except JointOrderError:
             return None
-        if names and names != JOINT_NAMES:
-            if set(names) != set(JOINT_NAMES):
-                return None
-            effort = [effort[names.index(n)] for n in JOINT_NAMES]
-        if not all(math.isfinite(e) for e in effort):
-            return None
-        return np.asarray(effort, dtype=float)
+        return effort if np.all(np.isfinite(effort)) else None
 
     def _on_command(self, msg: JointState) -> None:
         with self._lock:

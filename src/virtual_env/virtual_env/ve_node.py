@@ -35,6 +35,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from haptic_common.joints import JointOrderError, joint_state_by_name
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
     descriptor,
@@ -226,16 +227,10 @@ class VirtualEnvNode(Node):
             self.get_logger().warning(text)
 
     def _joint_state(self, msg: JointState) -> tuple[np.ndarray, np.ndarray]:
-        names = list(msg.name)
         try:
-            idx = [names.index(n) for n in JOINT_NAMES]
-            q = np.array([msg.position[i] for i in idx], dtype=float)
-            dq = np.array([msg.velocity[i] for i in idx], dtype=float)
-        except (ValueError, IndexError) as exc:
-            raise VirtualEnvError(
-                f'/joint_states needs position and velocity of {list(JOINT_NAMES)}, got names '
-                f'{names}, {len(msg.position)} positions, {len(msg.velocity)} velocities') from exc
-        return q, dq
+            return joint_state_by_name(msg, JOINT_NAMES, what='/joint_states')
+        except JointOrderError as exc:
+            raise VirtualEnvError(str(exc)) from exc
 
     def _on_joint_states(self, msg: JointState) -> None:
         stamp = stamp_to_ns(msg.header.stamp)
