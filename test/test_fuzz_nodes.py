@@ -40,6 +40,7 @@ from haptic_common.isolation import isolated_context
 from haptic_common.ros_util import load_params_file, ns_to_stamp
 from haptic_controllers.admittance_node import AdmittanceNode
 from haptic_controllers.impedance_node import ImpedanceNode
+from haptic_device_sim.arm import urdf_torque_limits
 from haptic_device_sim.device_node import DeviceNode
 from hil_bridge.force_sensor_node import ForceSensorNode
 from hil_bridge.recorder_node import RecorderNode
@@ -49,7 +50,7 @@ from virtual_env.ve_node import VirtualEnvNode
 
 ROOT = Path(__file__).resolve().parents[1]
 MS = 1_000_000
-LIMITS = np.array([88.2, 9.8])
+LIMITS = np.array(urdf_torque_limits())  # the torque guard's default limits
 JOINTS = ['joint1', 'joint2']
 
 

@@ -30,4 +30,3 @@ admittance_controller:
     passivity_period: 0.1            # [s] re-evaluation of the conditions at the current q
     singularity_sigma_min: 0.02      # [m]
     singularity_damping: 0.02        # [m]
-    torque_limits: [88.2, 9.8]       # [Nm] read-only, anti-windup

@@ -50,7 +50,7 @@ import scipy.signal
 from haptic_common.filters import ButterworthLowPass, design_butterworth
 from haptic_common.linalg import damped_pseudo_inverse
 from haptic_controllers.estimators import HapticControllerError
-from haptic_device_sim.arm import ArmModel
+from haptic_device_sim.arm import ArmModel, urdf_torque_limits
 
 __all__ = [
     'AdmittanceError',
@@ -66,11 +66,9 @@ __all__ = [
     'derivative_coefficients',
     'integrator_coefficients',
     'TERM_NAMES',
-    'DEFAULT_TORQUE_LIMITS',
 ]
 
 # Continuous-torque limits of the NSK motors, joint1 and joint2 [Nm] (Wen's thesis, Appendix A).
-DEFAULT_TORQUE_LIMITS = (88.2, 9.8)
 # Names of the torque terms, in the order of ControllerOutput.terms.
 TERM_NAMES = ('proportional', 'integral', 'derivative', 'feedforward', 'force_gain')
 # Smallest singular value of J below which the damped inverse is used [m], and its damping [m].
@@ -134,7 +132,7 @@ class AdmittanceParams:
     mu_c: float | Sequence[float] = 0.0
     tau_c: float = 0.0
     k_a: float = 0.0
-    torque_limits: Sequence[float] = field(default_factory=lambda: DEFAULT_TORQUE_LIMITS)
+    torque_limits: Sequence[float] = field(default_factory=urdf_torque_limits)
 
     def validate(self, n_axes: int, sample_rate: float | None = None) -> None:
         """Raise :class:`AdmittanceError` naming what is allowed if a value is out of range."""

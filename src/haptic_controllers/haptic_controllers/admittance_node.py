@@ -47,7 +47,7 @@ from haptic_controllers.admittance import (
 from haptic_controllers.admittance_model import SingleDofPlant, is_discrete_stable
 from haptic_controllers.passivity import arm_axis_models, closed_form_conditions
 from haptic_controllers.passivity_port import NodePassivity
-from haptic_device_sim.arm import JOINT_NAMES, ArmModel
+from haptic_device_sim.arm import JOINT_NAMES, ArmModel, urdf_torque_limits
 
 __all__ = ['AdmittanceNode', 'main', 'NODE_NAME']
 
@@ -100,7 +100,8 @@ _OTHER = {
     'singularity_damping': (0.02, 'damping of the pseudo-inverse at the singularity [m]', {}),
 }
 _READ_ONLY = {
-    'torque_limits': ([88.2, 9.8], 'motor torque limits per joint for the anti-windup [Nm]'),
+    'torque_limits': (list(urdf_torque_limits()),
+                      'motor torque limits per joint for the anti-windup [Nm]'),
     'sync_queue_size': (50, 'pending stamps kept by the exact-time synchronisation [-]'),
 }
 _ARRAYS2 = {name for name, (default, _t, _k) in {**_LAW, **_OTHER}.items()

@@ -62,7 +62,7 @@ from haptic_controllers.estimators import (
     HapticControllerError,
 )
 from haptic_controllers.isotropic import FORCE_LOOP_VARIANTS, ForceLoopError, build_force_loop
-from haptic_device_sim.arm import ArmModel
+from haptic_device_sim.arm import ArmModel, urdf_torque_limits
 
 __all__ = [
     'VARIANTS',
@@ -162,7 +162,7 @@ class ImpedanceParams:
     m_h: float = 0.0
     K_f: float = 0.0
     scale_environment: bool = True
-    torque_limits: np.ndarray = field(default_factory=lambda: np.array([88.2, 9.8]))
+    torque_limits: np.ndarray = field(default_factory=lambda: np.array(urdf_torque_limits()))
     singularity_sigma_min: float = 0.01
     singularity_damping: float = 0.01
     isotropic_model_file: str = ''

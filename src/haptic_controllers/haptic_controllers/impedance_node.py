@@ -48,7 +48,7 @@ from haptic_controllers.impedance import (
     required_inputs,
 )
 from haptic_controllers.passivity_port import NodePassivity
-from haptic_device_sim.arm import JOINT_NAMES, ArmModel
+from haptic_device_sim.arm import JOINT_NAMES, ArmModel, urdf_torque_limits
 
 __all__ = ['ImpedanceNode', 'main']
 
@@ -104,7 +104,8 @@ _PARAMS: dict[str, tuple[object, str, dict]] = {
 }
 # Read-only parameters (structure and safety): name -> (default, description).
 _READ_ONLY = {
-    'torque_limits': ([88.2, 9.8], 'motor torque limits per joint [N m] (saturation prediction)'),
+    'torque_limits': (list(urdf_torque_limits()),
+                      'motor torque limits per joint [N m] (saturation prediction)'),
     'sync_queue_size': (50, 'pending stamps kept by the exact-time synchronisation [-]'),
 }
 

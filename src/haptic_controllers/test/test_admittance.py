@@ -14,7 +14,7 @@ from haptic_controllers.admittance import (
     force_filter_coefficients,
 )
 from haptic_controllers.estimators import HapticControllerError
-from haptic_device_sim.arm import ArmModel
+from haptic_device_sim.arm import ArmModel, urdf_torque_limits
 
 DT = 1e-3
 Q = np.array([0.3, 1.2])
@@ -75,7 +75,7 @@ def test_anti_windup_at_the_torque_limits():
     # winding up, so after the force reverses it changes sign within a fraction of the 2 s an
     # unbounded integral would need.
     ctrl = AdmittanceController(AdmittanceParams(m_v=0.05, b_v=40.0))
-    lim = np.array([88.2, 9.8])
+    lim = np.array(urdf_torque_limits())  # the default limits: the URDF's efforts
     f = np.array([20.0, 20.0])
     for _ in range(2000):
         out = ctrl.update(Q, np.zeros(2), f, DT)

@@ -16,7 +16,6 @@ haptic_device:
     initial_velocity: [0.0, 0.0]     # [rad/s]
     seed: 0                          # sensor noise
     motor:
-      torque_limits: [88.2, 9.8]     # [Nm] NSK Megatorque peak torques (thesis 4.2.1)
       dac_bits: 12                   # DS2101 D/A over [-limit, +limit] (thesis 4.4.1)
       bandwidth_hz: [200.0, 200.0]   # [Hz] first-order torque loop
     friction:

@@ -14,6 +14,7 @@ Usage::
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +26,7 @@ __all__ = [
     'ArmModel',
     'ArmModelError',
     'default_urdf_path',
+    'urdf_torque_limits',
     'JOINT_NAMES',
     'TOOL_FRAME',
     'BASE_FRAME',
@@ -61,6 +63,16 @@ def default_urdf_path() -> Path:
     if not path.is_file():
         raise ArmModelError(f'cannot find {URDF_FILE} in share/{PACKAGE}/urdf nor at {path}')
     return path
+
+
+@functools.cache
+def urdf_torque_limits() -> tuple[float, ...]:
+    """The motors' torque limits [Nm] per joint of :data:`JOINT_NAMES`: the shipped URDF's efforts.
+
+    The one place they are written (Wen, thesis 4.2.1: NSK Megatorque peak torques 88.2 and
+    9.8 Nm); the device, the rig, the torque guard and the controllers default to them.
+    """
+    return tuple(float(v) for v in ArmModel().torque_limits)
 
 
 class ArmModel:

@@ -19,7 +19,8 @@ model sticks exactly at rest and does not chatter at any step size, unlike ``sig
 
 Usage::
 
-    plant = ArmPlant(ArmModel(), MotorModel([88.2, 9.8]), JointFriction([0.05, 0.01], [0.2, 0.05]))
+    limits = urdf_torque_limits()          # the motors' peak torques [Nm], from the URDF
+    plant = ArmPlant(ArmModel(), MotorModel(limits), JointFriction([0.05, 0.01], [0.2, 0.05]))
     plant.reset(q0=[0.5, 1.2])
     plant.update(tau_cmd, dt=1e-3, hand=None)    # integrates [t, t + dt)
 """

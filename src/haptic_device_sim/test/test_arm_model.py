@@ -80,3 +80,11 @@ def test_tool_payload_is_a_point_mass_at_the_tool():
     np.testing.assert_allclose(arm.mass_matrix(q), ref.mass_matrix(q), rtol=0, atol=1e-12)
     with pytest.raises(ArmModelError, match='>= 0 kg'):
         arm.set_tool_payload(-1.0)
+
+
+def test_the_torque_limits_everyone_reads_are_the_urdfs():
+    from haptic_device_sim.arm import urdf_torque_limits
+
+    # The one place the motors' limits are written: the URDF's effort limits (thesis 4.2.1).
+    assert urdf_torque_limits() == (88.2, 9.8)
+    assert urdf_torque_limits() == tuple(ArmModel().torque_limits.tolist())

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from haptic_device_sim.arm import urdf_torque_limits
 from haptic_device_sim.device import DeviceConfig, DeviceSimulator
 from haptic_device_sim.errors import DeviceSimError
 from haptic_device_sim.sensors import LBF_N
@@ -43,7 +44,7 @@ def test_command_delay_steps():
         efforts.append(s.effort[0])
         ages.append(s.applied_command_age)
     assert efforts[:3] == [0.0, 0.0, 0.0]
-    lsb = 2 * 88.2 / 4096
+    lsb = 2 * urdf_torque_limits()[0] / 4096  # 12 bits over +-limit, the URDF's effort
     np.testing.assert_allclose(efforts[3:], np.rint(np.array([1.0, 2.0, 3.0]) / lsb) * lsb)
     assert ages == [-1, -1, -1, 3, 3, 3]
 

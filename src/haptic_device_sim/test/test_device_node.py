@@ -15,6 +15,7 @@ from std_srvs.srv import Trigger
 from haptic_common.lockstep import LockstepGraph
 from haptic_common.ros_util import load_params_file, stamp_to_ns
 from haptic_common.testing import private_context
+from haptic_device_sim.arm import urdf_torque_limits
 from haptic_device_sim.device import DeviceSimulator
 from haptic_device_sim.device_node import DeviceNode
 from haptic_device_sim.errors import DeviceSimError
@@ -157,7 +158,7 @@ def test_wrong_stamp_names_or_length_are_refused_and_counted(ctx):
     assert device.refused_commands == 4 * 4 + 1
     assert device.pending_command
     assert device.missed_commands == 0
-    lsb = 2 * 88.2 / 4096
+    lsb = 2 * urdf_torque_limits()[0] / 4096
     assert rec['/joint_states'][-1][1].effort[0] == pytest.approx(5.0, abs=lsb)
 
 

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from haptic_device_sim.arm import ArmModel
+from haptic_device_sim.arm import ArmModel, urdf_torque_limits
 from haptic_device_sim.plant import (
     ArmPlant,
     JointFriction,
@@ -14,7 +14,7 @@ from haptic_device_sim.plant import (
     coulomb_impulse,
 )
 
-LIMITS = (88.2, 9.8)  # thesis 4.2.1
+LIMITS = urdf_torque_limits()  # the motors' peak torques, thesis 4.2.1
 DT = 1e-3
 
 
@@ -54,13 +54,13 @@ def test_rk4_converges_at_fourth_order():
 
 def test_dac_quantization_step_and_saturation():
     m = MotorModel(LIMITS, 12)
-    lsb = np.array([2 * 88.2 / 4096, 2 * 9.8 / 4096])  # 12 bits over +-limit
+    lsb = 2 * np.array(LIMITS) / 4096  # 12 bits over +-limit
     np.testing.assert_allclose(m.dac_lsb, lsb, rtol=0, atol=1e-15)
     np.testing.assert_allclose(m.quantize([1000.0, -1000.0]), [2047 * lsb[0], -2048 * lsb[1]])
-    np.testing.assert_allclose(m.quantize([-1000.0, 1000.0]), [-88.2, 2047 * lsb[1]])
+    np.testing.assert_allclose(m.quantize([-1000.0, 1000.0]), [-LIMITS[0], 2047 * lsb[1]])
     q = m.quantize([0.3 * lsb[0], 2.6 * lsb[1]])
     np.testing.assert_allclose(q, [0.0, 3 * lsb[1]], rtol=0, atol=1e-15)
-    tau = np.random.default_rng(1).uniform(-9.8, 9.8, (100, 2))
+    tau = np.random.default_rng(1).uniform(-LIMITS[1], LIMITS[1], (100, 2))
     for t in tau:
         err = m.quantize(t) - t
         assert np.all(np.abs(err) <= lsb / 2 + 1e-15)
@@ -72,7 +72,7 @@ def test_motor_torque_never_exceeds_the_limits():
     for k in range(300):
         cmd = np.array([500.0, -500.0]) * (1 if (k // 50) % 2 else -1)
         p.update(cmd, DT)
-        assert abs(p.motor.torque[0]) <= 88.2 and abs(p.motor.torque[1]) <= 9.8
+        assert abs(p.motor.torque[0]) <= LIMITS[0] and abs(p.motor.torque[1]) <= LIMITS[1]
 
 
 def test_first_order_lag_step_response():

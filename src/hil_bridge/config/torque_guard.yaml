@@ -5,5 +5,4 @@
 torque_guard:
   ros__parameters:
     joint_names: [joint1, joint2]       # read-only
-    torque_limits: [88.2, 9.8]          # [Nm], read-only (NSK motors, thesis 4.2.2)
     watchdog_timeout_samples: 10        # [samples of /joint_states] without a valid command

@@ -14,7 +14,6 @@ udp_rig:
     target_timeout: 0.5              # [s] of silence after which the loop stops safely
     status_period_samples: 100       # /udp_rig/status every so many samples
     motor:
-      torque_limits: [88.2, 9.8]     # [Nm], D/A range (NSK motors, thesis 4.2.1)
       dac_bits: 12                   # DS2101
     resolver:
       counts_per_rev: [614400, 409600]   # thesis 4.2.3

@@ -20,7 +20,7 @@ itself returns a zero command stamped with the sample.
 
 Usage::
 
-    guard = TorqueGuard(('joint1', 'joint2'), (88.2, 9.8), watchdog_timeout_samples=10)
+    guard = TorqueGuard(('joint1', 'joint2'), default_torque_limits(), watchdog_timeout_samples=10)
     out = guard.tick(stamp_ns)              # None, or a zero command to send
     out = guard.command(names, efforts, stamp_ns)   # always a command to send
 """
@@ -28,8 +28,9 @@ Usage::
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 from haptic_common.joints import JointOrderError, values_by_name
 from hil_bridge.butterworth import SignalLayerError
@@ -39,12 +40,11 @@ __all__ = [
     'GuardOutput',
     'TorqueGuard',
     'INTERVENTIONS',
-    'THESIS_TORQUE_LIMITS_NM',
+    'configured_torque_limits',
+    'default_torque_limits',
     'DEFAULT_WATCHDOG_TIMEOUT_SAMPLES',
 ]
 
-# Thesis section 4.2.2: peak torque of the NSK motors of joint 1 and joint 2 [Nm].
-THESIS_TORQUE_LIMITS_NM = (88.2, 9.8)
 # Samples of the loop clock without a valid command before the watchdog zeroes the torque.
 DEFAULT_WATCHDOG_TIMEOUT_SAMPLES = 10
 # The kinds of intervention, as in haptic_msgs/GuardStatus.intervention.
@@ -56,6 +56,28 @@ INTERVENTIONS = (
 class GuardConfigError(SignalLayerError):
     """Joint names, limits or watchdog timeout the guard cannot work with."""
 
+
+
+def default_torque_limits() -> tuple[float, ...]:
+    """The motors' peak torques per joint [Nm] (thesis 4.2.2): the effort limits of the URDF.
+
+    :func:`haptic_device_sim.arm.urdf_torque_limits`, imported on first use (it loads the arm's
+    model) so that the reports and the fault suite start without it.
+    """
+    from haptic_device_sim.arm import urdf_torque_limits
+
+    return urdf_torque_limits()
+
+
+def configured_torque_limits(params: Mapping[str, Any] | None) -> tuple[float, ...]:
+    """The limits a torque_guard node with the parameters ``params`` enforces [Nm].
+
+    Its ``torque_limits`` when set, else :func:`default_torque_limits`.
+    """
+    value = (params or {}).get('torque_limits')
+    if value is None:
+        return default_torque_limits()
+    return tuple(float(v) for v in value)
 
 @dataclass(frozen=True)
 class GuardOutput:

@@ -36,9 +36,9 @@ from haptic_device_sim.arm import JOINT_NAMES
 from hil_bridge.butterworth import SignalLayerError
 from hil_bridge.torque_guard import (
     DEFAULT_WATCHDOG_TIMEOUT_SAMPLES,
-    THESIS_TORQUE_LIMITS_NM,
     GuardOutput,
     TorqueGuard,
+    default_torque_limits,
 )
 
 __all__ = ['TorqueGuardNode', 'main', 'SHUTDOWN_ACK_TIMEOUT_S']
@@ -64,7 +64,7 @@ class TorqueGuardNode(Node):
             'joint_names', list(JOINT_NAMES),
             descriptor('Guarded joints, in the order of /device/torque_cmd', read_only=True))
         self.declare_parameter(
-            'torque_limits', list(THESIS_TORQUE_LIMITS_NM),
+            'torque_limits', list(default_torque_limits()),
             descriptor('Per-joint torque limit [Nm] (thesis 4.2.2: NSK motors 88.2, 9.8 Nm)',
                        read_only=True))
         self.declare_parameter(

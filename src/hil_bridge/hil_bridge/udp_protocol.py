@@ -63,11 +63,12 @@ import stat
 import struct
 import zlib
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from hil_bridge.butterworth import SignalLayerError
+from hil_bridge.torque_guard import default_torque_limits
 
 __all__ = [
     'FrameError',
@@ -359,7 +360,7 @@ class RigConversion:
     adc_bits: int = 16
     adc_full_scale_v: float = 5.0
     dac_bits: int = 12
-    torque_limits: tuple[float, float] = (88.2, 9.8)
+    torque_limits: tuple[float, float] = field(default_factory=default_torque_limits)
 
     def __post_init__(self) -> None:
         if len(self.counts_per_rev) != N_JOINTS or any(

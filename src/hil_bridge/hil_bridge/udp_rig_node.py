@@ -55,7 +55,7 @@ from haptic_common.ros_util import (
     stamp_to_ns,
 )
 from haptic_common.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE
-from haptic_device_sim.arm import JOINT_NAMES, TOOL_FRAME
+from haptic_device_sim.arm import JOINT_NAMES, TOOL_FRAME, urdf_torque_limits
 from hil_bridge.butterworth import SignalLayerError
 from hil_bridge.udp_protocol import (
     FLAG_ENABLE,
@@ -191,8 +191,9 @@ class UdpRigNode(Node):
         d('status_period_samples', 100, descriptor(
             'Samples between two /udp_rig/status reports [samples]', read_only=True,
             int_range=(1, 1_000_000)))
-        d('motor.torque_limits', [88.2, 9.8], descriptor(
-            'Torque range of the D/A per motor [Nm] (thesis 4.2.1: 88.2, 9.8), as the device',
+        d('motor.torque_limits', list(urdf_torque_limits()), descriptor(
+            "Torque range of the D/A per motor [Nm] (default: the URDF's effort limits, thesis "
+            '4.2.1), as the device',
             read_only=True))
         d('motor.dac_bits', 12, descriptor('D/A resolution over [-limit, +limit] [bits] (DS2101)',
                                            read_only=True, int_range=(2, 32)))

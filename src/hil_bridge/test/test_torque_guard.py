@@ -5,9 +5,9 @@ import math
 import pytest
 
 from hil_bridge.torque_guard import (
-    THESIS_TORQUE_LIMITS_NM,
     GuardConfigError,
     TorqueGuard,
+    default_torque_limits,
 )
 
 JOINTS = ('joint1', 'joint2')
@@ -15,7 +15,7 @@ MS = 1_000_000
 
 
 def _guard(timeout=3):
-    return TorqueGuard(JOINTS, THESIS_TORQUE_LIMITS_NM, watchdog_timeout_samples=timeout)
+    return TorqueGuard(JOINTS, default_torque_limits(), watchdog_timeout_samples=timeout)
 
 
 def _run_valid(guard, k):
@@ -73,10 +73,11 @@ def test_over_limit_clipped_per_joint():
     g = _guard()
     out = g.command(JOINTS, [100.0, -12.0], 0)
     assert out.intervention == 'clip'
-    assert out.effort == (88.2, -9.8)
+    lim = default_torque_limits()
+    assert out.effort == (lim[0], -lim[1])
     assert out.requested == (100.0, -12.0)
     assert g.counts.clip == 1
-    out = g.command(JOINTS, [88.2, -9.8], MS)
+    out = g.command(JOINTS, [lim[0], -lim[1]], MS)
     assert out.intervention == 'none' and g.counts.clip == 1
 
 

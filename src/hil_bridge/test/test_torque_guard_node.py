@@ -14,6 +14,7 @@ from std_srvs.srv import SetBool
 
 from haptic_common.ros_util import load_params_file, ns_to_stamp, stamp_to_ns
 from haptic_common.testing import NodeHarness, RosProcess
+from haptic_device_sim.arm import urdf_torque_limits
 from hil_bridge.torque_guard_node import TorqueGuardNode
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'torque_guard.yaml'
@@ -101,9 +102,10 @@ def test_each_command_fault_within_the_sample(h, effort, names, kind, counter):
     assert st.intervention == kind
     assert getattr(st, counter) == before + 1
     if kind == 'clip':
-        assert _effort(out) == [88.2, -9.8]
+        lim = urdf_torque_limits()  # the node's default limits
+        assert _effort(out) == [lim[0], -lim[1]]
         assert list(st.torque_requested) == [100.0, -20.0]
-        assert list(st.torque_sent) == [88.2, -9.8]
+        assert list(st.torque_sent) == [lim[0], -lim[1]]
     else:
         assert _effort(out) == [0.0, 0.0]
 

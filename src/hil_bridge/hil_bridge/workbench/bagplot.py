@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hil_bridge.torque_guard import default_torque_limits
 from hil_bridge.workbench.analysis import AnalysisError, Recording, load_bag
 
 __all__ = ['MAX_POINTS', 'PLOT_TOPICS', 'main', 'plot_bag', 'tool_path']
@@ -33,7 +34,6 @@ __all__ = ['MAX_POINTS', 'PLOT_TOPICS', 'main', 'plot_bag', 'tool_path']
 MAX_POINTS = 20_000
 # Motor torque limits when neither the guard's status nor the parameters say [Nm] (NSK
 # Megatorque peak torques, Wen, thesis, 4.2.1).
-DEFAULT_LIMITS = (88.2, 9.8)
 PLOT_TOPICS = (
     '/force_sensor/wrench', '/virtual_env/wrench', '/device/ground_truth', '/joint_states',
     '/torque_guard/status', '/device/torque_cmd', '/device/timing',
@@ -150,7 +150,7 @@ def _limits(rec) -> tuple[np.ndarray, str]:
     params = rec.parameters.get('/torque_guard') or rec.parameters.get('torque_guard') or {}
     if 'torque_limits' in params:
         return np.asarray(params['torque_limits'], float), 'guard parameters'
-    return np.asarray(DEFAULT_LIMITS), 'motor peak torques'
+    return np.asarray(default_torque_limits()), 'motor peak torques'
 
 
 def _torques(rec, out, t0, notes) -> list[Path]:

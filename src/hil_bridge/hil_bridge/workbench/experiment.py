@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from hil_bridge.torque_guard import configured_torque_limits
 from hil_bridge.workbench.analysis import (
     acceleration_estimate,
     fit_impedance,
@@ -84,7 +85,6 @@ CHUNK_S = 0.25
 # Fraction of each hold averaged (its end) for the Table 5.2 measures.
 HOLD_AVERAGE_FRACTION = 0.4
 # Motor torque limits of the device [Nm] (NSK Megatorque, thesis 4.2.1), when no parameter says.
-TORQUE_LIMITS = (88.2, 9.8)
 # Thesis cut-off of the acceleration estimate's Butterworth filter [Hz] (section 4.6).
 ACC_CUTOFF_HZ = 20.0
 # Standard deviation of the tool motion along an axis below which no impedance is fitted [m].
@@ -603,7 +603,7 @@ def analyse_point(point: RunPoint, bag: Path, params: dict[str, dict[str, Any]]
         series['acc_raw'] = acc_raw
         series['acc_filtered'] = acc_f
     ctrl_topic = f'/{point.controller}_controller/state'
-    limits = params['torque_guard'].get('torque_limits', list(TORQUE_LIMITS))
+    limits = list(configured_torque_limits(params['torque_guard']))
     if rec.counts.get(ctrl_topic):
         state = rec[ctrl_topic]
         tau_c = np.asarray(state['torque_computed'], dtype=float)

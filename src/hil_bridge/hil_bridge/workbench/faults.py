@@ -41,6 +41,8 @@ from typing import Any
 
 import numpy as np
 
+from hil_bridge.torque_guard import configured_torque_limits
+
 __all__ = ['FAULTS', 'UDP_FAULTS', 'SHORT_FAULTS', 'FaultCase', 'run_fault', 'run_udp_fault',
            'run_faults', 'fault_table', 'udp_fault_table', 'print_tables']
 
@@ -217,7 +219,7 @@ def run_fault(fault: str | None, out: Path | None = None, n_samples: int = 400,
         remaps.setdefault(who, []).extend(['-r', f'{topic}:=/faults{topic}'])
     period_ns = int(round(1e9 / point.sample_rate))
     k1 = k0 + length
-    limits = np.asarray(params['torque_guard'].get('torque_limits', [88.2, 9.8]), dtype=float)
+    limits = np.asarray(configured_torque_limits(params['torque_guard']), dtype=float)
     result: dict[str, Any] = {'fault': fault or 'baseline', 'k0': k0, 'k1': k1,
                               'samples': n_samples}
     wall0 = time.monotonic()
@@ -639,7 +641,7 @@ def run_udp_fault(fault: str | None, n_samples: int = 300, k0: int = 150, length
     applied = model.applied
     tau = np.array([[0.0, 0.0] if c is None else np.asarray(c) * lsb for c in applied])
     result['series'] = {'k': np.arange(1, len(tau) + 1), 'tau': tau}
-    limits = np.asarray(params['torque_guard'].get('torque_limits', [88.2, 9.8]), dtype=float)
+    limits = np.asarray(configured_torque_limits(params['torque_guard']), dtype=float)
     result['within_limits'] = bool(np.all(np.abs(tau) <= limits + 1e-9))
     result['zero_steps'] = int(sum(c is None for c in applied))
     result['expect'] = case.expect if case is not None else ''

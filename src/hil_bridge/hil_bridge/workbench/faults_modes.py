@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from hil_bridge.torque_guard import configured_torque_limits
 from hil_bridge.workbench.faults import _fmt, _guard_counts, _make_injector, _point, _Window
 
 __all__ = ['REALTIME_FAULTS', 'PROCESS_FAULTS', 'run_realtime_fault', 'run_process_fault',
@@ -134,7 +135,7 @@ def run_realtime_fault(fault: str | None, duration_s: float = 3.0, t_fault_s: fl
     controller = f'{point.controller}_controller'
     classes = _node_classes()
     period_ns = int(round(1e9 / point.sample_rate))
-    limits = np.asarray(params['torque_guard'].get('torque_limits', [88.2, 9.8]), dtype=float)
+    limits = np.asarray(configured_torque_limits(params['torque_guard']), dtype=float)
     remap = ['--ros-args', '-r', '/torque_cmd:=/faults/torque_cmd']
     r: dict[str, Any] = {'fault': fault or 'baseline', 'mode': 'realtime', 'expect': expect,
                          'command_timeout_samples': int(round(RT_COMMAND_TIMEOUT_S
@@ -267,7 +268,7 @@ def run_process_fault(fault: str | None, n_samples: int = 300, k0: int = 150, le
     params['haptic_device']['command_timeout'] = PROC_COMMAND_TIMEOUT_S
     controller = f'{point.controller}_controller'
     period_ns = int(round(1e9 / point.sample_rate))
-    limits = np.asarray(params['torque_guard'].get('torque_limits', [88.2, 9.8]), dtype=float)
+    limits = np.asarray(configured_torque_limits(params['torque_guard']), dtype=float)
     workdir = Path(workdir or tempfile.mkdtemp(prefix='faults_processes_')) / (fault or 'baseline')
     workdir.mkdir(parents=True, exist_ok=True)
     r: dict[str, Any] = {'fault': fault or 'baseline', 'mode': 'processes', 'expect': expect}

@@ -50,6 +50,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from hil_bridge.torque_guard import configured_torque_limits
 from hil_bridge.workbench.scenario import NODES, ScenarioError, flatten_params, shipped_dir
 
 __all__ = [
@@ -358,7 +359,7 @@ def point_task(sc: MapScenario, setup: dict[str, Any], x: float, y: float) -> di
                                                                    * setup['sample_rate'])),
         'settle_s': setup['settle_s'], 'params': _plain(params), 'push': push.tolist(),
         'signal': signal, 'classify': dict(sc.classify),
-        'torque_limits': list(params['torque_guard'].get('torque_limits', [88.2, 9.8])),
+        'torque_limits': list(configured_torque_limits(params['torque_guard'])),
     }
     # The key: what defines the run's result (not how long lockstep may wait for a command).
     keyed = _plain(task)

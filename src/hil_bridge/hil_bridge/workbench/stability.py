@@ -274,16 +274,19 @@ def penetration(
 
 def classify_recording(
     rec, wall_position: Sequence[float], wall_normal: Sequence[float],
-    torque_limits: Sequence[float] = (88.2, 9.8), settle_s: float = 0.0, **kwargs
+    torque_limits: Sequence[float] | None = None, settle_s: float = 0.0, **kwargs
 ) -> Classification:
     """Classify a recorded wall run (:func:`hil_bridge.workbench.analysis.load_bag` result).
 
     Penetration from ``/device/ground_truth`` (tool position) when recorded, else from the
     resolver angles of ``/joint_states`` through the arm's forward kinematics; saturation: samples
-    where the motor torque of ``/joint_states`` is at its limit (within one D/A step).
+    where the motor torque of ``/joint_states`` is at its limit (within one D/A step); the limits
+    are the motors' (the URDF's) when None.
     """
-    from haptic_device_sim.arm import ArmModel
+    from haptic_device_sim.arm import ArmModel, urdf_torque_limits
 
+    if torque_limits is None:
+        torque_limits = urdf_torque_limits()
     joints = rec['/joint_states']
     if rec.counts.get('/device/ground_truth'):
         truth = rec['/device/ground_truth']
