@@ -41,6 +41,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from haptic_common.joints import JointOrderError, joint_state_by_name
+from haptic_common.lockstep import LockstepHold
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
     descriptor,
@@ -138,7 +139,7 @@ _POSITIVE = {'motor.torque_limits', 'motor.bandwidth_hz', 'resolver.counts_per_r
 _OPTIONAL_ARRAYS = {'operator.hold_points', 'operator.hold_durations', 'operator.waypoints'}
 
 
-class DeviceNode(Node):
+class DeviceNode(LockstepHold, Node):
     """The ``haptic_device`` node (module docstring); keyword arguments go to ``Node``."""
 
     def __init__(self, **kwargs) -> None:
@@ -519,11 +520,6 @@ class DeviceNode(Node):
             tau = self._valid_command(msg)
             if tau is not None and (self._latest_cmd is None or k_cmd > self._latest_cmd[0]):
                 self._latest_cmd = (k_cmd, tau)
-
-    @property
-    def paused(self) -> bool:
-        """Lockstep: True while the loop holds at sample ``pause_at`` (see :meth:`resume`)."""
-        return self.pause_at is not None and self.k >= self.pause_at
 
     @property
     def pending_command(self) -> bool:

@@ -12,7 +12,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from haptic_common.lockstep import LockstepGraph
+from haptic_common.lockstep import LockstepDevice, LockstepGraph, LockstepHold
 from haptic_common.ros_util import load_params_file, stamp_to_ns
 from haptic_common.testing import private_context
 from haptic_device_sim.arm import urdf_torque_limits
@@ -363,4 +363,15 @@ def test_realtime_zeroes_the_motors_when_the_newest_command_is_too_old(ctx):
         assert list(states[-1][1].effort) == pytest.approx([0.0, 0.0], abs=1e-9)
     finally:
         responder.destroy_node()
+        device.destroy_node()
+
+
+def test_the_device_node_is_a_lockstep_device(ctx):
+    # LockstepGraph finds the device of a graph by the protocol; the simulator's node provides it.
+    device = DeviceNode(context=ctx, parameter_overrides=params())
+    try:
+        assert isinstance(device, LockstepDevice) and isinstance(device, LockstepHold)
+        with LockstepGraph([device], context=ctx) as graph:
+            assert graph.device is device
+    finally:
         device.destroy_node()

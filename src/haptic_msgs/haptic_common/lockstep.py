@@ -38,7 +38,7 @@ from __future__ import annotations
 import time
 from collections import Counter
 from collections.abc import Iterable
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import rclpy
 from rclpy.context import Context
@@ -48,7 +48,7 @@ from rclpy.node import Node
 from haptic_common.ros_util import stamp_to_ns
 from haptic_common.shared_clock import SharedSimClock
 
-__all__ = ['LockstepError', 'LockstepGraph', 'message_stamp_ns']
+__all__ = ['LockstepDevice', 'LockstepError', 'LockstepGraph', 'LockstepHold', 'message_stamp_ns']
 
 # Topics every node has, which no node of the loop needs matched.
 IGNORED_TOPICS = frozenset({'/rosout', '/parameter_events'})
@@ -77,6 +77,45 @@ def message_stamp_ns(msg: Any) -> int:
     if clock is not None:
         return stamp_to_ns(clock)
     return -1
+
+
+@runtime_checkable
+class LockstepDevice(Protocol):
+    """What :class:`LockstepGraph` needs of the graph's device: start, hold at a sample, go on.
+
+    The simulator's ``DeviceNode`` and the rig's ``UdpRigNode`` are such devices.
+
+    Attributes:
+        started: the device has published its first sample.
+        k: index of the last sample published (1 = the first).
+        pause_at: the sample to hold at (None: no hold); the device publishes no sample after it.
+    """
+
+    started: bool
+    k: int
+    pause_at: int | None
+
+    def start(self) -> bool:
+        """Publish sample 1 and begin; False if already started."""
+
+    def resume(self, pause_at: int | None = None) -> None:
+        """Go on up to sample ``pause_at`` (None: without end), handling a held command."""
+
+    @property
+    def pending_command(self) -> bool:
+        """True when the command of the held sample arrived during the hold."""
+
+
+class LockstepHold:
+    """The hold at a sample that every :class:`LockstepDevice` shares (a mixin, before Node)."""
+
+    k: int
+    pause_at: int | None
+
+    @property
+    def paused(self) -> bool:
+        """True while the loop holds at sample ``pause_at`` (see ``resume``)."""
+        return self.pause_at is not None and self.k >= self.pause_at
 
 
 class LockstepGraph:
@@ -129,10 +168,10 @@ class LockstepGraph:
         return node
 
     @property
-    def device(self) -> Node:
-        """The device node of the graph."""
+    def device(self) -> LockstepDevice:
+        """The device node of the graph: the first node that is a :class:`LockstepDevice`."""
         for node in self.nodes:
-            if hasattr(node, 'start') and hasattr(node, 'resume') and hasattr(node, 'k'):
+            if isinstance(node, LockstepDevice):
                 return node
         raise LockstepError('the graph has no device node (DeviceNode or UdpRigNode)')
 

@@ -24,8 +24,9 @@ while it owes a frame (a realtime target always; a lockstep target once its newe
 answered, counted from that answer) the loop stops safely: a disabling command (enable = 0,
 D/A at zero) is sent, the status turns to ERROR, and nothing is published until ``~/start`` is
 called again. On shutdown the same disabling command is sent. The node also offers what
-:class:`haptic_common.lockstep.LockstepGraph` needs of a device (``start()``, ``k``,
-``pause_at``, ``resume()``, ``pending_command``).
+:class:`haptic_common.lockstep.LockstepGraph` needs of a device: it is a
+:class:`haptic_common.lockstep.LockstepDevice` (``start()``, ``k``, ``pause_at``, ``resume()``,
+``pending_command``).
 
 A receiver thread blocks on the socket and publishes; commands are sent from the executor.
 """
@@ -46,6 +47,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from haptic_common.joints import JointOrderError, joint_state_by_name
+from haptic_common.lockstep import LockstepHold
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
     descriptor,
@@ -86,7 +88,7 @@ STAMP_MEMORY = 1000
 MAX_DATAGRAM = 2048
 
 
-class UdpRigNode(Node):
+class UdpRigNode(LockstepHold, Node):
     """The ``udp_rig`` node (module docstring). Keyword arguments go to ``rclpy.node.Node``."""
 
     def __init__(self, **kwargs) -> None:
@@ -225,11 +227,6 @@ class UdpRigNode(Node):
         response.message = (f'exchanging frames with {self.target[0]}:{self.target[1]}'
                             if response.success else 'already started')
         return response
-
-    @property
-    def paused(self) -> bool:
-        """True while the loop holds at sample ``pause_at``."""
-        return self.pause_at is not None and self.k >= self.pause_at
 
     @property
     def pending_command(self) -> bool:

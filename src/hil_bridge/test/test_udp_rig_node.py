@@ -12,6 +12,7 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from haptic_common.lockstep import LockstepDevice, LockstepHold
 from haptic_common.ros_util import ns_to_stamp, stamp_to_ns
 from haptic_common.testing import NodeHarness
 from hil_bridge.udp_protocol import (
@@ -368,3 +369,15 @@ def test_unsigned_frames_refused_by_a_keyed_rig(tmp_path):
     finally:
         h.close()
         sock.close()
+
+
+def test_the_rig_node_is_a_lockstep_device():
+    # LockstepGraph finds the device of a graph by the protocol; the rig node provides it.
+    target = SimTarget(CountingModel(), port=0, counter_bits=BITS).start()
+    h = Harness(target.port)
+    try:
+        assert isinstance(h.node, LockstepDevice) and isinstance(h.node, LockstepHold)
+        assert not h.node.paused and h.node.pause_at is None
+    finally:
+        h.close()
+        target.stop()
