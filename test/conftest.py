@@ -6,6 +6,8 @@ target). No example database is written (runs are reproducible from the printed 
 """
 
 import os
+import sys
+from pathlib import Path
 
 from hypothesis import HealthCheck, settings
 
@@ -19,3 +21,7 @@ if os.environ.get('HYPOTHESIS_EXAMPLES'):  # e.g. a quick look between the two
     settings.register_profile('custom', settings(
         max_examples=int(os.environ['HYPOTHESIS_EXAMPLES'])))
     settings.load_profile('custom')
+
+# The workspace tests import their shared graph pieces (graph_util.py, beside this file) by name;
+# pytest runs with --import-mode=importlib, which does not put test folders on the path.
+sys.path.insert(0, str(Path(__file__).resolve().parent))

@@ -16,26 +16,13 @@ import numpy as np
 import pytest
 import rclpy
 from geometry_msgs.msg import WrenchStamped
+from graph_util import impedance_graph, params, run_recorded
 from haptic_msgs.msg import ControllerState, DeviceGroundTruth, GuardStatus
 from rclpy.parameter import Parameter
 
 from haptic_common.lockstep import LockstepGraph
-from haptic_common.ros_util import load_params_file
-from haptic_controllers.impedance_node import ImpedanceNode
 from haptic_device_sim.arm import ArmModel
-from haptic_device_sim.device_node import DeviceNode
-from hil_bridge.force_sensor_node import ForceSensorNode
-from hil_bridge.torque_guard_node import TorqueGuardNode
-from virtual_env.ve_node import VirtualEnvNode
 
-ROOT = Path(__file__).resolve().parents[1]
-CONFIG = {
-    'haptic_device': ROOT / 'src/haptic_device_sim/config/device.yaml',
-    'force_sensor': ROOT / 'src/hil_bridge/config/force_sensor.yaml',
-    'torque_guard': ROOT / 'src/hil_bridge/config/torque_guard.yaml',
-    'virtual_env': ROOT / 'src/virtual_env/config/ve.yaml',
-    'impedance_controller': ROOT / 'src/haptic_controllers/config/impedance.yaml',
-}
 FS = 1000.0
 # Device start: q = (0, pi/2), tool at (L1, L2) (device.yaml).
 Q0 = np.array([0.0, np.pi / 2])
@@ -45,13 +32,6 @@ HAND = {'operator.k_h': 1000.0, 'operator.b_h': 20.0}
 SETTLE = 500
 # First samples of a run during which the guard's start-up zero torque may step the device.
 STARTUP_SAMPLES = 3
-
-
-def params(node, extra=None, sim_time=True):
-    out = load_params_file(CONFIG[node], node)
-    if sim_time:
-        out.append(Parameter('use_sim_time', value=True))
-    return out + [Parameter(k, value=v) for k, v in (extra or {}).items()]
 
 
 @pytest.fixture(scope='module')
@@ -72,27 +52,14 @@ def run_graph(n, device=None, ve=None, controller=None, sensor=None):
     rclpy.init(context=ctx)
     nodes = []
     try:
-        nodes = [
-            DeviceNode(context=ctx, parameter_overrides=params(
-                'haptic_device', {**HAND, **(device or {})}, sim_time=False)),
-            ForceSensorNode(context=ctx, parameter_overrides=params('force_sensor', sensor)),
-            VirtualEnvNode(context=ctx, parameter_overrides=params('virtual_env', ve)),
-            ImpedanceNode(context=ctx, parameter_overrides=params(
-                'impedance_controller', controller)),
-            TorqueGuardNode(context=ctx, parameter_overrides=params('torque_guard')),
-        ]
-        with LockstepGraph(nodes, context=ctx) as graph:
-            rec = {
-                'truth': graph.probe('/device/ground_truth', DeviceGroundTruth),
-                'sensor': graph.probe('/force_sensor/wrench', WrenchStamped),
-                've': graph.probe('/virtual_env/wrench', WrenchStamped),
-                'state': graph.probe('/impedance_controller/state', ControllerState),
-                'guard': graph.probe('/torque_guard/status', GuardStatus),
-            }
-            graph.wait_for_matched(timeout=20.0)
-            graph.run(n, timeout=300.0)
-            missed = nodes[0].missed_commands
-        return {k: dict(v) for k, v in rec.items()}, missed
+        nodes = impedance_graph(ctx, {**HAND, **(device or {})}, sensor, ve, controller)
+        return run_recorded(ctx, nodes, {
+            'truth': ('/device/ground_truth', DeviceGroundTruth),
+            'sensor': ('/force_sensor/wrench', WrenchStamped),
+            've': ('/virtual_env/wrench', WrenchStamped),
+            'state': ('/impedance_controller/state', ControllerState),
+            'guard': ('/torque_guard/status', GuardStatus),
+        }, n)
     finally:
         for node in nodes:
             node.destroy_node()
@@ -348,14 +315,7 @@ def test_variant_switch_at_runtime_takes_effect_at_the_next_sample_without_a_mis
     rclpy.init(context=ctx)
     nodes = []
     try:
-        nodes = [
-            DeviceNode(context=ctx, parameter_overrides=params(
-                'haptic_device', {**HAND, **FREE_SINE}, sim_time=False)),
-            ForceSensorNode(context=ctx, parameter_overrides=params('force_sensor')),
-            VirtualEnvNode(context=ctx, parameter_overrides=params('virtual_env')),
-            ImpedanceNode(context=ctx, parameter_overrides=params('impedance_controller')),
-            TorqueGuardNode(context=ctx, parameter_overrides=params('torque_guard')),
-        ]
+        nodes = impedance_graph(ctx, {**HAND, **FREE_SINE})
         controller = nodes[3]
         with LockstepGraph(nodes, context=ctx) as graph:
             states = graph.probe('/impedance_controller/state', ControllerState)

@@ -8,32 +8,15 @@ better than open-loop impedance control and run every sample without a missed co
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
+from graph_util import impedance_graph, run_recorded
 from haptic_msgs.msg import ControllerState, GuardStatus
-from rclpy.parameter import Parameter
 
 from haptic_common.isolation import isolated_context
-from haptic_common.lockstep import LockstepGraph
-from haptic_common.ros_util import load_params_file
-from haptic_controllers.impedance_node import ImpedanceNode
 from haptic_controllers.isotropic import ImpedanceModel, ModelSchedule, save_models
 from haptic_device_sim.arm import ArmModel
-from haptic_device_sim.device_node import DeviceNode
-from hil_bridge.force_sensor_node import ForceSensorNode
-from hil_bridge.torque_guard_node import TorqueGuardNode
-from virtual_env.ve_node import VirtualEnvNode
 
-ROOT = Path(__file__).resolve().parents[1]
-CONFIG = {
-    'haptic_device': ROOT / 'src/haptic_device_sim/config/device.yaml',
-    'force_sensor': ROOT / 'src/hil_bridge/config/force_sensor.yaml',
-    'torque_guard': ROOT / 'src/hil_bridge/config/torque_guard.yaml',
-    'virtual_env': ROOT / 'src/virtual_env/config/ve.yaml',
-    'impedance_controller': ROOT / 'src/haptic_controllers/config/impedance.yaml',
-}
 N = 1500
 SETTLE = 500
 Q0 = (0.0, np.pi / 2)
@@ -42,36 +25,18 @@ LOOP = {'force_loop_gain': 7.0, 'force_loop_lag_zero_hz': 14.0, 'force_loop_lag_
         'force_loop_lowpass_hz': 150.0, 'force_loop_lowpass_order': 1}
 
 
-def _params(node, extra=None, sim_time=True):
-    out = load_params_file(CONFIG[node], node)
-    if sim_time:
-        out.append(Parameter('use_sim_time', value=True))
-    return out + [Parameter(k, value=v) for k, v in (extra or {}).items()]
-
-
 def _run(controller, device):
     with isolated_context() as ctx:
         nodes = []
         try:
-            nodes = [
-                DeviceNode(context=ctx, parameter_overrides=_params('haptic_device', device,
-                                                                    sim_time=False)),
-                ForceSensorNode(context=ctx, parameter_overrides=_params('force_sensor')),
-                VirtualEnvNode(context=ctx, parameter_overrides=_params(
-                    'virtual_env', {'model': 'mbk', 'M': 0.1, 'B': 0.0, 'K': 300.0})),
-                ImpedanceNode(context=ctx, parameter_overrides=_params(
-                    'impedance_controller', controller)),
-                TorqueGuardNode(context=ctx, parameter_overrides=_params('torque_guard')),
-            ]
-            with LockstepGraph(nodes, context=ctx) as graph:
-                rec = {'sensor': graph.probe('/force_sensor/wrench', WrenchStamped),
-                       've': graph.probe('/virtual_env/wrench', WrenchStamped),
-                       'state': graph.probe('/impedance_controller/state', ControllerState),
-                       'guard': graph.probe('/torque_guard/status', GuardStatus)}
-                graph.wait_for_matched(timeout=20.0)
-                graph.run(N, timeout=300.0)
-                missed = nodes[0].missed_commands
-            return {k: dict(v) for k, v in rec.items()}, missed
+            nodes = impedance_graph(
+                ctx, device, ve={'model': 'mbk', 'M': 0.1, 'B': 0.0, 'K': 300.0},
+                controller=controller)
+            return run_recorded(ctx, nodes, {
+                'sensor': ('/force_sensor/wrench', WrenchStamped),
+                've': ('/virtual_env/wrench', WrenchStamped),
+                'state': ('/impedance_controller/state', ControllerState),
+                'guard': ('/torque_guard/status', GuardStatus)}, N)
         finally:
             for node in nodes:
                 node.destroy_node()

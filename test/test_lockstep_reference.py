@@ -9,11 +9,11 @@ same runs on the current code must give every sample of ``/joint_states``, ``/to
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
 import pytest
+from graph_util import lockstep_reference_maker
 
 DATA = Path(__file__).resolve().parent / 'data'
 RTOL = 1e-9
@@ -21,18 +21,10 @@ RTOL = 1e-9
 ATOL = 1e-12
 
 
-def _maker():
-    spec = importlib.util.spec_from_file_location('make_lockstep_reference',
-                                                  DATA / 'make_lockstep_reference.py')
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.mark.parametrize('case', ['impedance', 'admittance'])
 def test_lockstep_matches_reference(case):
     ref = np.load(DATA / f'lockstep_ref_{case}.npz')
-    got = _maker().record(case)
+    got = lockstep_reference_maker().record(case)
     assert sorted(got) == sorted(ref.files)
     for key in ref.files:
         expected, actual = ref[key], got[key]

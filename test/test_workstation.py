@@ -12,7 +12,6 @@
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import signal
 from pathlib import Path
 
@@ -20,6 +19,7 @@ import numpy as np
 import pytest
 import yaml
 from geometry_msgs.msg import WrenchStamped
+from graph_util import lockstep_reference_maker
 from haptic_msgs.msg import LoopTiming
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -37,14 +37,6 @@ CONFIG = Path(__file__).resolve().parents[1] / 'src' / 'hil_bridge' / 'config'
 N_LOCKSTEP = 300
 
 
-def _reference_maker():
-    spec = importlib.util.spec_from_file_location('make_lockstep_reference',
-                                                  DATA / 'make_lockstep_reference.py')
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_params_files_are_read_from_the_ros_arguments():
     argv = ['workstation', '--ros-args', '--params-file', 'a.yaml', '-p', 'x:=1',
             '--params-file', 'b.yaml', '--', '--params-file', 'not_ros.yaml']
@@ -57,7 +49,7 @@ def test_a_bad_selection_is_refused_with_what_is_allowed():
 
 
 def test_lockstep_workstation_gives_the_messages_of_the_separate_node_graph():
-    maker = _reference_maker()
+    maker = lockstep_reference_maker()
     ref = np.load(DATA / 'lockstep_ref_impedance.npz')
     point = run_points(load_scenario(maker.CASES['impedance']), short=True)[0]
     point = dataclasses.replace(point, duration=N_LOCKSTEP / point.sample_rate)
