@@ -143,15 +143,15 @@ class AdmittanceNode(Node):
 
         self.passivity = NodePassivity(self)  # observer/controller at the device port
         self._torque_msg = TorqueCommand(JOINT_NAMES)  # reused each sample
-        self.pub_torque = self.create_publisher(JointState, '/torque_cmd', PUBLISHER_DEPTH)
+        self.pub_torque = self.create_publisher(JointState, 'torque_cmd', PUBLISHER_DEPTH)
         self.pub_state = self.create_publisher(ControllerState, '~/state', PUBLISHER_DEPTH)
         self.create_subscription(
-            JointState, '/joint_states', lambda m: self._on_input(JOINT_STATES, m), QOS_DEPTH)
+            JointState, 'joint_states', lambda m: self._on_input(JOINT_STATES, m), QOS_DEPTH)
         self.create_subscription(
-            WrenchStamped, '/force_sensor/wrench', lambda m: self._on_input(WRENCH, m),
+            WrenchStamped, 'force_sensor/wrench', lambda m: self._on_input(WRENCH, m),
             QOS_DEPTH)
         self.create_subscription(
-            VirtualEnvState, '/virtual_env/state', lambda m: self._on_input(VE_STATE, m),
+            VirtualEnvState, 'virtual_env/state', lambda m: self._on_input(VE_STATE, m),
             QOS_DEPTH)
         self.get_logger().info(
             f'virtual dynamics {values["virtual_dynamics_source"]}, m_v {values["m_v"]} kg, '

@@ -9,6 +9,13 @@ The device (``haptic_device``) holds at that sample, so that every node has proc
 stopped (the results do not depend on how a run is cut into pieces). Messages of any topic can be
 recorded with :meth:`LockstepGraph.probe`.
 
+Namespaces: the graph's nodes may live in a namespace (``namespace=`` of each node, or
+``cli_args=['--ros-args', '-r', '__ns:=/arm1']``). The probe node is created in the graph's
+namespace (by default the first node's), so a relative topic (``graph.probe('joint_states', ...)``)
+is the graph's own and an absolute one (``'/joint_states'``) is exactly that name. Several graphs
+may share one context; matching counts only the endpoints of this graph's nodes, and ``/clock``
+(global, ROS convention) is not needed by a graph whose clocks are shared (``share_clock``).
+
 Usage::
 
     import rclpy
@@ -128,6 +135,8 @@ class LockstepGraph:
         events_executor: use the EventsExecutor when available (else SingleThreadedExecutor).
         share_clock: set the sim-time clocks of the nodes from the device directly instead of
             over ``/clock`` (:mod:`haptic_common.shared_clock`; same times, fewer deliveries).
+        namespace: namespace of the probe node, in which relative probe topics resolve
+            (default: the first node's namespace, ``/`` without nodes).
     """
 
     def __init__(
@@ -136,9 +145,13 @@ class LockstepGraph:
         context: Context | None = None,
         events_executor: bool = True,
         share_clock: bool = True,
+        namespace: str | None = None,
     ) -> None:
         self.nodes: list[Node] = []
         nodes = list(nodes)
+        if namespace is None:
+            namespace = nodes[0].get_namespace() if nodes else '/'
+        self.namespace = namespace
         self.context = context if context is not None else (
             nodes[0].context if nodes else rclpy.get_default_context()
         )
@@ -178,13 +191,15 @@ class LockstepGraph:
     def probe(self, topic: str, msg_type: type) -> list[tuple[int, Any]]:
         """Record every message of ``topic``: returns the list ``[(stamp_ns, msg), ...]`` it fills.
 
-        Call before :meth:`wait_for_matched`. The same (topic, type) gives the same list.
+        A relative ``topic`` resolves in the graph's :attr:`namespace`. Call before
+        :meth:`wait_for_matched`. The same (topic, type) gives the same list.
         """
         key = (topic, msg_type)
         if key in self._probes:
             return self._probes[key]
         if self._probe_node is None:
-            self._probe_node = rclpy.create_node('lockstep_probe', context=self.context)
+            self._probe_node = rclpy.create_node('lockstep_probe', context=self.context,
+                                                 namespace=self.namespace)
             self.executor.add_node(self._probe_node)
         records: list[tuple[int, Any]] = []
 

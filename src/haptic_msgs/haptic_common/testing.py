@@ -113,6 +113,9 @@ class NodeHarness:
     Args:
         *args: passed to :meth:`setup`.
         io_name: name of the io node (default: the class attribute ``io_name``).
+        namespace: namespace of the io node and default namespace of the nodes created with
+            :meth:`add` (default ``/``): the io node's relative topic and service names
+            (``'joint_states'``, ``'haptic_device/start'``) are then the namespaced graph's.
         **kwargs: passed to :meth:`setup`.
 
     Attributes:
@@ -131,15 +134,18 @@ class NodeHarness:
     #: QoS depth of the io node's publishers and subscriptions (the loop topics' depth).
     depth = 10
 
-    def __init__(self, *args: Any, io_name: str | None = None, **kwargs: Any) -> None:
+    def __init__(self, *args: Any, io_name: str | None = None, namespace: str = '/',
+                 **kwargs: Any) -> None:
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
+        self.namespace = namespace
         self.nodes: list[Node] = []
         self._clients: dict[tuple[type, str], Client] = {}
         self._closed = False
         try:
             self.executor = SingleThreadedExecutor(context=self.context)
-            self.io = rclpy.create_node(io_name or self.io_name, context=self.context)
+            self.io = rclpy.create_node(io_name or self.io_name, context=self.context,
+                                        namespace=namespace)
             self.executor.add_node(self.io)
             self.setup(*args, **kwargs)
         except BaseException:
@@ -159,8 +165,11 @@ class NodeHarness:
         Args:
             node_class: a node class (or factory) taking ``context=`` and ``**kwargs``, e.g.
                 ``parameter_overrides=``.
-            **kwargs: further constructor arguments.
+            **kwargs: further constructor arguments; ``namespace=`` defaults to the harness's
+                when it is not ``/``.
         """
+        if self.namespace != '/':
+            kwargs.setdefault('namespace', self.namespace)
         node = node_class(context=self.context, **kwargs)
         self.nodes.append(node)
         self.executor.add_node(node)

@@ -7,7 +7,7 @@ recorder:
     queue_size: 100000           # [messages] between reception and disk; beyond: dropped, counted
     subscription_depth: 1000     # [messages] reliable keep-last depth of the recording subscriptions
     discovery_period: 0.5        # [s] wall clock: look for late topics and new nodes' parameters
-    topics: [/clock, /joint_states, /force_sensor/raw, /force_sensor/wrench, /virtual_env/wrench,
-             /virtual_env/state, /torque_cmd, /device/torque_cmd, /device/ground_truth,
-             /device/timing, /torque_guard/status, /impedance_controller/state,
-             /admittance_controller/state, /operator/target, /operator/wrench, /parameter_events]
+    topics: [/clock, joint_states, force_sensor/raw, force_sensor/wrench, virtual_env/wrench,
+             virtual_env/state, torque_cmd, device/torque_cmd, device/ground_truth,
+             device/timing, torque_guard/status, impedance_controller/state,
+             admittance_controller/state, operator/target, operator/wrench, /parameter_events]

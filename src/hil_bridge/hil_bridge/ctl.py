@@ -14,6 +14,8 @@
 
 Exit status: 0 done, 1 refused by the node, 2 not reachable or bad arguments. Every command that
 talks to the graph waits up to ``--timeout`` seconds (default 10) for the nodes to be discovered.
+``--namespace NS`` (before the command) talks to the graph in namespace ``NS``: relative node
+names and topics (``torque_guard``, ``joint_states``) resolve in it; absolute ones stay as given.
 """
 
 from __future__ import annotations
@@ -54,6 +56,9 @@ def _parser() -> argparse.ArgumentParser:
         epilog='Exit status: 0 done, 1 refused by the node, 2 not reachable or bad arguments.')
     parser.add_argument('--timeout', type=float, default=10.0,
                         help='seconds to wait for nodes and answers (default 10)')
+    parser.add_argument('--namespace', default='/',
+                        help='namespace of the graph: relative node and topic names resolve in '
+                             'it (default /)')
     # --timeout is also accepted after the subcommand (haptic_ctl hz TOPIC --timeout 30).
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument('--timeout', type=float, default=argparse.SUPPRESS,
@@ -99,7 +104,7 @@ def _graph(args):
     from hil_bridge.graph_client import GraphClient
 
     rclpy.init()
-    node = Node(f'haptic_ctl_{os.getpid()}')
+    node = Node(f'haptic_ctl_{os.getpid()}', namespace=args.namespace)
     return rclpy, node, GraphClient(node)
 
 

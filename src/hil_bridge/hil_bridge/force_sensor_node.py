@@ -126,10 +126,10 @@ class ForceSensorNode(Node):
 
         self._msg = WrenchStamped()
         self._msg.header.frame_id = BASE_FRAME
-        self._pub = self.create_publisher(WrenchStamped, '/force_sensor/wrench', PUBLISHER_DEPTH)
+        self._pub = self.create_publisher(WrenchStamped, 'force_sensor/wrench', PUBLISHER_DEPTH)
         self._sync = ExactTimeSync(SYNC_INPUTS, self._on_sample)
-        self.create_subscription(AnalogReading, '/force_sensor/raw', self._on_raw, 10)
-        self.create_subscription(JointState, '/joint_states', self._on_joint_states, 10)
+        self.create_subscription(AnalogReading, 'force_sensor/raw', self._on_raw, 10)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_states, 10)
         self.create_service(Trigger, '~/tare', self._on_tare)
         self.create_service(Calibrate, '~/calibrate', self._on_calibrate)
         self.samples = 0

@@ -4,6 +4,11 @@ Built on rclpy's parameter client (``rclpy.parameter_client.AsyncParameterClient
 clients; used by ``haptic_ctl`` and ``haptic_monitor``. Works with any graph of the workstation's
 nodes (the in-process ``workstation``, one process per node, ``udp_rig`` on a rig), through the
 nodes' names, services and topics only.
+
+Names are ROS names: a relative node name (``torque_guard``) or topic (``joint_states``) resolves
+in the namespace of the client's node (``haptic_ctl --namespace /arm1``), an absolute one
+(``/arm1/torque_guard``) is used as it is. Without a namespace every name means what it meant
+with absolute names (``torque_guard`` is ``/torque_guard``).
 """
 
 from __future__ import annotations
@@ -109,9 +114,11 @@ class GraphClient:
             raise GraphClientError(f'{what}: {future.exception()}')
         return future.result()
 
-    @staticmethod
-    def _name(node: str) -> str:
-        return node if node.startswith('/') else '/' + node
+    def _name(self, node: str) -> str:
+        """Fully qualified name of ``node``: relative names resolve in the client's namespace."""
+        if node.startswith('/'):
+            return node
+        return self.node.get_namespace().rstrip('/') + '/' + node
 
     def nodes(self) -> list[str]:
         """Fully qualified names of the nodes discovered so far."""
@@ -215,13 +222,20 @@ class GraphClient:
     # --- services -------------------------------------------------------------------------------
 
     def device_node(self, timeout: float = SERVICE_TIMEOUT_S) -> str:
-        """The node that owns the loop (``haptic_device`` or ``udp_rig``), waited for."""
+        """The node that owns the loop (``haptic_device`` or ``udp_rig``), waited for.
+
+        One in the client's namespace first; else, without a namespace, one in any namespace.
+        """
         deadline = time.monotonic() + timeout
+        root = self.node.get_namespace() == '/'
         while True:
             names = set(self.nodes())
             for candidate in DEVICE_NODES:
+                if self._name(candidate) in names:
+                    return self._name(candidate)
+            for candidate in DEVICE_NODES:
                 for name in sorted(names):
-                    if name.rsplit('/', 1)[-1] == candidate:
+                    if root and name.rsplit('/', 1)[-1] == candidate:
                         return name
             if time.monotonic() > deadline:
                 raise GraphClientError(
@@ -252,8 +266,12 @@ class GraphClient:
     # --- topics ---------------------------------------------------------------------------------
 
     def topic_type(self, topic: str, timeout: float = SERVICE_TIMEOUT_S) -> str:
-        """The type (``pkg/msg/Name``) of a topic of the graph, waited for."""
+        """The type (``pkg/msg/Name``) of a topic of the graph, waited for.
+
+        A relative ``topic`` resolves in the client's namespace.
+        """
         deadline = time.monotonic() + timeout
+        topic = self.node.resolve_topic_name(topic)
         while True:
             for name, types in self.node.get_topic_names_and_types():
                 if name == topic and types:

@@ -14,6 +14,10 @@ process, one process per node, ``udp_rig`` on a rig). Keys: ``s`` start the loop
 again, ``p`` set a parameter (``NODE NAME VALUE``, e.g. ``virtual_env K 300``), ``q`` quit. A
 refusal is shown with the node's reason.
 
+Under a namespace (``haptic_monitor --namespace /arm1``, or a node created in one) the topics and
+the nodes are those of that namespace: relative names resolve in it, parameter events of nodes
+elsewhere are ignored; ``/parameter_events`` is global.
+
 The view is a pure function of :class:`LoopView` (:func:`render`), so it is tested without a
 terminal; ``haptic_monitor --once S`` prints one frame after S seconds (scripts, a quick look).
 """
@@ -252,6 +256,7 @@ class MonitorNode:
 
         self._device_nodes = graph_client.DEVICE_NODES
         self.node = node
+        self._namespace = node.get_namespace()
         self.view = LoopView()
         self._param_clients: dict = {}
         self._asked: set = set()
@@ -259,16 +264,16 @@ class MonitorNode:
         wall = time.monotonic
         sub = node.create_subscription
         self._subs = [
-            sub(LoopTiming, '/device/timing', lambda m: self.view.on_timing(wall(), m), qos),
-            sub(GuardStatus, '/torque_guard/status', lambda m: self.view.on_guard(wall(), m),
+            sub(LoopTiming, 'device/timing', lambda m: self.view.on_timing(wall(), m), qos),
+            sub(GuardStatus, 'torque_guard/status', lambda m: self.view.on_guard(wall(), m),
                 qos),
-            sub(VirtualEnvState, '/virtual_env/state',
+            sub(VirtualEnvState, 'virtual_env/state',
                 lambda m: self.view.on_ve_state(wall(), m), qos),
-            sub(WrenchStamped, '/virtual_env/wrench', lambda m: self._force('ve', m), qos),
-            sub(WrenchStamped, '/force_sensor/wrench', lambda m: self._force('meas', m), qos),
+            sub(WrenchStamped, 'virtual_env/wrench', lambda m: self._force('ve', m), qos),
+            sub(WrenchStamped, 'force_sensor/wrench', lambda m: self._force('meas', m), qos),
             sub(ParameterEvent, '/parameter_events', self._on_event,
                 qos_profile_parameter_events),
-        ] + [sub(ControllerState, f'/{name}/state',
+        ] + [sub(ControllerState, f'{name}/state',
                  lambda m, n=name: self.view.on_controller(wall(), n, m), qos)
              for name in CONTROLLER_PARAMS]
         self._timer = node.create_timer(0.5, self._discover)
@@ -280,6 +285,8 @@ class MonitorNode:
     def _on_event(self, msg) -> None:
         from rclpy.parameter import parameter_value_to_python
 
+        if msg.node.rsplit('/', 1)[0] != self._namespace.rstrip('/'):
+            return  # a node of another namespace (the events topic is global)
         values = {p.name: parameter_value_to_python(p.value)
                   for p in list(msg.new_parameters) + list(msg.changed_parameters)}
         self.view.on_parameters(msg.node, values)
@@ -287,15 +294,19 @@ class MonitorNode:
     def _client(self, node: str):
         from rclpy.parameter_client import AsyncParameterClient
 
-        node = node if node.startswith('/') else '/' + node
+        node = self._qualified(node)
         if node not in self._param_clients:
             self._param_clients[node] = AsyncParameterClient(self.node, node)
         return self._param_clients[node]
 
+    def _qualified(self, node: str) -> str:
+        """Fully qualified name of ``node``: relative names resolve in the monitor's namespace."""
+        return node if node.startswith('/') else self._namespace.rstrip('/') + '/' + node
+
     def _discover(self) -> None:
         """Find the device node and read the VE's and controllers' parameters once."""
         names = {(ns.rstrip('/') + '/' + n) for n, ns in
-                 self.node.get_node_names_and_namespaces()}
+                 self.node.get_node_names_and_namespaces() if ns == self._namespace}
         if not self.view.device:
             for name in sorted(names):
                 if name.rsplit('/', 1)[-1] in self._device_nodes:
@@ -351,10 +362,11 @@ class MonitorNode:
                       else f'start refused: {r.message}')
 
     def enable(self, on: bool) -> None:
-        """``/torque_guard/enable``: false is the e-stop."""
+        """``torque_guard/enable`` of the monitor's namespace: false is the e-stop."""
         from std_srvs.srv import SetBool
 
-        self._service('/torque_guard/enable', SetBool, SetBool.Request(data=bool(on)),
+        self._service(self._qualified('torque_guard/enable'), SetBool,
+                      SetBool.Request(data=bool(on)),
                       lambda r: r.message if r.success else f'refused: {r.message}')
 
     def set_parameter(self, text: str) -> None:
@@ -475,13 +487,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--once', type=float, default=None, metavar='SECONDS',
                         help='print one frame after SECONDS and exit (no terminal UI)')
     parser.add_argument('--width', type=int, default=160, help='columns of a --once frame')
+    parser.add_argument('--namespace', default='/',
+                        help='namespace of the graph to watch (default /)')
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
 
     rclpy.init()
-    node = Node('haptic_monitor', start_parameter_services=False)
+    node = Node('haptic_monitor', namespace=args.namespace, start_parameter_services=False)
     monitor = MonitorNode(node)
     executor = SingleThreadedExecutor()
     executor.add_node(node)

@@ -68,24 +68,25 @@ WRITER_POLL_S = 0.01
 CHUNK_PERIOD_S = 0.25
 
 # The loop's topics (docs/architecture.md) and the analysis topics, with their types: the
-# recorder's
-# default selection. The type of a topic that is not listed here is looked up in the ROS graph.
+# recorder's default selection. Relative names resolve in the recorder's namespace (the names
+# below without a namespace, a leading ``/`` added); ``/clock`` and ``/parameter_events`` are
+# global. The type of a topic that is not listed here is looked up in the ROS graph.
 DEFAULT_TOPICS: dict[str, str] = {
     '/clock': 'rosgraph_msgs/msg/Clock',
-    '/joint_states': 'sensor_msgs/msg/JointState',
-    '/force_sensor/raw': 'haptic_msgs/msg/AnalogReading',
-    '/force_sensor/wrench': 'geometry_msgs/msg/WrenchStamped',
-    '/virtual_env/wrench': 'geometry_msgs/msg/WrenchStamped',
-    '/virtual_env/state': 'haptic_msgs/msg/VirtualEnvState',
-    '/torque_cmd': 'sensor_msgs/msg/JointState',
-    '/device/torque_cmd': 'sensor_msgs/msg/JointState',
-    '/device/ground_truth': 'haptic_msgs/msg/DeviceGroundTruth',
-    '/device/timing': 'haptic_msgs/msg/LoopTiming',
-    '/torque_guard/status': 'haptic_msgs/msg/GuardStatus',
-    '/impedance_controller/state': 'haptic_msgs/msg/ControllerState',
-    '/admittance_controller/state': 'haptic_msgs/msg/ControllerState',
-    '/operator/target': 'geometry_msgs/msg/PointStamped',
-    '/operator/wrench': 'geometry_msgs/msg/WrenchStamped',
+    'joint_states': 'sensor_msgs/msg/JointState',
+    'force_sensor/raw': 'haptic_msgs/msg/AnalogReading',
+    'force_sensor/wrench': 'geometry_msgs/msg/WrenchStamped',
+    'virtual_env/wrench': 'geometry_msgs/msg/WrenchStamped',
+    'virtual_env/state': 'haptic_msgs/msg/VirtualEnvState',
+    'torque_cmd': 'sensor_msgs/msg/JointState',
+    'device/torque_cmd': 'sensor_msgs/msg/JointState',
+    'device/ground_truth': 'haptic_msgs/msg/DeviceGroundTruth',
+    'device/timing': 'haptic_msgs/msg/LoopTiming',
+    'torque_guard/status': 'haptic_msgs/msg/GuardStatus',
+    'impedance_controller/state': 'haptic_msgs/msg/ControllerState',
+    'admittance_controller/state': 'haptic_msgs/msg/ControllerState',
+    'operator/target': 'geometry_msgs/msg/PointStamped',
+    'operator/wrench': 'geometry_msgs/msg/WrenchStamped',
     '/parameter_events': 'rcl_interfaces/msg/ParameterEvent',
 }
 

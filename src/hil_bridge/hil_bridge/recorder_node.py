@@ -8,11 +8,16 @@ else the node's clock at reception.
 
 Parameters of every node in the graph are stored with the bag, in two forms:
 
-* topic ``/recorder/parameters`` (rcl_interfaces/msg/ParameterEvent): one message per node with
+* topic ``~/parameters`` (``/recorder/parameters`` without a namespace;
+  rcl_interfaces/msg/ParameterEvent): one message per node with
   all its parameters in ``new_parameters``, written when the node is first seen;
   ``/parameter_events`` is recorded too, so later changes are in the bag;
 * the bag's ``custom_data['parameters']``: a ROS 2 params file (``/node: {ros__parameters: ...}``)
   of the last known values, usable with ``--params-file`` to run the experiment again.
+
+Under a namespace (``-r __ns:=/arm1``) the relative topic names of ``topics`` resolve in it and
+the bag holds the resolved names (``/arm1/joint_states``); the parameters are those of the nodes
+in the recorder's namespace and below (every node without a namespace).
 
 On SIGINT and SIGTERM the queue is written out and ``metadata.yaml`` closed (``on_shutdown``).
 """
@@ -46,6 +51,7 @@ from hil_bridge.recorder import (
 
 __all__ = ['RecorderNode', 'main', 'PARAMETERS_TOPIC']
 
+# The bag topic of the parameter snapshots (``~/parameters`` of the recorder without namespace).
 PARAMETERS_TOPIC = '/recorder/parameters'
 PARAMETER_EVENTS = '/parameter_events'
 # Service call timeout of a parameter snapshot before the node is asked again [s].
@@ -71,12 +77,16 @@ class RecorderNode(Node):
             'topics',
             list(DEFAULT_TOPICS),
             descriptor(
-                'Topics to record (absolute names). Types of topics outside the loop are looked '
-                'up in the graph.',
+                'Topics to record (relative names resolve in the node namespace). Types of '
+                'topics outside the loop are looked up in the graph.',
                 read_only=True,
             ),
         )
         self.topic_names = [str(t) for t in p.value]
+        # Resolved (fully qualified) names: the graph's topics and the bag's.
+        self.resolved_topics = [self.resolve_topic_name(t) for t in self.topic_names]
+        self._types = {self.resolve_topic_name(t): typ for t, typ in DEFAULT_TOPICS.items()}
+        self.parameters_topic = self.resolve_topic_name('~/parameters')
         stamp = datetime.datetime.now().strftime('%Y%m%d_%H%M%S')
         self.output = str(
             self.declare_parameter(
@@ -133,15 +143,15 @@ class RecorderNode(Node):
         self.bag = BagRecorder(self.output, {}, self.typestore, queue_size, storage)
         self._failure_logged = False
         self.bag.open()
-        self.bag.add_topic(PARAMETERS_TOPIC, 'rcl_interfaces/msg/ParameterEvent')
+        self.bag.add_topic(self.parameters_topic, 'rcl_interfaces/msg/ParameterEvent')
         self.parameters: dict[str, dict] = {}
         self._snapshot_pending: dict[str, float] = {}
         self._snapshot_unwritten: set[str] = set()
         self._recording: dict[str, object] = {}
         self._last_dropped = 0
         self.incompatible_qos: dict[str, int] = {}
-        for topic in self.topic_names:
-            msgtype = DEFAULT_TOPICS.get(topic)
+        for topic in self.resolved_topics:
+            msgtype = self._types.get(topic)
             if msgtype is not None:
                 self._subscribe(topic, msgtype)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -242,7 +252,7 @@ class RecorderNode(Node):
 
     def discover(self) -> None:
         """Subscribe to configured topics that appeared; snapshot the parameters of new nodes."""
-        missing = [t for t in self.topic_names if t not in self._recording]
+        missing = [t for t in self.resolved_topics if t not in self._recording]
         if missing:
             for name, types in self.get_topic_names_and_types():
                 if name in missing and _type_name(types):
@@ -267,6 +277,8 @@ class RecorderNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME).now().nanoseconds * 1e-9
         asked = []
         for name, namespace in self.get_node_names_and_namespaces():
+            if not self._in_namespace(namespace):
+                continue
             full = (namespace.rstrip('/') + '/' + name) if namespace != '/' else '/' + name
             if full == self.get_fully_qualified_name():
                 if full not in self.parameters:
@@ -288,6 +300,11 @@ class RecorderNode(Node):
             )
             asked.append(full)
         return asked
+
+    def _in_namespace(self, namespace: str) -> bool:
+        """True for the recorder's namespace and those below it (every one under ``/``)."""
+        own = self.get_namespace().rstrip('/')
+        return namespace == (own or '/') or namespace.startswith(own + '/')
 
     def _own_parameters(self) -> dict:
         return {name: self.get_parameter(name).value for name in sorted(self._parameters)}
@@ -350,7 +367,7 @@ class RecorderNode(Node):
         self._snapshot_unwritten.discard(full)
         self.parameters[full] = _jsonable(dict(sorted(values.items())))
         data = parameter_event_cdr(self.typestore, full, stamp_ns, self.parameters[full])
-        self.bag.put(PARAMETERS_TOPIC, int(stamp_ns), data)
+        self.bag.put(self.parameters_topic, int(stamp_ns), data)
 
     def _on_parameter_event(self, event: ParameterEvent) -> None:
         values = self.parameters.get(event.node)
@@ -362,11 +379,14 @@ class RecorderNode(Node):
             values.pop(param.name, None)
 
     def snapshot_complete(self, nodes: list[str] | None = None) -> bool:
-        """True when the parameters of ``nodes`` (default: all nodes of the graph) are stored."""
+        """True when the parameters of ``nodes`` (default: the namespace's nodes) are stored.
+
+        The namespace's nodes: those of the recorder's namespace and below.
+        """
         if nodes is None:
             nodes = [
                 (ns.rstrip('/') + '/' + n) if ns != '/' else '/' + n
-                for n, ns in self.get_node_names_and_namespaces()
+                for n, ns in self.get_node_names_and_namespaces() if self._in_namespace(ns)
             ]
         return all(n in self.parameters for n in nodes)
 

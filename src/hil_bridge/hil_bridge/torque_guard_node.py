@@ -80,11 +80,11 @@ class TorqueGuardNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._cmd = JointState()
         self._cmd.name = list(self.guard.joint_names)
-        self._pub = self.create_publisher(JointState, '/device/torque_cmd', PUBLISHER_DEPTH)
+        self._pub = self.create_publisher(JointState, 'device/torque_cmd', PUBLISHER_DEPTH)
         self._status_pub = self.create_publisher(
-            GuardStatus, '/torque_guard/status', PUBLISHER_DEPTH)
-        self.create_subscription(JointState, '/torque_cmd', self._on_command, 10)
-        self.create_subscription(JointState, '/joint_states', self._on_joint_states, 10)
+            GuardStatus, 'torque_guard/status', PUBLISHER_DEPTH)
+        self.create_subscription(JointState, 'torque_cmd', self._on_command, 10)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_states, 10)
         self.create_service(SetBool, '~/enable', self._on_enable)
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:

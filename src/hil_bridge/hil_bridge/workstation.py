@@ -26,6 +26,10 @@ SIGINT or SIGTERM: the guard sends its final zero-torque command and waits until
 then the nodes are destroyed (``udp_rig`` disables the target's amplifiers). The exit code is 0
 when the zero was acknowledged, 1 when it was not.
 
+Namespace: ``--ros-args -r __ns:=/arm1`` (or ``Workstation(..., namespace='/arm1')`` in process)
+puts every node in ``/arm1``: ``/arm1/joint_states``, ``/arm1/haptic_device/start``; ``/clock``
+stays global. The file's sections still name the nodes without the namespace.
+
 Shipped params files: ``config/workstation_realtime.yaml`` (simulated device on the wall clock at
 1 kHz, open-loop impedance on the two springs, hand moving) and ``config/workstation_udp_rig.yaml``
 (the UDP rig, e.g. with ``udp_sim_target``).
@@ -105,13 +109,16 @@ class Workstation:
         context: an initialised rclpy context.
         files: params files (later ones win); each node's section is merged over its shipped one.
         overrides: ``{node: {param: value}}`` applied last (tests, benchmarks).
+        namespace: namespace of every node (default: none, or the command line's ``__ns``).
     """
 
     def __init__(self, context: Context, files: Sequence[Path] = (),
-                 overrides: dict[str, dict[str, Any]] | None = None) -> None:
+                 overrides: dict[str, dict[str, Any]] | None = None,
+                 namespace: str | None = None) -> None:
         overrides = overrides or {}
+        ns = {} if namespace is None else {'namespace': namespace}
         self.node = Node(NODE_NAME, context=context, parameter_overrides=self._params(
-            NODE_NAME, files, overrides, shipped=False))
+            NODE_NAME, files, overrides, shipped=False), **ns)
         p = self.node.declare_parameter
         device = p('device', 'haptic_device', descriptor(
             f'device node, one of {DEVICES}', read_only=True)).value
@@ -130,7 +137,8 @@ class Workstation:
         try:
             for name in self.names:
                 params = self._params(name, files, overrides)
-                self.nodes.append(_node_class(name)(context=context, parameter_overrides=params))
+                self.nodes.append(_node_class(name)(context=context, parameter_overrides=params,
+                                                    **ns))
         except Exception:
             self.destroy()
             raise

@@ -149,12 +149,12 @@ class VirtualEnvNode(Node):
         self._wrench_msg = WrenchStamped()
         self._wrench_msg.header.frame_id = BASE_FRAME
         self.pub_wrench = self.create_publisher(
-            WrenchStamped, '/virtual_env/wrench', PUBLISHER_DEPTH)
+            WrenchStamped, 'virtual_env/wrench', PUBLISHER_DEPTH)
         self.pub_state = self.create_publisher(
-            VirtualEnvState, '/virtual_env/state', PUBLISHER_DEPTH)
-        self.create_subscription(JointState, '/joint_states', self._on_joint_states, QOS_DEPTH)
+            VirtualEnvState, 'virtual_env/state', PUBLISHER_DEPTH)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_states, QOS_DEPTH)
         self.create_subscription(
-            WrenchStamped, '/force_sensor/wrench', self._on_sensor_wrench, QOS_DEPTH)
+            WrenchStamped, 'force_sensor/wrench', self._on_sensor_wrench, QOS_DEPTH)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._log_model(params)
 

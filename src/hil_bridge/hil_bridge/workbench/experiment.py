@@ -397,7 +397,7 @@ def run_processes(point: RunPoint, bag: Path, realtime: bool = False,
         timing['sample'] = int(msg.sample)
         timing['missed'] = int(msg.missed_commands)
 
-    node.create_subscription(LoopTiming, '/device/timing', on_timing, 100)
+    node.create_subscription(LoopTiming, 'device/timing', on_timing, 100)
     info: dict[str, Any] = {}
     try:
         order = ['recorder', 'torque_guard', f'{point.controller}_controller', 'virtual_env',
@@ -412,7 +412,7 @@ def run_processes(point: RunPoint, bag: Path, realtime: bool = False,
                 stdout=logs[name], stderr=subprocess.STDOUT, env=env,
             )
         _wait_graph(node, executor, procs, workdir)
-        client = node.create_client(Trigger, '/haptic_device/start')
+        client = node.create_client(Trigger, 'haptic_device/start')
         if not client.wait_for_service(timeout_sec=10.0):
             raise ScenarioError('the device has no ~/start service')
         future = client.call_async(Trigger.Request())

@@ -4,7 +4,8 @@ The graph of a scenario point (by default the first hold of ``static_holds``, wh
 springs ask the motors for a steady torque) runs in process, in lockstep, with a
 ``fault_injector`` node interposed on three topics: the controller's ``/torque_cmd``, the force
 sensor's ``/force_sensor/wrench`` and the device's ``/force_sensor/raw`` (each publisher remapped
-to ``/faults/<topic>``, the injector forwards it). Outside the fault window it forwards every
+to ``/faults/<topic>``, the injector forwards it; names relative, so all of it moves with a
+namespace). Outside the fault window it forwards every
 message unchanged, so that a run without fault is the scenario's own run. Each fault of
 :data:`FAULTS` is injected alone over samples ``[k0, k1)``:
 
@@ -46,12 +47,14 @@ from hil_bridge.torque_guard import configured_torque_limits
 __all__ = ['FAULTS', 'UDP_FAULTS', 'SHORT_FAULTS', 'FaultCase', 'run_fault', 'run_udp_fault',
            'run_faults', 'fault_table', 'udp_fault_table', 'print_tables']
 
-# Topics the injector sits on: topic -> (publishing node, message type name).
+# Topics the injector sits on (relative names): topic -> (publishing node, message type name).
 INTERPOSED = {
-    '/torque_cmd': ('controller', 'sensor_msgs/msg/JointState'),
-    '/force_sensor/wrench': ('force_sensor', 'geometry_msgs/msg/WrenchStamped'),
-    '/force_sensor/raw': ('haptic_device', 'haptic_msgs/msg/AnalogReading'),
+    'torque_cmd': ('controller', 'sensor_msgs/msg/JointState'),
+    'force_sensor/wrench': ('force_sensor', 'geometry_msgs/msg/WrenchStamped'),
+    'force_sensor/raw': ('haptic_device', 'haptic_msgs/msg/AnalogReading'),
 }
+# Namespace (relative) of the publishers the injector forwards.
+FAULTS_PREFIX = 'faults/'
 # Lockstep: wall time the device waits for a command before it steps with zero torque [s].
 COMMAND_TIMEOUT_S = 0.2
 # Samples after the end of a fault over which recovery is judged.
@@ -124,9 +127,9 @@ def _make_injector(ctx):
             self.injected = 0
             for topic, (_, type_name) in INTERPOSED.items():
                 pub = self.create_publisher(types[type_name], topic, 10)
-                self.create_subscription(types[type_name], '/faults' + topic,
+                self.create_subscription(types[type_name], FAULTS_PREFIX + topic,
                                          self._forward(topic, pub), 10)
-            self.create_subscription(JointState, '/joint_states', self._on_sample, 10)
+            self.create_subscription(JointState, 'joint_states', self._on_sample, 10)
 
         def _forward(self, topic, pub):
             def forward(msg):
@@ -216,7 +219,7 @@ def run_fault(fault: str | None, out: Path | None = None, n_samples: int = 400,
     remaps = {}
     for topic, (owner, _) in INTERPOSED.items():
         who = controller if owner == 'controller' else owner
-        remaps.setdefault(who, []).extend(['-r', f'{topic}:=/faults{topic}'])
+        remaps.setdefault(who, []).extend(['-r', f'{topic}:={FAULTS_PREFIX}{topic}'])
     period_ns = int(round(1e9 / point.sample_rate))
     k1 = k0 + length
     limits = np.asarray(configured_torque_limits(params['torque_guard']), dtype=float)
@@ -234,10 +237,10 @@ def run_fault(fault: str | None, out: Path | None = None, n_samples: int = 400,
         injector = _make_injector(ctx)
         graph = LockstepGraph([*nodes.values(), injector], context=ctx)
         try:
-            cmds = graph.probe('/device/torque_cmd', JointState)
-            asked = graph.probe('/faults/torque_cmd', JointState)
-            status = graph.probe('/torque_guard/status', GuardStatus)
-            timing = graph.probe('/device/timing', LoopTiming)
+            cmds = graph.probe('device/torque_cmd', JointState)
+            asked = graph.probe(FAULTS_PREFIX + 'torque_cmd', JointState)
+            status = graph.probe('torque_guard/status', GuardStatus)
+            timing = graph.probe('device/timing', LoopTiming)
             graph.wait_for_matched(timeout=30.0)
             recorder = nodes['recorder']
             names = ['/' + n for n in params if n != 'recorder']
@@ -316,7 +319,7 @@ def _configure(fault, window: _Window, nodes, burst, limits) -> None:
         def transform(msg):
             fn(msg)
             return msg
-        window.transforms['/torque_cmd'] = transform
+        window.transforms['torque_cmd'] = transform
 
     if fault == 'torque_nan':
         torque(lambda m: setattr(m, 'effort', [math.nan, m.effort[1]]))
@@ -330,7 +333,7 @@ def _configure(fault, window: _Window, nodes, burst, limits) -> None:
         torque(lambda m: setattr(m, 'effort', list(10.0 * limits * np.sign(
             np.asarray(m.effort) + 1e-12))))
     elif fault == 'sensor_silent':
-        window.transforms['/force_sensor/wrench'] = lambda m: None
+        window.transforms['force_sensor/wrench'] = lambda m: None
     elif fault in ('raw_nan', 'raw_saturated'):
         def raw(msg):
             if fault == 'raw_nan':
@@ -340,7 +343,7 @@ def _configure(fault, window: _Window, nodes, burst, limits) -> None:
                 msg.counts = array.array('i', [top] * len(msg.counts))
                 msg.voltage = array.array('d', [float(msg.full_scale_v)] * len(msg.counts))
             return msg
-        window.transforms['/force_sensor/raw'] = raw
+        window.transforms['force_sensor/raw'] = raw
     elif fault == 'param_burst':
         changes = _burst_values()
 

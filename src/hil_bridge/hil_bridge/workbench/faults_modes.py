@@ -35,7 +35,14 @@ from typing import Any
 import numpy as np
 
 from hil_bridge.torque_guard import configured_torque_limits
-from hil_bridge.workbench.faults import _fmt, _guard_counts, _make_injector, _point, _Window
+from hil_bridge.workbench.faults import (
+    FAULTS_PREFIX,
+    _fmt,
+    _guard_counts,
+    _make_injector,
+    _point,
+    _Window,
+)
 
 __all__ = ['REALTIME_FAULTS', 'PROCESS_FAULTS', 'run_realtime_fault', 'run_process_fault',
            'run_mode_faults', 'mode_table']
@@ -106,9 +113,9 @@ def _monitor(ctx, depth: int = 1000):
 
     node = rclpy.create_node('fault_monitor', context=ctx)
     rec: dict[str, list] = {'joints': [], 'timing': [], 'status': []}
-    for key, typ, topic in (('joints', JointState, '/joint_states'),
-                            ('timing', LoopTiming, '/device/timing'),
-                            ('status', GuardStatus, '/torque_guard/status')):
+    for key, typ, topic in (('joints', JointState, 'joint_states'),
+                            ('timing', LoopTiming, 'device/timing'),
+                            ('status', GuardStatus, 'torque_guard/status')):
         node.create_subscription(
             typ, topic, lambda m, key=key: rec[key].append((stamp_to_ns(m.header.stamp), m)),
             depth)
@@ -136,7 +143,7 @@ def run_realtime_fault(fault: str | None, duration_s: float = 3.0, t_fault_s: fl
     classes = _node_classes()
     period_ns = int(round(1e9 / point.sample_rate))
     limits = np.asarray(configured_torque_limits(params['torque_guard']), dtype=float)
-    remap = ['--ros-args', '-r', '/torque_cmd:=/faults/torque_cmd']
+    remap = ['--ros-args', '-r', f'torque_cmd:={FAULTS_PREFIX}torque_cmd']
     r: dict[str, Any] = {'fault': fault or 'baseline', 'mode': 'realtime', 'expect': expect,
                          'command_timeout_samples': int(round(RT_COMMAND_TIMEOUT_S
                                                               * point.sample_rate))}
@@ -163,7 +170,7 @@ def run_realtime_fault(fault: str | None, duration_s: float = 3.0, t_fault_s: fl
             before = _counts(device)
             if fault == 'torque_nan':
                 window = _Window(device.stamp_ns // period_ns, 2**62, period_ns)
-                window.transforms['/torque_cmd'] = _nan_effort
+                window.transforms['torque_cmd'] = _nan_effort
                 injector.window = window
             elif fault == 'estop':
                 nodes['torque_guard']._on_enable(SetBool.Request(data=False), SetBool.Response())
@@ -318,8 +325,8 @@ def run_process_fault(fault: str | None, n_samples: int = 300, k0: int = 150, le
                               str(path)]
             spawn(name)
         _wait_graph(monitor, executor, procs, workdir)
-        enable = monitor.create_client(SetBool, '/torque_guard/enable')
-        start = monitor.create_client(Trigger, '/haptic_device/start')
+        enable = monitor.create_client(SetBool, 'torque_guard/enable')
+        start = monitor.create_client(Trigger, 'haptic_device/start')
         if not start.wait_for_service(timeout_sec=10.0):
             raise ScenarioError('the device has no ~/start service')
         call(start, Trigger.Request())

@@ -425,9 +425,9 @@ def run_map_point(task: dict[str, Any]) -> dict[str, Any]:
                                                parameter_overrides=_overrides(values)))
                 operator = rclpy.create_node('map_operator', context=ctx)
                 nodes.append(operator)
-                pub = operator.create_publisher(WrenchStamped, '/operator/wrench', 10)
+                pub = operator.create_publisher(WrenchStamped, 'operator/wrench', 10)
                 with LockstepGraph(nodes, context=ctx) as graph:
-                    truth = graph.probe('/device/ground_truth', DeviceGroundTruth)
+                    truth = graph.probe('device/ground_truth', DeviceGroundTruth)
                     states = None
                     if task.get('probe_state'):
                         from haptic_msgs.msg import ControllerState
