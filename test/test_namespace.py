@@ -23,6 +23,7 @@ import dataclasses
 import time
 from collections import Counter
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -38,6 +39,7 @@ from hil_bridge import experiment
 from hil_bridge.graph_client import GraphClient
 from hil_bridge.monitor import MonitorNode
 from hil_bridge.scenario import load_scenario, run_points
+from hil_bridge.workstation import Workstation
 
 # Samples per run (0.3 s at 1 kHz).
 N = 300
@@ -236,6 +238,27 @@ def test_namespaced_graph_gives_the_same_trajectory(solo, tmp_path):
     solo_bag = _bag_topics(solo['a'][2])
     assert {t for t in recorded if t not in GLOBAL} == {
         '/arm1' + t for t in solo_bag if t not in GLOBAL}
+
+
+def test_workstation_under_a_namespace_gives_the_same_trajectory(solo, tmp_path):
+    overrides = _params(tmp_path / 'bag')
+    overrides['workstation'] = {'device': 'haptic_device', 'controller': 'impedance',
+                                'recorder': True}
+    with isolated_context() as ctx:
+        station = Workstation(ctx, overrides=overrides, namespace='/arm1')
+        try:
+            assert {n.get_fully_qualified_name() for n in [station.node, *station.nodes]} == {
+                '/arm1/workstation', '/arm1/haptic_device', '/arm1/force_sensor',
+                '/arm1/virtual_env', '/arm1/impedance_controller', '/arm1/torque_guard',
+                '/arm1/recorder'}
+            with LockstepGraph(station.nodes, context=ctx) as graph:
+                probes = {t: graph.probe(t, msg_type) for t, msg_type in PROBED.items()}
+                graph.wait_for_matched(timeout=30.0)
+                graph.run(N, timeout=120.0)
+        finally:
+            station.destroy()
+    got = Graph.arrays(SimpleNamespace(probes=probes))
+    _assert_same(got, solo['a'][0], 'workstation in /arm1 against the graph without namespace')
 
 
 def test_two_namespaced_graphs_in_one_context_do_not_hear_each_other(solo, tmp_path):
