@@ -10,11 +10,13 @@ lockstep, over ``N`` samples:
 - under ``/arm1`` every name is the same with ``/arm1`` in front, the bag holds the ``/arm1``
   topics, and the trajectory is the one without namespace, sample for sample (exactly equal:
   the same code computes the same floats);
+- the ``workstation`` under ``/arm1`` gives the same trajectory too;
 - ``/arm1`` and ``/arm2`` (virtual stiffness 200 and 600 N/m) in one process and one context,
   run in alternating chunks: each gives exactly its own solo trajectory, the two differ, every
   endpoint sees only the peers of its own graph, and each recorder stores only its own
   namespace's nodes' parameters; ``haptic_monitor`` and the graph client in ``/arm2`` find
-  ``/arm2``'s device, show ``/arm2``'s parameters only and e-stop ``/arm2``'s guard.
+  ``/arm2``'s device, show ``/arm2``'s parameters only and e-stop ``/arm2``'s guard;
+- the test harness in a namespace plays a namespaced node's peers with relative names.
 """
 
 from __future__ import annotations
@@ -32,13 +34,17 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool
 
 from haptic_common.isolation import isolated_context
 from haptic_common.lockstep import LockstepGraph
+from haptic_common.ros_util import ns_to_stamp, stamp_to_ns
+from haptic_common.testing import NodeHarness
 from hil_bridge import experiment
 from hil_bridge.graph_client import GraphClient
 from hil_bridge.monitor import MonitorNode
 from hil_bridge.scenario import load_scenario, run_points
+from hil_bridge.torque_guard_node import TorqueGuardNode
 from hil_bridge.workstation import Workstation
 
 # Samples per run (0.3 s at 1 kHz).
@@ -312,3 +318,38 @@ def test_two_namespaced_graphs_in_one_context_do_not_hear_each_other(solo, tmp_p
         assert stored and all(full.startswith(ns + '/') for full in stored), sorted(stored)
         k = stored[f'{ns}/virtual_env']['ros__parameters']['K']
         assert k == (200.0 if ns == '/arm1' else K_B)
+
+
+def test_node_harness_plays_the_peers_of_a_namespaced_node():
+    """``NodeHarness(namespace=...)``: relative io names and service calls are the namespace's."""
+    ms = 1_000_000
+    joints = ['joint1', 'joint2']
+    with NodeHarness(namespace='/arm1') as h:
+        guard = h.add(TorqueGuardNode, parameter_overrides=[
+            Parameter('joint_names', value=joints), Parameter('sample_rate', value=1000.0)])
+        assert guard.get_fully_qualified_name() == '/arm1/torque_guard'
+        js = h.publisher(JointState, 'joint_states')
+        cmd = h.publisher(JointState, 'torque_cmd')
+        out = h.record(JointState, 'device/torque_cmd')
+        h.wait_for_matched(js, cmd, out)
+        assert {js.topic_name, cmd.topic_name, out.subscription.topic_name} == {
+            '/arm1/joint_states', '/arm1/torque_cmd', '/arm1/device/torque_cmd'}
+
+        def sample(k, effort):
+            state = JointState(name=joints, position=[0.0, 0.0], velocity=[0.0, 0.0],
+                               effort=[0.0, 0.0])
+            state.header.stamp = ns_to_stamp(k * ms)
+            js.publish(state)
+            h.spin_for(0.002)
+            command = JointState(name=joints, effort=effort)
+            command.header.stamp = state.header.stamp
+            cmd.publish(command)
+            h.spin_for(0.02)
+
+        for k in range(4):  # the guard's start-up zero, then the command, stamp kept
+            sample(k, [5.0, -1.0])
+        h.spin_until(lambda: out and list(out[-1].effort) == [5.0, -1.0])
+        assert stamp_to_ns(out[-1].header.stamp) == 3 * ms
+        reply = h.call(SetBool, 'torque_guard/enable', SetBool.Request(data=False))
+        assert reply.success and 'emergency stop' in reply.message
+        assert guard.guard.enabled is False
