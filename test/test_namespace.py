@@ -40,11 +40,11 @@ from haptic_common.isolation import isolated_context
 from haptic_common.lockstep import LockstepGraph
 from haptic_common.ros_util import ns_to_stamp, stamp_to_ns
 from haptic_common.testing import NodeHarness
-from hil_bridge import experiment
 from hil_bridge.graph_client import GraphClient
 from hil_bridge.monitor import MonitorNode
-from hil_bridge.scenario import load_scenario, run_points
 from hil_bridge.torque_guard_node import TorqueGuardNode
+from hil_bridge.workbench import experiment
+from hil_bridge.workbench.scenario import load_scenario, run_points
 from hil_bridge.workstation import Workstation
 
 # Samples per run (0.3 s at 1 kHz).
