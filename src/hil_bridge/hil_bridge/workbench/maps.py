@@ -433,7 +433,7 @@ def run_map_point(task: dict[str, Any]) -> dict[str, Any]:
                         from haptic_msgs.msg import ControllerState
 
                         ctrl = next(n for n in task['params'] if n.endswith('_controller'))
-                        states = graph.probe(f'/{ctrl}/state', ControllerState)
+                        states = graph.probe(f'{ctrl}/state', ControllerState)
                     graph.wait_for_matched(timeout=MATCH_TIMEOUT_S)
                     msg = WrenchStamped()
                     msg.header.frame_id = 'base_link'
