@@ -25,6 +25,7 @@ from fractions import Fraction
 import numpy as np
 
 from haptic_controllers.admittance import (
+    AdmittanceError,
     AdmittanceParams,
     ReferenceGenerator,
     VelocityLoop,
@@ -71,7 +72,11 @@ class SingleDofPlant:
 
 
 def _fr(x: float) -> Fraction:
-    return Fraction(float(x))
+    x = float(x)
+    if not np.isfinite(x):
+        raise AdmittanceError(
+            f'a coefficient of the closed loop is {x}: the parameters overflow the exact model')
+    return Fraction(x)
 
 
 def _tf(ba: tuple[np.ndarray, np.ndarray]) -> Rational:

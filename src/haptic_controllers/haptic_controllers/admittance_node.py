@@ -258,7 +258,13 @@ class AdmittanceNode(Node):
                        for k in ('m_v', 'b_v', 'k_v', 'mu_ff', 'beta_ff', 'mu_c')},
                     'x0': None})
                 plant = SingleDofPlant(m_r=model.m_r, m_ps=model.m_ps, b_r=model.b_r)
-                stable.append(is_discrete_stable(axis_law, plant, dt))
+                try:
+                    stable.append(is_discrete_stable(axis_law, plant, dt))
+                except (AdmittanceError, ValueError, ZeroDivisionError, OverflowError) as exc:
+                    # Values the loop accepts can still overflow the exact closed-loop
+                    # polynomial (e.g. b_v = 1e41): not proven stable, and said so.
+                    self.get_logger().warning(f'{AXES[i]}.discrete_stable not evaluated: {exc}')
+                    stable.append(False)
             if keep:
                 self._discrete_stable = stable
         names, holds = [], []

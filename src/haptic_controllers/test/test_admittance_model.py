@@ -5,11 +5,12 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from haptic_controllers.admittance import AdmittanceParams
+from haptic_controllers.admittance import AdmittanceError, AdmittanceParams
 from haptic_controllers.admittance_model import (
     SingleDofPlant,
     discrete_admittance,
     frequency_response,
+    is_discrete_stable,
     simulate,
 )
 from haptic_controllers.passivity import AxisModel, k_app, m_app
@@ -118,3 +119,11 @@ def test_pure_virtual_stiffness_gives_the_series_springs():
     expected = k_app(AxisModel(m_v=0.05, k_v=1000.0))
     assert expected == pytest.approx(2000.0 / 3.0)
     np.testing.assert_allclose(k, expected, rtol=2e-3)
+
+
+def test_parameters_that_overflow_the_exact_model_are_refused_with_a_reason():
+    # b_v = 6.8e41 overflows the closed loop's coefficients to nan: a clear AdmittanceError,
+    # not "cannot convert NaN to integer ratio".
+    params = AdmittanceParams(m_v=1.0, b_v=6.8e41, k_v=0.0)
+    with pytest.raises(AdmittanceError, match='overflow'):
+        is_discrete_stable(params, SingleDofPlant(m_r=1.0, m_ps=0.1, b_r=0.1), 0.001)

@@ -177,3 +177,13 @@ def test_discrete_instability_is_reported(harness):
     _, state = harness.step(2)
     conds = dict(zip(state.condition_names, state.condition_holds, strict=True))
     assert not conds['x.discrete_stable'] and not conds['y.discrete_stable']
+
+
+def test_damping_that_overflows_the_exact_model_is_accepted_not_raised(harness):
+    # Found by the node fuzz test: b_v = 6.8e41 is a finite number >= 0 that the loop accepts,
+    # but the closed loop's exact polynomial overflows while the conditions are evaluated; the
+    # set must neither raise nor stop the loop.
+    result = harness.node.set_parameters([Parameter('b_v', value=[0.0, 6.8e41])])[0]
+    assert result.successful, result.reason
+    torque, state = harness.step(1)
+    assert np.all(np.isfinite(state.terms))
