@@ -1,6 +1,7 @@
 # Parameters of the impedance controller (node impedance_controller, executable impedance_node).
 #   ros2 run haptic_controllers impedance_node --ros-args --params-file impedance.yaml
-# Every parameter can be changed at runtime; a refused value keeps the previous one.
+# Every parameter can be changed at runtime; a refused value keeps the previous one. Defaults,
+# ranges and units: docs/parameters.md (generated from haptic_controllers/params.py).
 /**:
   ros__parameters:
     sample_rate: 1000.0              # loop rate [Hz]
@@ -10,6 +11,8 @@ impedance_controller:
     K_F: 0.0                         # force-feedback gain (>= 0)
     force_feedback_feedforward: false  # force_feedback plus the model feed-forward
     inertia_compensation: 0.5        # fraction of I(q) qdd_hat fed forward (0..1); >= 0.9 breaks with the 20 Hz estimate
+    # The node's defaults are no friction estimate ([0, 0]); this setup compensates the simulated
+    # rig's friction (haptic_device friction.viscous and friction.coulomb).
     viscous_friction: [0.05, 0.005]  # viscous friction estimate [N m s/rad] (the simulated rig's)
     coulomb_friction: [0.2, 0.03]    # Coulomb friction estimate [N m] (the simulated rig's)
     coulomb_velocity: 0.01           # smoothing of sign(qd) [rad/s]

@@ -22,22 +22,20 @@ import time
 import numpy as np
 from geometry_msgs.msg import Vector3, WrenchStamped
 from haptic_msgs.msg import ControllerState, VirtualEnvState
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from haptic_common.joints import joint_state_by_name
+from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
     TorqueCommand,
-    descriptor,
     ns_to_stamp,
     refuse_unnamed_parameters,
     run_node,
     stamp_to_ns,
 )
-from haptic_common.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, ExactTimeSync
+from haptic_common.timing import ExactTimeSync
 from haptic_controllers.admittance import (
     TERM_NAMES,
     AdmittanceController,
@@ -45,67 +43,25 @@ from haptic_controllers.admittance import (
     AdmittanceParams,
 )
 from haptic_controllers.admittance_model import SingleDofPlant, is_discrete_stable
+from haptic_controllers.params import ADMITTANCE, ADMITTANCE_LAW, PASSIVITY, SOURCES
 from haptic_controllers.passivity import arm_axis_models, closed_form_conditions
 from haptic_controllers.passivity_port import NodePassivity
-from haptic_device_sim.arm import JOINT_NAMES, ArmModel, urdf_torque_limits
+from haptic_device_sim.arm import JOINT_NAMES, ArmModel
 
 __all__ = ['AdmittanceNode', 'main', 'NODE_NAME']
 
 NODE_NAME = 'admittance_controller'
 QOS_DEPTH = 10
-SOURCES = ('internal', 'virtual_env')
 AXES = ('x', 'y')
 JOINT_STATES, WRENCH, VE_STATE = 'joint_states', 'wrench', 've_state'
 # Smallest interval between two warnings of the same kind [s].
 WARN_PERIOD_S = 1.0
 
-# ROS parameter -> (default, description, descriptor keywords). Per-axis values are [x, y].
-_LAW = {
-    'm_v': ([2.0, 2.0], 'virtual inertia per axis [kg] (> 0), Keemink et al. 2018, eq 4', {}),
-    'b_v': ([0.0, 0.0], 'virtual damping per axis [Ns/m] (>= 0), guideline 4', {}),
-    'k_v': ([0.0, 0.0], 'virtual stiffness per axis [N/m] (>= 0), section 5.4', {}),
-    'k_p': (100.0, 'proportional velocity gain [Ns/m] (>= 0), eq 6', {}),
-    'k_i': (2000.0, 'integral velocity gain [N/m] (>= 0), eq 6', {}),
-    'k_d': (0.0, 'derivative velocity gain [kg] (>= 0), guideline 6', {}),
-    'tau_d': (0.0, 'time constant of the band-limited derivative [s] (>= 0)', {}),
-    'G_f': (0.0, 'force gain on the measured force [-] (>= 0), guideline 1', {}),
-    'mu_ff': ([0.0, 0.0], 'inertia feed-forward per axis [kg] (>= 0), guideline 1', {}),
-    'beta_ff': ([0.0, 0.0], 'damping feed-forward per axis [Ns/m] (>= 0), guideline 1', {}),
-    'filter_order': (0, 'Butterworth force filter order, 0 = off, guideline 2',
-                     {'int_range': (0, 8)}),
-    'cutoff_hz': (100.0, 'force filter cutoff [Hz] (< sample_rate / 2)', {}),
-    'mu_c': ([0.0, 0.0], 'post-sensor inertia compensation per axis [kg] (>= 0), guideline 3',
-             {}),
-    'tau_c': (0.0, 'low-pass time constant of the compensation [s] (>= 0)', {}),
-    'k_a': (0.0, 'phase lead on the velocity reference [s] (>= 0), guideline 5', {}),
-}
-_OTHER = {
-    'sample_rate': (1000.0, 'loop rate [Hz]; discretises the law',
-                    {'float_range': (MIN_SAMPLE_RATE, MAX_SAMPLE_RATE)}),
-    'virtual_dynamics_source': (
-        'internal', 'internal: this node integrates m_v, b_v, k_v; virtual_env: the virtual '
-        'object of /virtual_env/state gives the velocity reference', {}),
-    'rest_at_start': (True, 'virtual spring rest position = tool position at the first sample',
-                      {}),
-    'rest_position': ([0.0, 0.0], 'virtual spring rest position in base_link [m] (used when '
-                      'rest_at_start is false)', {}),
-    'model.m_ps': ([0.0, 0.0], 'post-sensor inertia per axis for the passivity conditions [kg]',
-                   {}),
-    'model.joint_damping': ([0.05, 0.005], 'joint viscous friction for the passivity conditions '
-                            '[Nms/rad]', {}),
-    'passivity_period': (0.1, 'interval between evaluations of the passivity conditions at the '
-                         'current configuration [s] (> 0)', {}),
-    'singularity_sigma_min': (0.02, 'smallest singular value of J below which J^-1 is damped [m]',
-                              {}),
-    'singularity_damping': (0.02, 'damping of the pseudo-inverse at the singularity [m]', {}),
-}
-_READ_ONLY = {
-    'torque_limits': (list(urdf_torque_limits()),
-                      'motor torque limits per joint for the anti-windup [Nm]'),
-    'sync_queue_size': (50, 'pending stamps kept by the exact-time synchronisation [-]'),
-}
-_ARRAYS2 = {name for name, (default, _t, _k) in {**_LAW, **_OTHER}.items()
-            if isinstance(default, list)}
+# The AdmittanceParams fields among the node's parameters, and the [x, y] / joint pairs.
+_LAW = tuple(spec.name for spec in ADMITTANCE_LAW)
+_ARRAYS2 = tuple(spec.name for spec in ADMITTANCE if spec.length == 2)
+# The parameters of the law and of this node (the passivity port's are its own).
+_NODE = tuple(name for name in ADMITTANCE.names() if name not in {s.name for s in PASSIVITY})
 
 
 def _vec2(v) -> np.ndarray:
@@ -118,30 +74,25 @@ class AdmittanceNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
         refuse_unnamed_parameters(self)
-        for name, (default, text, extra) in {**_LAW, **_OTHER}.items():
-            self.declare_parameter(name, default, descriptor(text, **extra))
-        for name, (default, text) in _READ_ONLY.items():
-            self.declare_parameter(name, default, descriptor(text, read_only=True))
         self.arm = ArmModel()
-        values = {n: self.get_parameter(n).value for n in {**_LAW, **_OTHER}}
-        error = self._check(values)
-        if error:
-            raise AdmittanceError(f'{NODE_NAME}: invalid parameters at start: {error}')
-        self.values = values
+        self.passivity = NodePassivity(self)  # observer/controller at the device port
+        self._q: np.ndarray | None = None
+        self._discrete_stable: list[bool] | None = None
+        try:
+            self.params = NodeParameters(self, ADMITTANCE, check=self._check)
+        except AdmittanceError as exc:
+            raise AdmittanceError(f'{NODE_NAME}: invalid parameters at start: {exc}') from exc
+        values = self.params.values
+        self.passivity.configure(values)
         self.core = AdmittanceController(
             self._law(values), self.arm,
             sigma_min=values['singularity_sigma_min'], damping=values['singularity_damping'])
-        self._pending: dict | None = None
         self._newest_arrival = 0.0
         self._last_warning: dict[str, float] = {}
-        self._q: np.ndarray | None = None
         self._conditions: tuple[list[str], list[bool]] = ([], [])
-        self._discrete_stable: list[bool] | None = None
         self._samples_since_check = 0
         self._make_sync()
-        self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        self.passivity = NodePassivity(self)  # observer/controller at the device port
         self._torque_msg = TorqueCommand(JOINT_NAMES)  # reused each sample
         self.pub_torque = self.create_publisher(JointState, '/torque_cmd', PUBLISHER_DEPTH)
         self.pub_state = self.create_publisher(ControllerState, '~/state', PUBLISHER_DEPTH)
@@ -160,6 +111,11 @@ class AdmittanceNode(Node):
 
     # Parameters ---------------------------------------------------------------------------
 
+    @property
+    def values(self) -> dict:
+        """The applied parameter values (name -> value)."""
+        return self.params.values
+
     def _law(self, values: dict) -> AdmittanceParams:
         fields = {name: values[name] for name in _LAW}
         for name in fields:
@@ -168,10 +124,10 @@ class AdmittanceNode(Node):
         return AdmittanceParams(
             **fields,
             x0=None if values['rest_at_start'] else [float(v) for v in values['rest_position']],
-            torque_limits=[float(v) for v in self.get_parameter('torque_limits').value],
+            torque_limits=[float(v) for v in values['torque_limits']],
         )
 
-    def _check(self, values: dict) -> str:
+    def _error(self, values: dict) -> str:
         """Empty string when ``values`` are valid, else what is allowed."""
         for name in _ARRAYS2:
             if len(values[name]) != 2:
@@ -186,39 +142,35 @@ class AdmittanceNode(Node):
             if any(v < 0.0 for v in values[name]):
                 return f'{name} must be >= 0, got {list(values[name])}'
         try:
+            self.passivity.check(values)
             self._law(values).validate(2, float(values['sample_rate']))
         except (AdmittanceError, TypeError, ValueError) as exc:
             return str(exc)
         return ''
 
-    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        changes = {}
-        for p in parameters:
-            if p.name in _READ_ONLY:
-                return SetParametersResult(successful=False, reason=f'{p.name} is read-only')
-            if p.name in _LAW or p.name in _OTHER:
-                changes[p.name] = p.value
-        if not changes:
-            return SetParametersResult(successful=True)
-        candidate = {**(self._pending or self.values), **changes}
-        error = self._check(candidate)
+    def _check(self, values: dict, changes: dict) -> None:
+        """Refuse a candidate set the law does not allow; report failing passivity conditions."""
+        error = self._error(values)
         if error:
-            self.get_logger().warning(f'parameter change refused: {error}')
-            return SetParametersResult(successful=False, reason=error)
-        names, holds = self._evaluate(candidate, discrete=True, keep=False)
+            raise AdmittanceError(error)
+        if not hasattr(self, 'core') or not any(n in _NODE for n in changes):
+            return  # at start: the conditions are evaluated at the first sample
+        names, holds = self._evaluate(values, discrete=True, keep=False)
         failing = [name for name, ok in zip(names, holds, strict=True) if not ok]
         if failing:
             self.get_logger().warning(
                 f'parameter change accepted; passivity conditions that fail at the current '
                 f'configuration: {", ".join(failing)}')
-        self._pending = candidate
-        return SetParametersResult(successful=True)
 
     def _apply_pending(self) -> None:
-        pending, self._pending = self._pending, None
-        source_changed = (pending['virtual_dynamics_source']
-                          != self.values['virtual_dynamics_source'])
-        self.values = pending
+        update = self.params.take()
+        if update is None:
+            return
+        pending = update.values
+        self.passivity.apply_update(update)
+        if not update.given(*_NODE):
+            return
+        source_changed = update.changed('virtual_dynamics_source')
         self.core.sigma_min = pending['singularity_sigma_min']
         self.core.damping = pending['singularity_damping']
         self.core.set_params(self._law(pending))
@@ -275,14 +227,13 @@ class AdmittanceNode(Node):
         if self.values['virtual_dynamics_source'] == 'virtual_env':
             names += (VE_STATE,)
         self._sync = ExactTimeSync(
-            names, self._on_synced, queue_size=int(self.get_parameter('sync_queue_size').value))
+            names, self._on_synced, queue_size=int(self.params['sync_queue_size']))
 
     # Loop ---------------------------------------------------------------------------------
 
     def _on_input(self, name: str, msg) -> None:
         arrival = time.perf_counter()
-        if self._pending is not None:
-            self._apply_pending()
+        self._apply_pending()
         if name not in self._sync.names:
             return
         self._newest_arrival = arrival

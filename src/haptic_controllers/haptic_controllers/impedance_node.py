@@ -18,27 +18,23 @@ import time
 import numpy as np
 from geometry_msgs.msg import Vector3, WrenchStamped
 from haptic_msgs.msg import ControllerState, VirtualEnvState
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from haptic_common.joints import JointOrderError, joint_state_by_name
+from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
     TorqueCommand,
-    descriptor,
     ns_to_stamp,
     refuse_unnamed_parameters,
     run_node,
     stamp_to_ns,
 )
-from haptic_common.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, ExactTimeSync
+from haptic_common.timing import ExactTimeSync
 from haptic_controllers.impedance import (
-    INERTIA_REDUCTION_MODES,
     JOINT_STATES,
     SENSOR_WRENCH,
-    VARIANTS,
     VE_STATE,
     VE_WRENCH,
     ImpedanceController,
@@ -47,8 +43,9 @@ from haptic_controllers.impedance import (
     ImpedanceParams,
     required_inputs,
 )
+from haptic_controllers.params import IMPEDANCE, IMPEDANCE_LAW
 from haptic_controllers.passivity_port import NodePassivity
-from haptic_device_sim.arm import JOINT_NAMES, ArmModel, urdf_torque_limits
+from haptic_device_sim.arm import JOINT_NAMES, ArmModel
 
 __all__ = ['ImpedanceNode', 'main']
 
@@ -58,56 +55,9 @@ QOS_DEPTH = 10
 # Smallest interval between two singularity warnings [s].
 WARN_PERIOD_S = 1.0
 
-# ROS parameter name -> (ImpedanceParams field, default, description, extra descriptor keywords).
-_PARAMS: dict[str, tuple[object, str, dict]] = {
-    'sample_rate': (1000.0, 'loop rate [Hz]; designs the acceleration filters',
-                    {'float_range': (MIN_SAMPLE_RATE, MAX_SAMPLE_RATE)}),
-    'variant': ('open_loop', f'impedance law: {" | ".join(VARIANTS)}', {}),
-    'K_F': (0.0, 'force-feedback gain K_F [-] (>= 0): tau = J^T (F_e + K_F (F_e - F_meas))', {}),
-    'force_feedback_feedforward': (
-        False, 'force_feedback: add the model feed-forward I qdd_hat + N + friction', {}),
-    'inertia_compensation': (
-        0.5, 'fraction of I(q) qdd_hat fed forward [-] (0..1); the lag of the acceleration '
-        'estimate turns it into negative damping, 0.9 and above break the rendering',
-        {'float_range': (0.0, 1.0)}),
-    'viscous_friction': ([0.0, 0.0], 'viscous friction estimate per joint [N m s/rad] (>= 0)', {}),
-    'coulomb_friction': ([0.0, 0.0], 'Coulomb friction estimate per joint [N m] (>= 0)', {}),
-    'coulomb_velocity': (0.01, 'velocity scale of the smoothed sign tanh(qd / v) [rad/s] (> 0)',
-                         {}),
-    'acceleration_cutoff_hz': (
-        20.0, 'Butterworth cut-off of the acceleration estimate [Hz] (< sample_rate / 2)', {}),
-    'acceleration_filter_order': (2, 'order of the acceleration filters [-] (1..8)',
-                                  {'int_range': (1, 8)}),
-    'desired_acceleration_cutoff_hz': (
-        0.0, 'model_based: low-pass of the VE desired acceleration [Hz]; 0 = unfiltered', {}),
-    'inertia_reduction': (
-        'feedback', f'positive_feedback mode: {" | ".join(INERTIA_REDUCTION_MODES)}', {}),
-    'm_c': (0.0, 'positive feedback Z_c = m_c s^2: compensated mass [kg], < m_m + m_h', {}),
-    'm_h': (0.0, 'hand mass assumed in the stability limit m_c < m_m + m_h [kg] (>= 0)', {}),
-    'K_f': (0.0, 'feed-forward inertia reduction: force-sensor gain K_f [-] (>= 0)', {}),
-    'scale_environment': (True, 'feed-forward inertia reduction: environment times 1 + K_f', {}),
-    'singularity_sigma_min': (
-        0.01, 'smallest singular value of J below which J^-1 is damped [m] (> 0)', {}),
-    'singularity_damping': (0.01, 'damping of the pseudo-inverse at the singularity [m] (> 0)',
-                            {}),
-    # Force loops isotropic_force / siso_force (Lee et al. 2004; haptic_controllers.isotropic).
-    'isotropic_model_file': ('', 'isotropic_force: identified models (YAML of haptic_experiment '
-                             'isotropic identify)', {}),
-    'force_loop_gain': (1.0, 'isotropic_force: gain K of g(z) [-] (> 0)', {}),
-    'force_loop_lag_zero_hz': (0.0, 'force loops: lag-stage zero [Hz]; 0 and 0 = no lag', {}),
-    'force_loop_lag_pole_hz': (0.0, 'force loops: lag-stage pole [Hz] (< zero)', {}),
-    'force_loop_lowpass_hz': (0.0, 'force loops: corner of the low-pass stages [Hz]; 0 = none',
-                              {}),
-    'force_loop_lowpass_order': (1, 'force loops: first-order low-pass stages [-] (0..4)',
-                                 {'int_range': (0, 4)}),
-    'siso_gains': ([1.0, 1.0], 'siso_force: gain per Cartesian axis [K_x, K_y] (> 0)', {}),
-}
-# Read-only parameters (structure and safety): name -> (default, description).
-_READ_ONLY = {
-    'torque_limits': (list(urdf_torque_limits()),
-                      'motor torque limits per joint [N m] (saturation prediction)'),
-    'sync_queue_size': (50, 'pending stamps kept by the exact-time synchronisation [-]'),
-}
+# The ImpedanceParams fields among the node's parameters (haptic_controllers.params).
+_LAW = tuple(spec.name for spec in IMPEDANCE_LAW)
+_ARRAYS = ('viscous_friction', 'coulomb_friction', 'torque_limits', 'siso_gains')
 
 
 def _vec2(v) -> np.ndarray:
@@ -120,17 +70,15 @@ class ImpedanceNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
         refuse_unnamed_parameters(self)
-        for name, (default, text, extra) in _PARAMS.items():
-            self.declare_parameter(name, default, descriptor(text, **extra))
-        for name, (default, text) in _READ_ONLY.items():
-            self.declare_parameter(name, default, descriptor(text, read_only=True))
         self.arm = ArmModel()
+        self.passivity = NodePassivity(self)  # observer/controller at the device port
         try:
-            params = self._params_from({})
+            self.params = NodeParameters(self, IMPEDANCE, check=self._check)
+            params = self.params.checked
             self.core = ImpedanceController(params, arm=self.arm)
         except ImpedanceError as exc:
             raise ImpedanceError(f'{self.get_name()}: invalid parameters at start: {exc}') from exc
-        self._pending: ImpedanceParams | None = None
+        self.passivity.configure(self.params.values)
         # Newest message of each input, so that a change of the synchronised set mid-sample
         # does not lose the inputs of that sample already there: name -> (stamp_ns, msg).
         self._latest: dict[str, tuple[int, object]] = {}
@@ -138,9 +86,7 @@ class ImpedanceNode(Node):
         self._last_warning = -np.inf
         self._sync: ExactTimeSync | None = None
         self._make_sync()
-        self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        self.passivity = NodePassivity(self)  # observer/controller at the device port
         self._torque_msg = TorqueCommand(JOINT_NAMES)  # reused each sample
         self.pub_torque = self.create_publisher(JointState, '/torque_cmd', PUBLISHER_DEPTH)
         self.pub_state = self.create_publisher(ControllerState, '~/state', PUBLISHER_DEPTH)
@@ -162,42 +108,29 @@ class ImpedanceNode(Node):
 
     # Parameters ---------------------------------------------------------------------------
 
-    def _params_from(self, changes: dict[str, object], base: ImpedanceParams | None = None):
-        """ImpedanceParams from the node's parameters with ``changes`` applied (not validated)."""
-        values = {name: self.get_parameter(name).value for name in _PARAMS}
-        if base is not None:
-            values.update({name: getattr(base, name) for name in _PARAMS})
-        values.update(changes)
-        values['torque_limits'] = list(self.get_parameter('torque_limits').value)
-        for name in ('viscous_friction', 'coulomb_friction', 'torque_limits', 'siso_gains'):
-            values[name] = np.asarray(values[name], dtype=float)
-        return ImpedanceParams(**values)
+    @staticmethod
+    def _law(values: dict) -> ImpedanceParams:
+        """ImpedanceParams of a set of the node's values (not validated)."""
+        fields = {name: values[name] for name in _LAW}
+        for name in _ARRAYS:
+            fields[name] = np.asarray(fields[name], dtype=float)
+        return ImpedanceParams(**fields)
 
-    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        changes = {}
-        for p in parameters:
-            if p.name in _READ_ONLY:
-                return SetParametersResult(successful=False, reason=f'{p.name} is read-only')
-            if p.name in _PARAMS:
-                changes[p.name] = p.value
-        if not changes:
-            return SetParametersResult(successful=True)
-        for name in ('viscous_friction', 'coulomb_friction', 'siso_gains'):
-            if name in changes and len(changes[name]) != 2:
-                return SetParametersResult(
-                    successful=False,
-                    reason=f'{name} must have 2 elements [joint1, joint2], got {changes[name]}')
-        try:
-            candidate = self.core.check(
-                self._params_from(changes, base=self._pending or self.core.params))
-        except (ImpedanceError, TypeError) as exc:
-            self.get_logger().warning(f'parameter change refused: {exc}')
-            return SetParametersResult(successful=False, reason=str(exc))
-        self._pending = candidate
-        return SetParametersResult(successful=True)
+    def _check(self, values: dict, changes: dict) -> ImpedanceParams:  # noqa: ARG002
+        """The validated law of a candidate set (the core's rules and words)."""
+        self.passivity.check(values)
+        law = self._law(values)
+        core = getattr(self, 'core', None)  # at start the constructor validates
+        return core.check(law) if core is not None else law
 
     def _apply_pending(self) -> None:
-        pending, self._pending = self._pending, None
+        update = self.params.take()
+        if update is None:
+            return
+        self.passivity.apply_update(update)
+        if not update.given(*_LAW):
+            return
+        pending = update.checked
         old_inputs = required_inputs(self.core.params)
         old_variant = self.core.params.variant
         self.core.set_params(pending)
@@ -210,7 +143,7 @@ class ImpedanceNode(Node):
         last = self._sync.last_stamp if self._sync is not None else None
         self._sync = ExactTimeSync(
             required_inputs(self.core.params), self._on_synced,
-            queue_size=int(self.get_parameter('sync_queue_size').value))
+            queue_size=int(self.params['sync_queue_size']))
         # Carry the inputs of a sample not yet computed over to the new set (applied at the
         # next input, a change can fall between the inputs of one sample).
         for name in self._sync.names:
@@ -224,8 +157,7 @@ class ImpedanceNode(Node):
     def _on_input(self, name: str, msg) -> None:
         arrival = time.perf_counter()
         stamp = stamp_to_ns(msg.header.stamp)
-        if self._pending is not None:
-            self._apply_pending()
+        self._apply_pending()
         self._latest[name] = (stamp, msg)
         if name not in self._sync.names:
             return

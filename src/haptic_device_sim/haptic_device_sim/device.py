@@ -212,6 +212,27 @@ class DeviceSimulator:
             DeviceSimError: for an unknown or structural field, or a bad value (then nothing
                 is changed).
         """
+        new, friction, probe, hand, profile = self._validated(changes)
+        self.plant.set_substeps(new.substeps)
+        self.friction.viscous, self.friction.coulomb = friction.viscous, friction.coulomb
+        self.motor.set_bandwidth(probe.bandwidth_hz)
+        self.gauge.set_calibration(new.gain_v_per_lb, new.zero_load_v)
+        self.gauge.set_noise(new.noise_std_v)
+        self.hand.set_impedance(hand.m_h, hand.b_h, hand.k_h)
+        self.hand.grip = hand.grip
+        self.plant.set_payload(self.hand.payload)
+        if profile is not None:
+            self.hand.set_profile(profile, x_start=self._last.tool_position, t0=self.plant.time)
+        if new.command_delay_steps != self.config.command_delay_steps:
+            self._resize_delay(int(new.command_delay_steps))
+        self.config = new
+
+    def check_params(self, **changes) -> None:
+        """Raise DeviceSimError when :meth:`set_params` would refuse ``changes`` (none applied)."""
+        self._validated(changes)
+
+    def _validated(self, changes: dict):
+        """The new config and its parts, built from ``changes`` without applying them."""
         structural = {
             'urdf_path', 'torque_limits', 'dac_bits', 'resolver_counts_per_rev', 'adc_bits',
             'adc_full_scale_v', 'seed', 'initial_position', 'initial_velocity',
@@ -244,19 +265,7 @@ class DeviceSimulator:
             raise DeviceSimError(
                 f'command_delay_steps must be an integer >= 0, got {new.command_delay_steps!r}'
             )
-        self.plant.set_substeps(new.substeps)
-        self.friction.viscous, self.friction.coulomb = friction.viscous, friction.coulomb
-        self.motor.set_bandwidth(probe.bandwidth_hz)
-        self.gauge.set_calibration(new.gain_v_per_lb, new.zero_load_v)
-        self.gauge.set_noise(new.noise_std_v)
-        self.hand.set_impedance(hand.m_h, hand.b_h, hand.k_h)
-        self.hand.grip = hand.grip
-        self.plant.set_payload(self.hand.payload)
-        if profile is not None:
-            self.hand.set_profile(profile, x_start=self._last.tool_position, t0=self.plant.time)
-        if new.command_delay_steps != self.config.command_delay_steps:
-            self._resize_delay(int(new.command_delay_steps))
-        self.config = new
+        return new, friction, probe, hand, profile
 
     def _resize_delay(self, steps: int) -> None:
         old = list(self._queue)

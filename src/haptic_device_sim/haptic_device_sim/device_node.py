@@ -25,41 +25,37 @@ Stamps are integer nanoseconds, ``t_k+1 = t_k + round(1e9 / sample_rate)`` (exac
 from __future__ import annotations
 
 import array
-import math
 import time
 
 import numpy as np
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from haptic_msgs.msg import AnalogReading, DeviceGroundTruth, LoopTiming
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from haptic_common.joints import JointOrderError, joint_state_by_name
 from haptic_common.lockstep import LockstepHold
+from haptic_common.params import ParameterError
+from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
-    descriptor,
     refuse_unnamed_parameters,
     run_node,
     set_stamp,
     stamp_to_ns,
 )
-from haptic_common.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, period_ns
+from haptic_common.timing import period_ns
 from haptic_device_sim.arm import JOINT_NAMES, TOOL_FRAME, ArmModel
 from haptic_device_sim.device import DeviceConfig, DeviceSimulator
 from haptic_device_sim.errors import DeviceSimError
-from haptic_device_sim.operator import PROFILES
+from haptic_device_sim.params import DEVICE, FIELDS, OPTIONAL_ARRAYS
 
 __all__ = ['DeviceNode', 'main']
 
 NODE_NAME = 'haptic_device'
-CLOCK_MODES = ('lockstep', 'realtime')
 CHANNEL_NAMES = ('fx', 'fy')
 # Realtime: most samples taken in one timer callback to catch up after a stall.
 MAX_CATCH_UP = 50
@@ -74,71 +70,6 @@ def _darray(values) -> array.array:
     return array.array('d', values)
 
 
-# ROS parameter -> (DeviceConfig field, descriptor text, read_only, float_range / int_range)
-_PARAMS = {
-    'substeps': ('substeps', 'integration substeps per sample [-]', False, (1, 1000)),
-    'command_delay_steps': (
-        'command_delay_steps',
-        'samples between the stamp of a torque command and the sample it is applied at '
-        '[samples]',
-        False,
-        (0, 10000),
-    ),
-    'urdf_path': ('urdf_path', "URDF of the arm; '' = share/haptic_device_sim/urdf", True, None),
-    'initial_position': ('initial_position', 'joint angles at start [rad] (joint1, joint2)', True,
-                         None),
-    'initial_velocity': ('initial_velocity', 'joint velocities at start [rad/s]', True, None),
-    'motor.torque_limits': (
-        'torque_limits', 'peak torque of the NSK motors, physical saturation [Nm] (thesis 4.2.1)',
-        True, None),
-    'motor.dac_bits': ('dac_bits', 'D/A resolution over [-limit, +limit] [bits] (DS2101: 12)',
-                       True, (0, 32)),
-    'motor.bandwidth_hz': ('motor_bandwidth_hz',
-                           'bandwidth of the first-order torque loop per motor [Hz]', False, None),
-    'friction.viscous': ('viscous_friction', 'viscous friction per joint [Nm s/rad]', False, None),
-    'friction.coulomb': ('coulomb_friction', 'Coulomb friction per joint [Nm]', False, None),
-    'resolver.counts_per_rev': (
-        'resolver_counts_per_rev', 'resolver resolution per joint [counts/rev] (thesis 4.2.3)',
-        True, None),
-    'force_sensor.gain_v_per_lb': (
-        'gain_v_per_lb', 'strain-gauge sensitivity per channel (tool x, y) [V/lbf] (thesis 5.2)',
-        False, None),
-    'force_sensor.zero_load_v': ('zero_load_v', 'output at zero load per channel [V]', False,
-                                 None),
-    'force_sensor.noise_std_v': ('noise_std_v', 'Gaussian voltage noise, standard deviation [V]',
-                                 False, (0.0, 5.0)),
-    'force_sensor.adc_bits': ('adc_bits', 'A/D resolution [bits] (DS2002: 16)', True, (2, 32)),
-    'force_sensor.adc_full_scale_v': ('adc_full_scale_v', 'A/D input range +- [V]', True,
-                                      (0.001, 100.0)),
-    'seed': ('seed', 'seed of the sensor noise [-]', True, (0, 2**31 - 1)),
-    'operator.m_h': ('m_h', 'mass of the operator hand and arm at the handle [kg]', False,
-                     (0.0, 100.0)),
-    'operator.b_h': ('b_h', 'damping of the operator hand [N s/m]', False, (0.0, 10000.0)),
-    'operator.k_h': ('k_h', 'stiffness of the operator hand [N/m]', False, (0.0, 1e6)),
-    'operator.grip': ('grip', 'true while the hand grips the handle', False, None),
-    'operator.profile': ('profile', f'voluntary motion, one of {PROFILES}', False, None),
-    'operator.hold_points': ('hold_points', 'hold points x1, y1, x2, y2, ... base_link [m]',
-                             False, None),
-    'operator.hold_durations': ('hold_durations', 'time at each hold point [s]', False, None),
-    'operator.waypoints': ('waypoints', 'waypoints x1, y1, ... base_link [m]', False, None),
-    'operator.speed': ('waypoint_speed', 'speed along the waypoints [m/s]', False, (1e-6, 10.0)),
-    'operator.sinusoid_amplitude': ('sinusoid_amplitude', 'sinusoid amplitude [m]', False,
-                                    (0.0, 1.0)),
-    'operator.sinusoid_frequency': ('sinusoid_frequency', 'sinusoid frequency [Hz]', False,
-                                    (0.0, 100.0)),
-    'operator.sinusoid_direction': ('sinusoid_direction', 'sinusoid direction [x, y] base_link',
-                                    False, None),
-}
-_LENGTH_2 = {
-    'initial_position', 'initial_velocity', 'motor.torque_limits', 'motor.bandwidth_hz',
-    'friction.viscous', 'friction.coulomb', 'resolver.counts_per_rev',
-    'force_sensor.gain_v_per_lb', 'force_sensor.zero_load_v', 'operator.sinusoid_direction',
-}
-_NONNEGATIVE = {'friction.viscous', 'friction.coulomb'}
-_POSITIVE = {'motor.torque_limits', 'motor.bandwidth_hz', 'resolver.counts_per_rev'}
-_OPTIONAL_ARRAYS = {'operator.hold_points', 'operator.hold_durations', 'operator.waypoints'}
-
-
 class DeviceNode(LockstepHold, Node):
     """The ``haptic_device`` node (module docstring); keyword arguments go to ``Node``."""
 
@@ -146,22 +77,25 @@ class DeviceNode(LockstepHold, Node):
         super().__init__(NODE_NAME, **kwargs)
         refuse_unnamed_parameters(self)
         arm = ArmModel(None)
+        try:
+            self.params = NodeParameters(
+                self, DEVICE, check=self._check, immediate=DEVICE.names(),
+                on_immediate=self._on_set, defaults={
+                    'motor.torque_limits': [float(v) for v in arm.torque_limits],
+                    'arm.link_lengths': list(arm.link_lengths),
+                    'arm.link_masses': list(arm.link_masses)})
+        except ParameterError as err:
+            raise DeviceSimError(f'{NODE_NAME}: {err}') from err
         base = DeviceConfig(torque_limits=tuple(arm.torque_limits.tolist()))
-        self._declare_node_params()
-        self._declare_device_params(base, arm)
-        config = self._config_from_params(base)
+        config = DeviceConfig(**{**base.__dict__, **self._fields(self.params.values, FIELDS)})
         self._check_arm(config)
         try:
             self.sim = DeviceSimulator(config)
         except DeviceSimError as err:
             raise DeviceSimError(f'{NODE_NAME}: bad parameters: {err}') from err
-        self.clock_mode = self.get_parameter('clock_mode').value
-        if self.clock_mode not in CLOCK_MODES:
-            raise DeviceSimError(
-                f'{NODE_NAME}: clock_mode must be one of {CLOCK_MODES}, got {self.clock_mode!r}'
-            )
-        self.sample_rate = float(self.get_parameter('sample_rate').value)
-        self.command_timeout = float(self.get_parameter('command_timeout').value)
+        self.clock_mode = self.params['clock_mode']
+        self.sample_rate = float(self.params['sample_rate'])
+        self.command_timeout = float(self.params['command_timeout'])
         self._period_ns = period_ns(self.sample_rate)
 
         self._pub_clock = self.create_publisher(ClockMsg, '/clock', PUBLISHER_DEPTH)
@@ -180,7 +114,6 @@ class DeviceNode(LockstepHold, Node):
             WrenchStamped, 'operator/wrench', self._on_wrench, 10
         )
         self._srv_start = self.create_service(Trigger, '~/start', self._on_start)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.started = False
@@ -205,146 +138,64 @@ class DeviceNode(LockstepHold, Node):
         # graph's shared simulated clock, haptic_common.shared_clock).
         self.clock_listeners: list = []
         self._make_messages()
-        if self.get_parameter('autostart').value:
+        if self.params['autostart']:
             self.start()
 
     # --- parameters ------------------------------------------------------------------------------
-    def _declare_node_params(self) -> None:
-        self.declare_parameter(
-            'sample_rate', 1000.0,
-            descriptor('loop sample rate [Hz]', float_range=(MIN_SAMPLE_RATE, MAX_SAMPLE_RATE)),
-        )
-        self.declare_parameter(
-            'clock_mode', 'lockstep',
-            descriptor(f'time base, one of {CLOCK_MODES}', read_only=True,
-                       additional_constraints=' | '.join(CLOCK_MODES)),
-        )
-        self.declare_parameter(
-            'autostart', False,
-            descriptor('start stepping at construction (else on ~/start)', read_only=True),
-        )
-        self.declare_parameter(
-            'command_timeout', 1.0,
-            descriptor('lockstep: wall-clock time to wait for the torque command of a sample '
-                       'before it is counted missing; realtime: age of the newest command beyond '
-                       'which the motors are zeroed [s]', float_range=(1e-3, 3600.0)),
-        )
+    @staticmethod
+    def _fields(values: dict, names) -> dict:
+        """DeviceConfig fields of the named parameters (both hold lists when one is named)."""
+        names = set(names) & set(FIELDS)
+        if names & {'operator.hold_points', 'operator.hold_durations'}:
+            names |= {'operator.hold_points', 'operator.hold_durations'}
+        fields = {}
+        for name in names:
+            value = values[name]
+            if isinstance(value, list):
+                value = tuple(value)
+            elif value is None and name in OPTIONAL_ARRAYS:
+                value = ()
+            fields[FIELDS[name]] = value
+        return fields
 
-    def _declare_device_params(self, base: DeviceConfig, arm: ArmModel) -> None:
-        for name, (field, text, read_only, rng) in _PARAMS.items():
-            default = getattr(base, field)
-            if isinstance(default, tuple | list):
-                if name in _OPTIONAL_ARRAYS:
-                    value = Parameter.Type.DOUBLE_ARRAY
-                elif name == 'resolver.counts_per_rev':
-                    value = [int(v) for v in default]
-                else:
-                    value = [float(v) for v in default]
-            else:
-                value = default
-            float_range = int_range = None
-            if rng is not None:
-                if isinstance(value, int) and not isinstance(value, bool):
-                    int_range = rng
-                else:
-                    float_range = rng
-            desc = descriptor(text, read_only=read_only, float_range=float_range,
-                              int_range=int_range)
-            self.declare_parameter(name, value, desc)
-        self.declare_parameter(
-            'arm.link_lengths', list(arm.link_lengths),
-            descriptor('L1, L2 of the URDF [m] (thesis Appendix A: 0.2207, 0.1603)',
-                       read_only=True),
-        )
-        self.declare_parameter(
-            'arm.link_masses', list(arm.link_masses),
-            descriptor('m1, m2 of the URDF [kg] (thesis Appendix A: 12.88, 2.5)', read_only=True),
-        )
+    def _check(self, values: dict, changes: dict) -> None:
+        """Refuse a change the simulator refuses (checked here, applied once accepted)."""
+        sim = getattr(self, 'sim', None)
+        if sim is None:
+            return  # at start the constructor builds the simulator from the values
+        applied = self.params.values
+        names = [n for n in FIELDS if not DEVICE[n].read_only
+                 and (n in changes or values[n] != applied[n])]
+        sim.check_params(**self._fields(values, names))
 
-    def _config_from_params(self, base: DeviceConfig) -> DeviceConfig:
-        values = {}
-        for name, (field, *_rest) in _PARAMS.items():
-            try:
-                value = self.get_parameter(name).value
-            except ParameterUninitializedException:
-                value = None
-            error = self._check_value(name, value)
-            if error:
-                raise DeviceSimError(f'{NODE_NAME}: {error}')
-            values[field] = self._to_field(name, value)
-        return DeviceConfig(**{**base.__dict__, **values})
+    def _on_set(self, changes: dict) -> None:
+        """Accepted changes go to the simulator at once: it holds them until its next step.
+
+        The loop rate and the command timeout change the timers at once.
+        """
+        fields = self._fields(self.params.values, changes)
+        if fields:
+            self.sim.set_params(**fields)
+        if 'sample_rate' in changes:
+            self.sample_rate = float(changes['sample_rate'])
+            self._period_ns = period_ns(self.sample_rate)
+            if self._timer is not None and self.clock_mode == 'realtime':
+                self._restart_realtime_timer()
+        if 'command_timeout' in changes:
+            self.command_timeout = float(changes['command_timeout'])
+            if self._timer is not None and self.clock_mode == 'lockstep':
+                self._restart_watchdog()
 
     def _check_arm(self, config: DeviceConfig) -> None:
         arm = ArmModel(config.urdf_path or None)
         for name, actual in (('arm.link_lengths', arm.link_lengths),
                              ('arm.link_masses', arm.link_masses)):
-            given = self.get_parameter(name).value
+            given = self.params[name]
             if len(given) != 2 or not np.allclose(given, actual, rtol=0, atol=1e-9):
                 raise DeviceSimError(
                     f'{NODE_NAME}: {name} = {list(given)} differs from the URDF '
                     f'{arm.urdf_path} ({list(actual)}); change the URDF instead'
                 )
-
-    @staticmethod
-    def _to_field(name: str, value):
-        if name in _OPTIONAL_ARRAYS:
-            return tuple(value) if value is not None else ()
-        if isinstance(value, list | tuple | array.array):
-            return tuple(value)
-        return value
-
-    @staticmethod
-    def _check_value(name: str, value) -> str:
-        if name in _LENGTH_2:
-            if value is None or len(value) != 2:
-                return f'{name} must have 2 values (joint1/x, joint2/y), got {value!r}'
-            if not all(math.isfinite(v) for v in value):
-                return f'{name} must be finite, got {list(value)}'
-            if name in _NONNEGATIVE and min(value) < 0:
-                return f'{name} must be >= 0, got {list(value)}'
-            if name in _POSITIVE and min(value) <= 0:
-                return f'{name} must be > 0, got {list(value)}'
-        if name == 'operator.profile' and value not in PROFILES:
-            return f'operator.profile must be one of {PROFILES}, got {value!r}'
-        if name in ('operator.hold_points', 'operator.waypoints') and value is not None:
-            if len(value) % 2:
-                return f'{name} must be a flat list x1, y1, x2, y2, ... [m], got {list(value)}'
-        return ''
-
-    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        changes = {}
-        for p in params:
-            if p.name == 'sample_rate':
-                continue
-            if p.name == 'command_timeout':
-                continue
-            if p.name in ('clock_mode', 'autostart', 'arm.link_lengths', 'arm.link_masses'):
-                return SetParametersResult(successful=False, reason=f'{p.name} is read-only')
-            if p.name not in _PARAMS:
-                continue  # use_sim_time and the other parameters every node has
-            error = self._check_value(p.name, p.value)
-            if error:
-                return SetParametersResult(successful=False, reason=error)
-            changes[_PARAMS[p.name][0]] = self._to_field(p.name, p.value)
-        if 'hold_points' in changes or 'hold_durations' in changes:
-            changes.setdefault('hold_points', self.sim.config.hold_points)
-            changes.setdefault('hold_durations', self.sim.config.hold_durations)
-        if changes:
-            try:
-                self.sim.set_params(**changes)
-            except DeviceSimError as err:
-                return SetParametersResult(successful=False, reason=str(err))
-        for p in params:
-            if p.name == 'sample_rate':
-                self.sample_rate = float(p.value)
-                self._period_ns = period_ns(self.sample_rate)
-                if self._timer is not None and self.clock_mode == 'realtime':
-                    self._restart_realtime_timer()
-            elif p.name == 'command_timeout':
-                self.command_timeout = float(p.value)
-                if self._timer is not None and self.clock_mode == 'lockstep':
-                    self._restart_watchdog()
-        return SetParametersResult(successful=True)
 
     # --- messages --------------------------------------------------------------------------------
     def _make_messages(self) -> None:

@@ -28,45 +28,39 @@ import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from haptic_msgs.msg import AnalogReading
 from haptic_msgs.srv import Calibrate
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from haptic_common.filters import (
-    MAX_FILTER_ORDER,
     ButterworthLowPass,
     FilterConfigError,
     validate_filter_params,
 )
 from haptic_common.joints import JointOrderError, joint_state_by_name
+from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
-    descriptor,
     refuse_unnamed_parameters,
     run_node,
     set_stamp,
     stamp_to_ns,
 )
-from haptic_common.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, ExactTimeSync
+from haptic_common.timing import ExactTimeSync
 from haptic_device_sim.arm import BASE_FRAME, JOINT_NAMES
 from hil_bridge.butterworth import SignalLayerError
 from hil_bridge.calibration import (
-    THESIS_GAIN_V_PER_N,
-    THESIS_ZERO_LOAD_V,
     Calibration,
     fit_calibration,
     load_calibration,
     save_calibration,
 )
+from hil_bridge.params import FORCE_SENSOR
 
 __all__ = ['ForceSensorNode', 'main']
 
 NODE_NAME = 'force_sensor'
-# Thesis section 5.2: each calibration point is the mean of 500 readings.
-DEFAULT_TARE_SAMPLES = 500
-MAX_TARE_SAMPLES = 100_000
 SYNC_INPUTS = ('raw', 'joint_states')
 
 
@@ -76,53 +70,26 @@ class ForceSensorNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
         refuse_unnamed_parameters(self)
-        self.declare_parameter(
-            'sample_rate', 1000.0,
-            descriptor('Sample rate of the loop [Hz]; the filter is designed for it',
-                       float_range=(MIN_SAMPLE_RATE, MAX_SAMPLE_RATE)))
-        self.declare_parameter(
-            'cutoff_hz', 20.0,
-            descriptor('Cut-off frequency of the Butterworth low-pass [Hz], below sample_rate/2'))
-        self.declare_parameter(
-            'filter_order', 2,
-            descriptor('Order of the Butterworth low-pass [-], 0 = no filtering',
-                       int_range=(0, MAX_FILTER_ORDER)))
-        self.declare_parameter(
-            'calibration.gain_v_per_n', list(THESIS_GAIN_V_PER_N),
-            descriptor('Sensitivity per channel [V/N], nonzero (thesis 5.2: 0.0165, 0.0183 V/lb)'))
-        self.declare_parameter(
-            'calibration.offset_v', list(THESIS_ZERO_LOAD_V),
-            descriptor('Output at zero load per channel [V] (thesis Table 5.1: 0.0903, 0.0902)'))
-        self.declare_parameter(
-            'calibration_file', '',
-            descriptor('Calibration params file to load at start ("" = use the parameters)',
-                       read_only=True))
-        self.declare_parameter(
-            'tare_samples', DEFAULT_TARE_SAMPLES,
-            descriptor('Number of latest readings averaged by ~/tare [samples]',
-                       int_range=(1, MAX_TARE_SAMPLES)))
-
-        path = self.get_parameter('calibration_file').value
-        if path:
-            loaded = load_calibration(path)
-            self.set_parameters([
-                Parameter('calibration.gain_v_per_n', value=list(loaded.gain_v_per_n)),
-                Parameter('calibration.offset_v', value=list(loaded.offset_v)),
-            ])
-            self.get_logger().info(f'calibration loaded from {path}')
-        values = {p: self.get_parameter(p).value for p in (
-            'sample_rate', 'cutoff_hz', 'filter_order', 'calibration.gain_v_per_n',
-            'calibration.offset_v', 'tare_samples')}
-        reason = self._check(values)
-        if reason:
-            raise SignalLayerError(f'force_sensor: invalid parameters: {reason}')
-        self._params = values
-        self._pending: dict | None = None
+        try:
+            self.params = NodeParameters(self, FORCE_SENSOR, check=self._check)
+            path = self.params['calibration_file']
+            if path:
+                loaded = load_calibration(path)
+                for result in self.set_parameters([
+                    Parameter('calibration.gain_v_per_n', value=list(loaded.gain_v_per_n)),
+                    Parameter('calibration.offset_v', value=list(loaded.offset_v)),
+                ]):
+                    if not result.successful:
+                        raise SignalLayerError(f'{path}: {result.reason}')
+                self.params.take()  # no sample yet: the loaded calibration applies at once
+                self.get_logger().info(f'calibration loaded from {path}')
+        except SignalLayerError as exc:
+            raise SignalLayerError(f'force_sensor: invalid parameters: {exc}') from exc
+        values = self.params.values
         self._calibration = self._make_calibration(values)
         self._filter: ButterworthLowPass | None = None
         self._recent: deque[np.ndarray] = deque(maxlen=int(values['tare_samples']))
         self._channel_names: tuple[str, ...] = ()
-        self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._msg = WrenchStamped()
         self._msg.header.frame_id = BASE_FRAME
@@ -144,39 +111,28 @@ class ForceSensorNode(Node):
             tuple(float(o) for o in values['calibration.offset_v']),
         )
 
-    def _check(self, values: dict) -> str:
+    def _check(self, values: dict, changes: dict) -> None:  # noqa: ARG002
+        """Refuse filter settings beyond Nyquist and a calibration that cannot be inverted."""
         try:
             validate_filter_params(
                 int(values['filter_order']), float(values['cutoff_hz']),
                 float(values['sample_rate']))
             self._make_calibration(values)
-        except (FilterConfigError, SignalLayerError, TypeError) as exc:
-            return str(exc)
-        return ''
-
-    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        values = dict(self._pending or self._params)
-        for p in params:
-            if p.name in values:
-                values[p.name] = p.value
-        reason = self._check(values)
-        if reason:
-            return SetParametersResult(successful=False, reason=reason)
-        self._pending = values
-        return SetParametersResult(successful=True)
+        except (FilterConfigError, TypeError) as exc:
+            raise SignalLayerError(str(exc)) from exc
 
     def _apply_pending(self) -> None:
-        values, self._pending = self._pending, None
-        old = self._params
-        self._params = values
+        update = self.params.take()
+        if update is None:
+            return
+        values = update.values
         self._calibration = self._make_calibration(values)
-        if self._filter is not None and any(
-            values[k] != old[k] for k in ('filter_order', 'cutoff_hz', 'sample_rate')
-        ):
+        if self._filter is not None and update.changed('filter_order', 'cutoff_hz',
+                                                       'sample_rate'):
             self._filter.set_params(
                 int(values['filter_order']), float(values['cutoff_hz']),
                 float(values['sample_rate']))
-        if values['tare_samples'] != old['tare_samples']:
+        if update.changed('tare_samples'):
             self._recent = deque(self._recent, maxlen=int(values['tare_samples']))
 
     # -- loop ----------------------------------------------------------------------------------
@@ -194,8 +150,7 @@ class ForceSensorNode(Node):
             return None
 
     def _on_sample(self, stamp_ns: int, inputs: dict) -> None:
-        if self._pending is not None:
-            self._apply_pending()
+        self._apply_pending()
         raw: AnalogReading = inputs['raw']
         volts = np.asarray(raw.voltage, dtype=float)
         q = self._joint_angles(inputs['joint_states'])
@@ -212,8 +167,8 @@ class ForceSensorNode(Node):
         force_tool = cal.force(volts)
         if self._filter is None or self._filter.n_channels != force_tool.size:
             self._filter = ButterworthLowPass(
-                int(self._params['filter_order']), float(self._params['cutoff_hz']),
-                float(self._params['sample_rate']), n_channels=force_tool.size)
+                int(self.params['filter_order']), float(self.params['cutoff_hz']),
+                float(self.params['sample_rate']), n_channels=force_tool.size)
             self._filter.reset(force_tool)
         f = self._filter.update(force_tool)
         phi = float(q[0] + q[1])
@@ -228,7 +183,7 @@ class ForceSensorNode(Node):
     # -- services ------------------------------------------------------------------------------
 
     def _on_tare(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        n = int(self._params['tare_samples'])
+        n = int(self.params['tare_samples'])
         if len(self._recent) < n:
             response.success = False
             response.message = (

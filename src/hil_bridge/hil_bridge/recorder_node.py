@@ -24,7 +24,7 @@ import importlib
 from pathlib import Path
 
 import yaml
-from rcl_interfaces.msg import ParameterEvent, SetParametersResult
+from rcl_interfaces.msg import ParameterEvent
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
@@ -33,7 +33,9 @@ from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
-from haptic_common.ros_util import descriptor, refuse_unnamed_parameters, run_node
+from haptic_common.ros_params import NodeParameters
+from haptic_common.ros_util import refuse_unnamed_parameters, run_node
+from hil_bridge.params import RECORDER
 from hil_bridge.recorder import (
     DEFAULT_TOPICS,
     STAMPED_TYPES,
@@ -67,67 +69,16 @@ class RecorderNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__('recorder', **kwargs)
         refuse_unnamed_parameters(self)
-        p = self.declare_parameter(
-            'topics',
-            list(DEFAULT_TOPICS),
-            descriptor(
-                'Topics to record (absolute names). Types of topics outside the loop are looked '
-                'up in the graph.',
-                read_only=True,
-            ),
-        )
-        self.topic_names = [str(t) for t in p.value]
         stamp = datetime.datetime.now().strftime('%Y%m%d_%H%M%S')
-        self.output = str(
-            self.declare_parameter(
-                'output',
-                f'recording_{stamp}',
-                descriptor('Bag folder to create (must not exist) [path].', read_only=True),
-            ).value
-        )
-        storage = str(
-            self.declare_parameter(
-                'storage',
-                'mcap',
-                descriptor("Storage plugin: 'mcap' or 'sqlite3'.", read_only=True),
-            ).value
-        )
-        queue_size = int(
-            self.declare_parameter(
-                'queue_size',
-                100_000,
-                descriptor(
-                    'Messages held at most between reception and the disk; more are dropped and '
-                    'counted [messages].',
-                    read_only=True,
-                    int_range=(1, 10_000_000),
-                ),
-            ).value
-        )
-        self.depth = int(
-            self.declare_parameter(
-                'subscription_depth',
-                1000,
-                descriptor(
-                    'History depth of the recording subscriptions (reliable, keep last) '
-                    '[messages].',
-                    read_only=True,
-                    int_range=(1, 100_000),
-                ),
-            ).value
-        )
-        self.discovery_period = float(
-            self.declare_parameter(
-                'discovery_period',
-                0.5,
-                descriptor(
-                    'Wall-clock period of the look for new topics and nodes [s].',
-                    float_range=(0.01, 60.0),
-                ),
-            ).value
-        )
-        self.add_on_set_parameters_callback(self._on_set)
-        self.add_post_set_parameters_callback(self._after_set)
+        self.params = NodeParameters(
+            self, RECORDER, defaults={'output': f'recording_{stamp}'},
+            immediate=('discovery_period',), on_immediate=self._on_discovery_period)
+        self.topic_names = [str(t) for t in self.params['topics']]
+        self.output = str(self.params['output'])
+        storage = str(self.params['storage'])
+        queue_size = int(self.params['queue_size'])
+        self.depth = int(self.params['subscription_depth'])
+        self.discovery_period = float(self.params['discovery_period'])
 
         self.typestore = haptic_typestore()
         self.bag = BagRecorder(self.output, {}, self.typestore, queue_size, storage)
@@ -150,24 +101,11 @@ class RecorderNode(Node):
             f'recording {len(self.topic_names)} topics to {Path(self.output).resolve()}'
         )
 
-    def _on_set(self, params) -> SetParametersResult:
-        for param in params:
-            if param.name == 'discovery_period':
-                value = float(param.value)
-                if not 0.01 <= value <= 60.0:
-                    return SetParametersResult(
-                        successful=False, reason='discovery_period must be in [0.01, 60] s'
-                    )
-        return SetParametersResult(successful=True)
-
-    def _after_set(self, params) -> None:
-        for param in params:
-            if param.name == 'discovery_period':
-                self.discovery_period = float(param.value)
-                self.destroy_timer(self._timer)
-                steady = Clock(clock_type=ClockType.STEADY_TIME)
-                self._timer = self.create_timer(self.discovery_period, self.discover,
-                                                clock=steady)
+    def _on_discovery_period(self, changes: dict) -> None:
+        self.discovery_period = float(changes['discovery_period'])
+        self.destroy_timer(self._timer)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._timer = self.create_timer(self.discovery_period, self.discover, clock=steady)
 
     def _subscribe(self, topic: str, msgtype: str) -> None:
         if topic in self._recording:

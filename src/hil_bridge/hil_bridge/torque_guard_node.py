@@ -15,31 +15,23 @@ sample. ``~/enable`` (std_srvs/SetBool) is the software emergency stop.
 from __future__ import annotations
 
 from haptic_msgs.msg import GuardStatus
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 
+from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
-    descriptor,
     ns_to_stamp,
     refuse_unnamed_parameters,
     run_node,
     set_stamp,
     stamp_to_ns,
 )
-from haptic_common.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE
-from haptic_device_sim.arm import JOINT_NAMES
 from hil_bridge.butterworth import SignalLayerError
-from hil_bridge.torque_guard import (
-    DEFAULT_WATCHDOG_TIMEOUT_SAMPLES,
-    GuardOutput,
-    TorqueGuard,
-    default_torque_limits,
-)
+from hil_bridge.params import TORQUE_GUARD
+from hil_bridge.torque_guard import GuardOutput, TorqueGuard, default_torque_limits
 
 __all__ = ['TorqueGuardNode', 'main', 'SHUTDOWN_ACK_TIMEOUT_S']
 
@@ -47,7 +39,6 @@ NODE_NAME = 'torque_guard'
 # Longest wait for the subscribers to acknowledge the shutdown zero-torque command [s]. A reliable
 # FastDDS writer may learn of an acknowledgement only at its next heartbeat, 3 s by default.
 SHUTDOWN_ACK_TIMEOUT_S = 5.0
-MAX_WATCHDOG_SAMPLES = 100_000
 
 
 class TorqueGuardNode(Node):
@@ -56,28 +47,13 @@ class TorqueGuardNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
         refuse_unnamed_parameters(self)
-        self.declare_parameter(
-            'sample_rate', 1000.0,
-            descriptor('Sample rate of the loop [Hz] (the watchdog counts /joint_states samples)',
-                       float_range=(MIN_SAMPLE_RATE, MAX_SAMPLE_RATE)))
-        self.declare_parameter(
-            'joint_names', list(JOINT_NAMES),
-            descriptor('Guarded joints, in the order of /device/torque_cmd', read_only=True))
-        self.declare_parameter(
-            'torque_limits', list(default_torque_limits()),
-            descriptor('Per-joint torque limit [Nm] (thesis 4.2.2: NSK motors 88.2, 9.8 Nm)',
-                       read_only=True))
-        self.declare_parameter(
-            'watchdog_timeout_samples', DEFAULT_WATCHDOG_TIMEOUT_SAMPLES,
-            descriptor('Samples of the loop clock without a valid command before zero torque '
-                       '[samples]', int_range=(1, MAX_WATCHDOG_SAMPLES)))
+        self.params = NodeParameters(self, TORQUE_GUARD, defaults={
+            'torque_limits': [float(x) for x in default_torque_limits()]})
         self.guard = TorqueGuard(
-            tuple(self.get_parameter('joint_names').value),
-            tuple(float(x) for x in self.get_parameter('torque_limits').value),
-            int(self.get_parameter('watchdog_timeout_samples').value),
+            tuple(self.params['joint_names']),
+            tuple(float(x) for x in self.params['torque_limits']),
+            int(self.params['watchdog_timeout_samples']),
         )
-        self._pending_timeout: int | None = None
-        self.add_on_set_parameters_callback(self._on_set_parameters)
         self._cmd = JointState()
         self._cmd.name = list(self.guard.joint_names)
         self._pub = self.create_publisher(JointState, '/device/torque_cmd', PUBLISHER_DEPTH)
@@ -87,21 +63,11 @@ class TorqueGuardNode(Node):
         self.create_subscription(JointState, '/joint_states', self._on_joint_states, 10)
         self.create_service(SetBool, '~/enable', self._on_enable)
 
-    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        for p in params:
-            if p.name == 'watchdog_timeout_samples':
-                value = p.value
-                if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                    return SetParametersResult(
-                        successful=False,
-                        reason=f'watchdog_timeout_samples must be an integer >= 1, got {value!r}')
-                self._pending_timeout = value
-        return SetParametersResult(successful=True)
-
     def _apply_pending(self) -> None:
-        if self._pending_timeout is not None:
-            self.guard.set_params(watchdog_timeout_samples=self._pending_timeout)
-            self._pending_timeout = None
+        update = self.params.take()
+        if update is not None and update.given('watchdog_timeout_samples'):
+            self.guard.set_params(
+                watchdog_timeout_samples=int(update.values['watchdog_timeout_samples']))
 
     def _send(self, out: GuardOutput, status_always: bool = False) -> None:
         # The command message is reused (publish serializes it); the status is built only when

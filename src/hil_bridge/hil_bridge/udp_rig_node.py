@@ -48,17 +48,17 @@ from std_srvs.srv import Trigger
 
 from haptic_common.joints import JointOrderError, joint_state_by_name
 from haptic_common.lockstep import LockstepHold
+from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
-    descriptor,
     ns_to_stamp,
     refuse_unnamed_parameters,
     run_node,
     stamp_to_ns,
 )
-from haptic_common.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE
 from haptic_device_sim.arm import JOINT_NAMES, TOOL_FRAME, urdf_torque_limits
 from hil_bridge.butterworth import SignalLayerError
+from hil_bridge.params import DEFAULT_HOST_PORT, DEFAULT_TARGET_PORT, UDP_RIG
 from hil_bridge.udp_protocol import (
     FLAG_ENABLE,
     FLAG_LOCKSTEP,
@@ -77,8 +77,6 @@ __all__ = ['UdpRigNode', 'main', 'route_address', 'DEFAULT_TARGET_PORT', 'DEFAUL
 
 NODE_NAME = 'udp_rig'
 CHANNEL_NAMES = ('fx', 'fy')
-DEFAULT_TARGET_PORT = 47800
-DEFAULT_HOST_PORT = 47801
 # Receiver thread: longest block on the socket before it looks at silence and stop requests [s].
 RECV_POLL_S = 0.02
 # A "hello" is repeated at this period until the target answers [s].
@@ -94,7 +92,8 @@ class UdpRigNode(LockstepHold, Node):
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
         refuse_unnamed_parameters(self)
-        self._declare_params()
+        self.params = NodeParameters(self, UDP_RIG, defaults={
+            'motor.torque_limits': [float(x) for x in urdf_torque_limits()]})
         p = self.get_parameter
         try:
             self.conversion = RigConversion(
@@ -166,49 +165,6 @@ class UdpRigNode(LockstepHold, Node):
         self._thread.start()
         if p('autostart').value:
             self.start()
-
-    def _declare_params(self) -> None:
-        d = self.declare_parameter
-        d('sample_rate', 1000.0, descriptor(
-            'Sample rate of the loop [Hz] (the target sets the time; used for reports)',
-            float_range=(MIN_SAMPLE_RATE, MAX_SAMPLE_RATE)))
-        d('target_address', '127.0.0.1', descriptor('IPv4 address of the I/O target',
-                                                      read_only=True))
-        d('target_port', DEFAULT_TARGET_PORT, descriptor('UDP port of the I/O target',
-                                                         read_only=True, int_range=(1, 65535)))
-        d('local_address', '', descriptor(
-            'Local address the state frames arrive at (empty = the address of the route to '
-            'the target; 0.0.0.0 = every interface)', read_only=True))
-        d('auth_key_file', '', descriptor(
-            'File of the key shared with the target (protocol version 2, HMAC-SHA256; mode '
-            '600, >= 16 bytes); empty = version 1, unauthenticated', read_only=True))
-        d('local_port', DEFAULT_HOST_PORT, descriptor(
-            'Local UDP port the state frames arrive at (0 = any free port)', read_only=True,
-            int_range=(0, 65535)))
-        d('autostart', False, descriptor('Start the loop at construction (else on ~/start)',
-                                         read_only=True))
-        d('target_timeout', 0.5, descriptor(
-            'Wall-clock silence of the target after which the loop stops safely [s]',
-            read_only=True, float_range=(0.01, 60.0)))
-        d('status_period_samples', 100, descriptor(
-            'Samples between two /udp_rig/status reports [samples]', read_only=True,
-            int_range=(1, 1_000_000)))
-        d('motor.torque_limits', list(urdf_torque_limits()), descriptor(
-            "Torque range of the D/A per motor [Nm] (default: the URDF's effort limits, thesis "
-            '4.2.1), as the device',
-            read_only=True))
-        d('motor.dac_bits', 12, descriptor('D/A resolution over [-limit, +limit] [bits] (DS2101)',
-                                           read_only=True, int_range=(2, 32)))
-        d('resolver.counts_per_rev', [614400, 409600], descriptor(
-            'Resolver resolution per joint [counts/rev] (thesis 4.2.3)', read_only=True))
-        d('resolver.counter_bits', 24, descriptor(
-            'Width of the target\'s encoder counters, which wrap around [bits] (DS3001: 24)',
-            read_only=True, int_range=(2, 32)))
-        d('force_sensor.adc_bits', 16, descriptor('A/D resolution [bits] (DS2002: 16)',
-                                                  read_only=True, int_range=(2, 32)))
-        d('force_sensor.adc_full_scale_v', 5.0, descriptor(
-            'A/D input range +- [V] (thesis 4.4: -5 V..+5 V)', read_only=True,
-            float_range=(0.001, 100.0)))
 
     # --- LockstepGraph's view of a device --------------------------------------------------------
     def start(self) -> bool:

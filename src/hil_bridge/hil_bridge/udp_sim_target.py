@@ -322,7 +322,7 @@ def device_config_from_params_file(path: str | None, node_name: str = 'haptic_de
     """DeviceConfig of a device params file (the parameters device_node would be given)."""
     from haptic_common.ros_util import load_params_file
     from haptic_device_sim.device import DeviceConfig
-    from haptic_device_sim.device_node import _PARAMS  # parameter name -> DeviceConfig field
+    from haptic_device_sim.params import FIELDS  # parameter name -> DeviceConfig field
 
     config = DeviceConfig()
     if not path:
@@ -331,9 +331,9 @@ def device_config_from_params_file(path: str | None, node_name: str = 'haptic_de
     for p in load_params_file(path, node_name):
         if p.name == 'sample_rate':
             sample_rate = float(p.value)
-        elif p.name in _PARAMS:
+        elif p.name in FIELDS:
             value = p.value
-            fields[_PARAMS[p.name][0]] = tuple(value) if isinstance(value, list) else value
+            fields[FIELDS[p.name]] = tuple(value) if isinstance(value, list) else value
     return DeviceConfig(**{**config.__dict__, **fields}), sample_rate
 
 

@@ -46,14 +46,15 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
-from haptic_common.ros_util import descriptor, load_params_file
+from haptic_common.params import ParameterError
+from haptic_common.ros_params import NodeParameters
+from haptic_common.ros_util import load_params_file
 from haptic_common.shared_clock import SharedSimClock
+from hil_bridge.params import CONTROLLERS, DEVICES, WORKSTATION
 
 __all__ = ['DEVICES', 'CONTROLLERS', 'Workstation', 'main', 'params_files']
 
 NODE_NAME = 'workstation'
-DEVICES = ('haptic_device', 'udp_rig')
-CONTROLLERS = ('impedance', 'admittance')
 # Executor period between checks for SIGINT/SIGTERM [s].
 SPIN_PERIOD_S = 0.1
 # After the final zero: spin this long so that the device or the rig takes it [s].
@@ -112,18 +113,12 @@ class Workstation:
         overrides = overrides or {}
         self.node = Node(NODE_NAME, context=context, parameter_overrides=self._params(
             NODE_NAME, files, overrides, shipped=False))
-        p = self.node.declare_parameter
-        device = p('device', 'haptic_device', descriptor(
-            f'device node, one of {DEVICES}', read_only=True)).value
-        controller = p('controller', 'impedance', descriptor(
-            f'controller, one of {CONTROLLERS}', read_only=True)).value
-        recorder = p('recorder', False, descriptor(
-            'run the recorder node too', read_only=True)).value
-        if device not in DEVICES:
-            raise WorkstationError(f'workstation.device must be one of {DEVICES}, got {device!r}')
-        if controller not in CONTROLLERS:
-            raise WorkstationError(
-                f'workstation.controller must be one of {CONTROLLERS}, got {controller!r}')
+        try:
+            values = NodeParameters(self.node, WORKSTATION).values
+        except ParameterError as exc:
+            self.node.destroy_node()
+            raise WorkstationError(f'workstation.{exc}') from exc
+        device, controller, recorder = values['device'], values['controller'], values['recorder']
         self.names = [device, 'force_sensor', 'virtual_env', f'{controller}_controller',
                       'torque_guard'] + (['recorder'] if recorder else [])
         self.nodes: list[Node] = []

@@ -15,11 +15,23 @@ from typing import Any
 
 import numpy as np
 
+from haptic_common.params import (
+    DOUBLE,
+    DOUBLE_ARRAY,
+    NUMBER_OR_PAIR,
+    STRING,
+    NodeParams,
+    ParameterError,
+    ParamSpec,
+)
+from haptic_common.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE
+
 __all__ = [
     'MODELS',
     'VirtualEnvError',
     'VirtualEnvParameterError',
     'VirtualEnvParams',
+    'VIRTUAL_ENV',
     'as_axis_pair',
 ]
 
@@ -40,14 +52,8 @@ class VirtualEnvError(ValueError):
     """Base class of the virtual environment's errors."""
 
 
-class VirtualEnvParameterError(VirtualEnvError):
+class VirtualEnvParameterError(VirtualEnvError, ParameterError):
     """A VE parameter was given a value outside what is allowed; the message says what is."""
-
-    def __init__(self, name: str, value: Any, allowed: str) -> None:
-        self.name = name
-        self.value = value
-        self.allowed = allowed
-        super().__init__(f'{name} = {value!r} refused: {allowed}')
 
 
 def _is_number(v: Any) -> bool:
@@ -217,3 +223,45 @@ class VirtualEnvParams:
     def as_arrays(self) -> dict[str, np.ndarray]:
         """The per-axis values as numpy arrays (M, B, K)."""
         return {'M': np.array(self.M), 'B': np.array(self.B), 'K': np.array(self.K)}
+
+
+# The node's declaration (haptic_common.params): the ROS view of the fields above, plus the loop
+# rate. Per-axis values take a number or [x, y]; every value is dynamically typed so that an
+# integer (`wall_K: 5000`) is taken. The bounds are those VirtualEnvParams checks, in its words.
+VIRTUAL_ENV = NodeParams('virtual_env', (
+    ParamSpec('model', STRING, 'mbk', choices=MODELS, description='VE model'),
+    ParamSpec('M', NUMBER_OR_PAIR, 1.0, unit='kg', minimum=0.0, min_exclusive=True,
+              dynamic=True,
+              description='virtual object mass per axis (it is divided by): a number or [x, y]'),
+    ParamSpec('B', NUMBER_OR_PAIR, 0.0, unit='N s/m', minimum=0.0, dynamic=True,
+              description='viscous damping per axis: a number or [x, y] (mbk; damping of the '
+                          'two-spring block)'),
+    ParamSpec('K', NUMBER_OR_PAIR, 0.0, unit='N/m', minimum=0.0, dynamic=True,
+              description='stiffness per axis: a number or [x, y] (mbk)'),
+    ParamSpec('x0', DOUBLE_ARRAY, [], unit='m', length=(0, N_AXES), dynamic=True,
+              description='rest position of the mbk spring and start point of the two springs, '
+                          'base_link [x, y]; [] = the tool position at the first sample '
+                          '(setting [] again re-takes it at the next sample)'),
+    ParamSpec('spring_K', DOUBLE, 458.0, unit='N/m', minimum=0.0, dynamic=True,
+              description='stiffness of each of the two springs (thesis 5.3.1)'),
+    ParamSpec('spring_rest_length', DOUBLE, 0.10, unit='m', minimum=0.0, min_exclusive=True,
+              dynamic=True, description='rest length of each spring (thesis 5.3.1)'),
+    ParamSpec('spring_angle_deg', DOUBLE, 60.0, unit='deg', minimum=SPRING_ANGLE_RANGE_DEG[0],
+              min_exclusive=True, maximum=SPRING_ANGLE_RANGE_DEG[1], dynamic=True,
+              description='angle of each spring to the base_link x axis'),
+    ParamSpec('wall_K', DOUBLE, 2000.0, unit='N/m', minimum=0.0, dynamic=True,
+              description='wall stiffness'),
+    ParamSpec('wall_B', DOUBLE, 0.0, unit='N s/m', minimum=0.0, dynamic=True,
+              description="wall damping of Colgate's discrete damper B (z - 1) / (T z)"),
+    ParamSpec('wall_velocity_cutoff_hz', DOUBLE, 0.0, unit='Hz', minimum=0.0, dynamic=True,
+              description='first-order low-pass of the wall damper velocity; 0 = backward '
+                          'difference unfiltered'),
+    ParamSpec('wall_position', DOUBLE_ARRAY, [0.30, 0.0], unit='m', length=N_AXES,
+              dynamic=True, description='a point of the wall surface, base_link [x, y]'),
+    ParamSpec('wall_normal', DOUBLE_ARRAY, [-1.0, 0.0], length=N_AXES, dynamic=True,
+              constraint='non-zero length (it is normalised)',
+              description='outward wall normal (wall -> free space), base_link [x, y]'),
+    ParamSpec('sample_rate', DOUBLE, 1000.0, unit='Hz', minimum=MIN_SAMPLE_RATE,
+              maximum=MAX_SAMPLE_RATE,
+              description='loop sample rate; the VE integrates with the period 1 / sample_rate'),
+))

@@ -20,7 +20,6 @@ and an automatic ``x0`` is taken again.
 
 from __future__ import annotations
 
-import array
 import math
 import time
 from collections.abc import Sequence
@@ -29,27 +28,25 @@ from typing import Any
 import numpy as np
 from geometry_msgs.msg import Point, Vector3, WrenchStamped
 from haptic_msgs.msg import VirtualEnvState
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from haptic_common.joints import JointOrderError, joint_state_by_name
+from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
-    descriptor,
     ns_to_stamp,
     refuse_unnamed_parameters,
     run_node,
     set_stamp,
     stamp_to_ns,
 )
-from haptic_common.timing import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, ExactTimeSync
+from haptic_common.timing import ExactTimeSync
 from haptic_device_sim.arm import BASE_FRAME, JOINT_NAMES, ArmModel
 from virtual_env.environment import ToolSample, VirtualEnvironment
 from virtual_env.models import colgate_passivity_damping
-from virtual_env.params import MODELS, VirtualEnvError, VirtualEnvParameterError, VirtualEnvParams
+from virtual_env.params import VIRTUAL_ENV, VirtualEnvError, VirtualEnvParams
 
 __all__ = ['VirtualEnvNode', 'main']
 
@@ -63,38 +60,6 @@ PERIOD_TOLERANCE = 0.01
 # Shortest interval between two warnings of the same kind [s].
 WARN_PERIOD_S = 2.0
 
-# ROS parameter -> (default, description with unit). Per-axis values take a scalar or [x, y]
-# (dynamically typed).
-_AXIS_PARAMS = {
-    'M': (1.0, 'virtual object mass per axis [kg], > 0: a number or [x, y]'),
-    'B': (0.0, 'viscous damping per axis [N s/m], >= 0: a number or [x, y] (mbk; damping of '
-               'the two-spring block)'),
-    'K': (0.0, 'stiffness per axis [N/m], >= 0: a number or [x, y] (mbk)'),
-}
-_FLOAT_PARAMS = {
-    'spring_K': (458.0, 'stiffness of each of the two springs [N/m], >= 0 (thesis 5.3.1)'),
-    'spring_rest_length': (0.10, 'rest length of each spring [m], > 0 (thesis 5.3.1)'),
-    'spring_angle_deg': (60.0, 'angle of each spring to the base_link x axis [deg], (0, 90]'),
-    'wall_K': (2000.0, 'wall stiffness [N/m], >= 0'),
-    'wall_B': (0.0, "wall damping of Colgate's discrete damper B (z - 1) / (T z) [N s/m], >= 0"),
-    'wall_velocity_cutoff_hz': (0.0, 'first-order low-pass of the wall damper velocity [Hz], '
-                                     '>= 0; 0 = backward difference unfiltered'),
-}
-_PAIR_PARAMS = {
-    'wall_position': ([0.30, 0.0], 'a point of the wall surface, base_link [m] [x, y]'),
-    'wall_normal': ([-1.0, 0.0], 'outward wall normal (wall -> free space), base_link [x, y], '
-                                 'non-zero, normalised'),
-}
-
-
-def _plain(value: Any) -> Any:
-    """A ROS parameter value with arrays as lists (bytes arrays too: ``[]`` comes as one)."""
-    if isinstance(value, array.array | tuple | bytes):
-        return list(value)
-    if isinstance(value, list):
-        return list(value)
-    return value
-
 
 def _vec3(v: Sequence[float]) -> Vector3:
     return Vector3(x=float(v[0]), y=float(v[1]), z=0.0)
@@ -106,36 +71,11 @@ class VirtualEnvNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
         refuse_unnamed_parameters(self)
-        dyn = {'dynamic_typing': True}
-        self.declare_parameter(
-            'model', 'mbk',
-            descriptor(f'VE model, one of {", ".join(MODELS)}',
-                       additional_constraints=f'one of {MODELS}'))
-        for name, (default, text) in _AXIS_PARAMS.items():
-            self.declare_parameter(name, default, _dynamic(descriptor(text), **dyn))
-        self.declare_parameter(
-            'x0', [], _dynamic(descriptor(
-                'rest position of the mbk spring and start point of the two springs, base_link '
-                '[m] [x, y]; [] = the tool position at the first sample'), **dyn))
-        # Dynamically typed so that integers (`wall_K: 5000`) are accepted; validated below.
-        for name, (default, text) in {**_FLOAT_PARAMS, **_PAIR_PARAMS}.items():
-            self.declare_parameter(name, default, _dynamic(descriptor(text), **dyn))
-        self.declare_parameter(
-            'sample_rate', 1000.0,
-            descriptor('loop sample rate [Hz]; the VE integrates with the period 1 / sample_rate',
-                       float_range=(MIN_SAMPLE_RATE, MAX_SAMPLE_RATE)))
+        self.params = NodeParameters(self, VIRTUAL_ENV, check=_check)
         self.arm = ArmModel()
-        values = {name: _plain(self.get_parameter(name).value)
-                  for name in VirtualEnvParams.names()}
-        try:
-            params = VirtualEnvParams.from_values(values)
-        except VirtualEnvParameterError as exc:
-            raise VirtualEnvParameterError(
-                exc.name, exc.value, f'{exc.allowed} (node {self.get_name()}, at start)') from exc
+        params = self.params.checked
         self.core = VirtualEnvironment(params)
-        self.sample_rate = float(self.get_parameter('sample_rate').value)
-        self._pending: VirtualEnvParams | None = None
-        self._pending_rate: float | None = None
+        self.sample_rate = float(self.params['sample_rate'])
         self._reset_requested = False
         self._last_joint_stamp: int | None = None
         self._last_warning: dict[str, float] = {}
@@ -144,7 +84,6 @@ class VirtualEnvNode(Node):
         self.refused_wrenches = 0
         self.period_mismatches = 0
         self._sync = ExactTimeSync((JOINT_STATES, SENSOR_WRENCH), self._on_synced)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._wrench_msg = WrenchStamped()
         self._wrench_msg.header.frame_id = BASE_FRAME
@@ -169,33 +108,6 @@ class VirtualEnvNode(Node):
                      '(Colgate and Schenkel 1997)')
         self.get_logger().info(text)
 
-    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        changes: dict[str, Any] = {}
-        rate = None
-        for p in parameters:
-            if p.name == 'sample_rate':
-                rate = float(p.value)
-            elif p.name in VirtualEnvParams.names():
-                changes[p.name] = _plain(p.value)
-        if rate is not None and not (MIN_SAMPLE_RATE <= rate <= MAX_SAMPLE_RATE):
-            return SetParametersResult(
-                successful=False,
-                reason=f'sample_rate = {rate} refused: allowed {MIN_SAMPLE_RATE:g}..'
-                       f'{MAX_SAMPLE_RATE:g} Hz')
-        candidate = None
-        if changes:
-            base = self._pending or self.core.params
-            try:
-                candidate = base.replace(**changes)
-            except VirtualEnvError as exc:
-                self.get_logger().warning(f'parameter change refused: {exc}')
-                return SetParametersResult(successful=False, reason=str(exc))
-        if candidate is not None:
-            self._pending = candidate
-        if rate is not None:
-            self._pending_rate = rate
-        return SetParametersResult(successful=True)
-
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response):  # noqa: ARG002
         self._reset_requested = True
         response.success = True
@@ -209,10 +121,13 @@ class VirtualEnvNode(Node):
         if self._reset_requested:
             self._reset_requested = False
             self.core.reset()
-        if self._pending_rate is not None:
-            self.sample_rate, self._pending_rate = self._pending_rate, None
-        if self._pending is not None:
-            pending, self._pending = self._pending, None
+        update = self.params.take()
+        if update is None:
+            return
+        if update.given('sample_rate'):
+            self.sample_rate = float(update.values['sample_rate'])
+        if update.given(*VirtualEnvParams.names()):
+            pending = update.checked
             old_model = self.core.params.model
             self.core.set_params(pending)
             if pending.model != old_model or pending.model == 'wall':
@@ -305,9 +220,9 @@ class VirtualEnvNode(Node):
         self.pub_state.publish(out)
 
 
-def _dynamic(d: ParameterDescriptor, dynamic_typing: bool) -> ParameterDescriptor:
-    d.dynamic_typing = dynamic_typing
-    return d
+def _check(values: dict[str, Any], changes: dict[str, Any]) -> VirtualEnvParams:  # noqa: ARG001
+    """The validated VE parameters of a candidate set (VirtualEnvParams' rules and words)."""
+    return VirtualEnvParams.from_values({name: values[name] for name in VirtualEnvParams.names()})
 
 
 def main(args=None) -> None:

@@ -544,12 +544,12 @@ class _RecordingModel:
 
 def _device_config(values: dict[str, Any]):
     from haptic_device_sim.device import DeviceConfig
-    from haptic_device_sim.device_node import _PARAMS
+    from haptic_device_sim.params import FIELDS
 
     fields = {}
     for name, value in values.items():
-        if name in _PARAMS:
-            fields[_PARAMS[name][0]] = tuple(value) if isinstance(value, list) else value
+        if name in FIELDS:
+            fields[FIELDS[name]] = tuple(value) if isinstance(value, list) else value
     base = DeviceConfig()
     return DeviceConfig(**{**base.__dict__, **fields})
 
