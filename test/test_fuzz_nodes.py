@@ -291,8 +291,10 @@ def _near(default):
 def _same(a, b):
     if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
         return True
-    if isinstance(a, (list, tuple, array.array, np.ndarray)):
-        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    seq = (list, tuple, array.array, np.ndarray)
+    if isinstance(a, seq) or isinstance(b, seq):  # a dynamically typed value may change shape
+        return (isinstance(a, seq) and isinstance(b, seq) and len(a) == len(b)
+                and all(_same(x, y) for x, y in zip(a, b, strict=True)))
     return a == b
 
 
