@@ -20,6 +20,7 @@ from haptic_controllers.impedance_node import ImpedanceNode
 from haptic_device_sim.device_node import DeviceNode
 from hil_bridge.force_sensor_node import ForceSensorNode
 from hil_bridge.torque_guard_node import TorqueGuardNode
+from hil_bridge.workbench.experiment import IN_PROCESS_COMMAND_TIMEOUT_S
 from virtual_env.ve_node import VirtualEnvNode
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -34,8 +35,14 @@ CONFIG = {
 
 
 def params(node, extra=None, sim_time=True):
-    """The node's shipped parameters, ``use_sim_time`` (not for the device), then ``extra``."""
+    """The node's shipped parameters, ``use_sim_time`` (not for the device), then ``extra``.
+
+    The device waits for a lockstep command as long as the experiments' in-process runs do
+    (a loaded machine must not turn a slow answer into a missed command); ``extra`` may set it.
+    """
     out = load_params_file(CONFIG[node], node)
+    if node == 'haptic_device':
+        out.append(Parameter('command_timeout', value=IN_PROCESS_COMMAND_TIMEOUT_S))
     if sim_time:
         out.append(Parameter('use_sim_time', value=True))
     return out + [Parameter(k, value=v) for k, v in (extra or {}).items()]

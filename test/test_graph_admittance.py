@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rclpy
+from graph_util import params as graph_params
 from haptic_msgs.msg import ControllerState, DeviceGroundTruth, GuardStatus
 from rclpy.parameter import Parameter
 
@@ -69,8 +70,8 @@ def run_graph(admittance, operator, n_samples, sensor=(), ve=None):
     nodes = []
     try:
         nodes = [
-            DeviceNode(context=ctx, parameter_overrides=load_params_file(DEVICE, 'haptic_device')
-                       + _params(operator)),
+            DeviceNode(context=ctx, parameter_overrides=graph_params(
+                'haptic_device', sim_time=False) + _params(operator)),
             ForceSensorNode(context=ctx, parameter_overrides=load_params_file(
                 SENSOR, 'force_sensor') + SIM_TIME + _params(dict(sensor))),
             AdmittanceNode(context=ctx, parameter_overrides=load_params_file(

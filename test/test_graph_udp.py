@@ -12,6 +12,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
+from graph_util import params as graph_params
 from haptic_msgs.msg import AnalogReading, GuardStatus
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -107,8 +108,8 @@ def _run(device_factory, n=N_SAMPLES):
 
 
 def _device(ctx):
-    return DeviceNode(context=ctx, parameter_overrides=load_params_file(DEVICE_YAML,
-                                                                        'haptic_device'))
+    return DeviceNode(context=ctx,
+                      parameter_overrides=graph_params('haptic_device', sim_time=False))
 
 
 def _rig_factory(target):

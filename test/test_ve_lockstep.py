@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from geometry_msgs.msg import WrenchStamped
+from graph_util import params as graph_params
 from haptic_msgs.msg import VirtualEnvState
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -50,7 +51,7 @@ class ZeroTorque(Node):
 
 @pytest.fixture
 def graph():
-    device_params = load_params_file(DEVICE_CONFIG, 'haptic_device') + [
+    device_params = graph_params('haptic_device', sim_time=False) + [
         Parameter('operator.profile', value='sinusoid'),
         Parameter('operator.sinusoid_frequency', value=2.0),
     ]
