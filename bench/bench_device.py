@@ -20,11 +20,11 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from haptic_device_sim.device import DeviceConfig, DeviceSimulator
-from haptic_device_sim.device_node import DeviceNode
 from haptic_common.isolation import init_context
 from haptic_common.lockstep import LockstepGraph
 from haptic_common.ros_util import load_params_file
+from haptic_device_sim.device import DeviceConfig, DeviceSimulator
+from haptic_device_sim.device_node import DeviceNode
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'src' / 'haptic_device_sim' / 'config' / 'device.yaml'

@@ -133,11 +133,12 @@ def bench_cores(controller: str, n: int) -> tuple[float, float]:
     import rclpy
 
     from hil_bridge.butterworth import ButterworthLowPass
+    from hil_bridge.loop_nodes import node_classes
     from hil_bridge.workbench import experiment
 
     point = _point(controller, n / 1000.0)
     params = experiment.graph_params(point, False)
-    classes = experiment._node_classes()
+    classes = node_classes()
     ctx = _context()
     nodes = {}
     try:
@@ -207,6 +208,7 @@ def bench_graph(controller: str, n: int, record: bool) -> dict:
     import rclpy
 
     from haptic_common.lockstep import LockstepGraph
+    from hil_bridge.loop_nodes import node_classes
     from hil_bridge.workbench import experiment
 
     point = _point(controller, n / 1000.0)
@@ -214,7 +216,7 @@ def bench_graph(controller: str, n: int, record: bool) -> dict:
     tmp = tempfile.TemporaryDirectory()
     if record:
         params['recorder'] = experiment._recorder_params(Path(tmp.name) / 'bag', False)
-    classes = experiment._node_classes()
+    classes = node_classes()
     ctx = _context()
     nodes = []
     out: dict = {}

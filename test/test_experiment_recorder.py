@@ -33,6 +33,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from haptic_common.lockstep import LockstepGraph
+from hil_bridge.loop_nodes import node_classes
 from hil_bridge.recorder_node import PARAMETERS_TOPIC, RecorderNode
 from hil_bridge.workbench import experiment
 from hil_bridge.workbench.analysis import load_bag
@@ -70,7 +71,7 @@ def lockstep_bag(tmp_path_factory):
     """Run the loop with the recorder for N_SAMPLES; returns (bag, published counts, params)."""
     bag = tmp_path_factory.mktemp('rec') / 'bag'
     params = experiment.graph_params(_point())
-    classes = experiment._node_classes()
+    classes = node_classes()
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     nodes = []

@@ -16,6 +16,7 @@ from rclpy.node import Node
 
 from haptic_common.isolation import isolated_context
 from haptic_common.lockstep import LockstepGraph
+from hil_bridge.loop_nodes import node_classes
 from hil_bridge.monitor import LoopView, MonitorNode, parse_set_command, render
 from hil_bridge.workbench import experiment
 from hil_bridge.workbench.scenario import RunPoint
@@ -40,7 +41,7 @@ def _spin_until(graph, condition, timeout=5.0):
 
 def test_monitor_on_a_running_graph():
     params = experiment.graph_params(_point())
-    classes = experiment._node_classes()
+    classes = node_classes()
     with isolated_context() as ctx:
         nodes = [classes[name](context=ctx, parameter_overrides=experiment._overrides(values))
                  for name, values in params.items()]

@@ -41,6 +41,7 @@ from haptic_common.lockstep import LockstepGraph
 from haptic_common.ros_util import ns_to_stamp, stamp_to_ns
 from haptic_common.testing import NodeHarness
 from hil_bridge.graph_client import GraphClient
+from hil_bridge.loop_nodes import node_classes
 from hil_bridge.monitor import MonitorNode
 from hil_bridge.torque_guard_node import TorqueGuardNode
 from hil_bridge.workbench import experiment
@@ -92,7 +93,7 @@ class Graph:
     """The nodes of one graph in ``ctx`` (under ``namespace`` unless None) and its probes."""
 
     def __init__(self, ctx, params: dict[str, dict], namespace: str | None = None) -> None:
-        classes = experiment._node_classes()
+        classes = node_classes()
         extra = {} if namespace is None else {'namespace': namespace}
         self.nodes = []
         for name, values in params.items():

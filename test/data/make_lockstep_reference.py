@@ -49,6 +49,7 @@ def record(case: str, duration: float = DURATION_S) -> dict[str, np.ndarray]:
     from sensor_msgs.msg import JointState
 
     from haptic_common.lockstep import LockstepGraph
+    from hil_bridge.loop_nodes import node_classes
     from hil_bridge.workbench import experiment
     from hil_bridge.workbench.scenario import load_scenario, run_points
 
@@ -58,7 +59,7 @@ def record(case: str, duration: float = DURATION_S) -> dict[str, np.ndarray]:
     # A lockstep command missing for command_timeout wall seconds is stepped with zero torque: on
     # a starved machine that would change the trajectory, so the wait is made long here.
     params['haptic_device']['command_timeout'] = 600.0
-    classes = experiment._node_classes()
+    classes = node_classes()
     ctx = _context()
     nodes = []
     try:

@@ -54,6 +54,7 @@ from haptic_common.params import ParameterError
 from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import load_params_file
 from haptic_common.shared_clock import SharedSimClock
+from hil_bridge.loop_nodes import node_classes, shipped_params
 from hil_bridge.params import CONTROLLERS, DEVICES, WORKSTATION
 
 __all__ = ['DEVICES', 'CONTROLLERS', 'Workstation', 'main', 'params_files']
@@ -83,26 +84,6 @@ def params_files(args: Sequence[str]) -> list[Path]:
     return out
 
 
-def _shipped(node: str) -> dict[str, Any]:
-    from hil_bridge.workbench.experiment import shipped_params
-
-    if node == 'udp_rig':
-        from hil_bridge.workbench.scenario import NODES
-
-        NODES.setdefault('udp_rig', ('hil_bridge', 'udp_rig_node', 'udp_rig.yaml'))
-    return shipped_params(node)
-
-
-def _node_class(name: str) -> type:
-    if name == 'udp_rig':
-        from hil_bridge.udp_rig_node import UdpRigNode
-
-        return UdpRigNode
-    from hil_bridge.workbench.experiment import _node_classes
-
-    return _node_classes()[name]
-
-
 class Workstation:
     """The nodes of one workstation in ``context`` (module docstring).
 
@@ -130,10 +111,10 @@ class Workstation:
                       'torque_guard'] + (['recorder'] if recorder else [])
         self.nodes: list[Node] = []
         try:
+            classes = node_classes()
             for name in self.names:
                 params = self._params(name, files, overrides)
-                self.nodes.append(_node_class(name)(context=context, parameter_overrides=params,
-                                                    **ns))
+                self.nodes.append(classes[name](context=context, parameter_overrides=params, **ns))
         except Exception:
             self.destroy()
             raise
@@ -149,7 +130,7 @@ class Workstation:
     @staticmethod
     def _params(name: str, files: Sequence[Path], overrides: dict[str, dict[str, Any]],
                 shipped: bool = True) -> list[Parameter]:
-        values = _shipped(name) if shipped else {}
+        values = shipped_params(name) if shipped else {}
         for path in files:
             values.update({q.name: q.value for q in load_params_file(path, name)})
         values.update(overrides.get(name, {}))

@@ -2,9 +2,10 @@
 
 The signal layer is the nodes a lab's loop runs and their cores; the experiment workbench
 (hil_bridge.workbench) runs and analyses experiments on them. The workbench uses the signal
-layer, not the other way round: no signal-layer module imports the workbench, apart from the
-workstation, which looks up the loop's node classes and their shipped parameters there when it
-starts. Each layer has its own error base, both ``ValueError``.
+layer, not the other way round: no signal-layer module imports the workbench. The loop's node
+table (hil_bridge.loop_nodes) is the only signal-layer module that imports the controllers and the
+virtual environment, inside a function, to start them. Each layer has its own error base, both
+``ValueError``.
 """
 
 from __future__ import annotations
@@ -22,8 +23,8 @@ from hil_bridge.workbench.errors import WorkbenchError
 PACKAGE = Path(__file__).resolve().parents[1] / 'hil_bridge'
 SIGNAL = sorted(p.stem for p in PACKAGE.glob('*.py') if p.stem != '__init__')
 WORKBENCH = sorted(p.stem for p in (PACKAGE / 'workbench').glob('*.py') if p.stem != '__init__')
-# Signal-layer modules allowed to import the workbench, inside functions only.
-LAZY_WORKBENCH_USERS = {'workstation'}
+# The signal-layer module that starts the controllers and the virtual environment (lazily).
+NODE_TABLE = 'loop_nodes'
 
 
 def _workbench_imports(path: Path) -> tuple[list[str], list[str]]:
@@ -57,12 +58,10 @@ def test_the_modules_are_split_between_the_layers():
 @pytest.mark.parametrize('module', SIGNAL)
 def test_signal_layer_does_not_import_the_workbench(module):
     module_level, lazy = _workbench_imports(PACKAGE / f'{module}.py')
-    assert not module_level, f'hil_bridge.{module} imports {module_level} at module level'
-    if module not in LAZY_WORKBENCH_USERS:
-        assert not lazy, f'hil_bridge.{module} imports {lazy}'
+    assert not module_level + lazy, f'hil_bridge.{module} imports {module_level + lazy}'
 
 
-@pytest.mark.parametrize('module', sorted(set(SIGNAL) - LAZY_WORKBENCH_USERS))
+@pytest.mark.parametrize('module', sorted(set(SIGNAL) - {NODE_TABLE}))
 def test_signal_layer_runs_without_controllers_or_virtual_env(module):
     tree = ast.parse((PACKAGE / f'{module}.py').read_text())
     found = {n.module.split('.')[0] for n in ast.walk(tree)

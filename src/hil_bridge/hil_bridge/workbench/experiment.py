@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from hil_bridge.loop_nodes import node_classes, shipped_params
 from hil_bridge.torque_guard import configured_torque_limits
 from hil_bridge.workbench.analysis import (
     acceleration_estimate,
@@ -108,36 +109,6 @@ PROCESS_STABLE_S = 3.0
 
 
 # --- parameters ----------------------------------------------------------------------------------
-
-def _share(package: str) -> Path | None:
-    try:
-        from ament_index_python.packages import (
-            PackageNotFoundError,
-            get_package_share_directory,
-        )
-
-        try:
-            return Path(get_package_share_directory(package))
-        except PackageNotFoundError:
-            return None
-    except ImportError:
-        return None
-
-
-def shipped_params(node: str) -> dict[str, Any]:
-    """The parameters the shipped ``config/<node>.yaml`` gives ``node`` (flattened names)."""
-    from haptic_common.ros_util import load_params_file
-
-    package, _, filename = NODES[node]
-    share = _share(package)
-    candidates = ([share / 'config' / filename] if share else []) + [
-        Path(__file__).resolve().parents[3] / package / 'config' / filename
-    ]
-    for path in candidates:
-        if path.is_file():
-            return {p.name: p.value for p in load_params_file(path, node)}
-    raise ScenarioError(f'cannot find config/{filename} of {package}')
-
 
 def _ve_force(ve: dict[str, Any], x: np.ndarray) -> np.ndarray:
     """Static force of the VE at ``x`` (two-spring or M-B-K), for the hand's aim point [N]."""
@@ -236,26 +207,6 @@ class Progress:
             sys.stderr.flush()
 
 
-def _node_classes() -> dict[str, type]:
-    from haptic_controllers.admittance_node import AdmittanceNode
-    from haptic_controllers.impedance_node import ImpedanceNode
-    from haptic_device_sim.device_node import DeviceNode
-    from hil_bridge.force_sensor_node import ForceSensorNode
-    from hil_bridge.recorder_node import RecorderNode
-    from hil_bridge.torque_guard_node import TorqueGuardNode
-    from virtual_env.ve_node import VirtualEnvNode
-
-    return {
-        'haptic_device': DeviceNode,
-        'force_sensor': ForceSensorNode,
-        'virtual_env': VirtualEnvNode,
-        'impedance_controller': ImpedanceNode,
-        'admittance_controller': AdmittanceNode,
-        'torque_guard': TorqueGuardNode,
-        'recorder': RecorderNode,
-    }
-
-
 def _overrides(values: dict[str, Any]) -> list:
     from rclpy.parameter import Parameter
 
@@ -286,7 +237,7 @@ def run_in_process(point: RunPoint, bag: Path, realtime: bool = False,
         params['haptic_device']['command_timeout'] = IN_PROCESS_COMMAND_TIMEOUT_S
     if record:
         params['recorder'] = _recorder_params(bag, realtime)
-    classes = _node_classes()
+    classes = node_classes()
     nodes = []
     wall0 = time.monotonic()
     info: dict[str, Any] = {}

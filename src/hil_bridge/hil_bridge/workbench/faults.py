@@ -194,8 +194,8 @@ def run_fault(fault: str | None, out: Path | None = None, n_samples: int = 400,
 
     from haptic_common.isolation import isolated_context
     from haptic_common.lockstep import LockstepGraph
+    from hil_bridge.loop_nodes import node_classes
     from hil_bridge.workbench.experiment import (
-        _node_classes,
         _overrides,
         _recorder_params,
         graph_params,
@@ -215,7 +215,7 @@ def run_fault(fault: str | None, out: Path | None = None, n_samples: int = 400,
         shutil.rmtree(bag)
     bag.parent.mkdir(parents=True, exist_ok=True)
     params['recorder'] = _recorder_params(bag, False)
-    classes = _node_classes()
+    classes = node_classes()
     remaps = {}
     for topic, (owner, _) in INTERPOSED.items():
         who = controller if owner == 'controller' else owner
@@ -567,10 +567,11 @@ def run_udp_fault(fault: str | None, n_samples: int = 300, k0: int = 150, length
     from haptic_common.isolation import isolated_context
     from haptic_common.lockstep import LockstepGraph
     from haptic_device_sim.device import DeviceSimulator
+    from hil_bridge.loop_nodes import node_classes
     from hil_bridge.udp_protocol import StateFrame, encode_state
     from hil_bridge.udp_rig_node import UdpRigNode
     from hil_bridge.udp_sim_target import DeviceTargetModel, LinkFaults, SimTarget
-    from hil_bridge.workbench.experiment import _node_classes, _overrides, graph_params
+    from hil_bridge.workbench.experiment import _overrides, graph_params
 
     case = next((f for f in UDP_FAULTS if f.name == fault), None)
     if fault is not None and case is None:
@@ -582,7 +583,7 @@ def run_udp_fault(fault: str | None, n_samples: int = 300, k0: int = 150, length
                                               point.sample_rate))
     target = SimTarget(model, port=0, command_timeout=TARGET_COMMAND_TIMEOUT_S).start()
     lsb = np.asarray(model.model.dac_lsb, dtype=float)
-    classes = _node_classes()
+    classes = node_classes()
     k1 = k0 + length
     result: dict[str, Any] = {'fault': fault or 'udp_baseline', 'k0': k0, 'k1': k1,
                               'samples': n_samples}

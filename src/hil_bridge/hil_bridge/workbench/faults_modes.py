@@ -131,7 +131,8 @@ def run_realtime_fault(fault: str | None, duration_s: float = 3.0, t_fault_s: fl
 
     from haptic_common.isolation import isolated_context
     from haptic_common.lockstep import LockstepGraph
-    from hil_bridge.workbench.experiment import _node_classes, _overrides, graph_params
+    from hil_bridge.loop_nodes import node_classes
+    from hil_bridge.workbench.experiment import _overrides, graph_params
 
     if fault is not None and fault not in REALTIME_FAULTS:
         raise ValueError(f'unknown realtime fault {fault!r}; one of {", ".join(REALTIME_FAULTS)}')
@@ -140,7 +141,7 @@ def run_realtime_fault(fault: str | None, duration_s: float = 3.0, t_fault_s: fl
     params = graph_params(point, realtime=True)
     params['haptic_device']['command_timeout'] = RT_COMMAND_TIMEOUT_S
     controller = f'{point.controller}_controller'
-    classes = _node_classes()
+    classes = node_classes()
     period_ns = int(round(1e9 / point.sample_rate))
     limits = np.asarray(configured_torque_limits(params['torque_guard']), dtype=float)
     remap = ['--ros-args', '-r', f'torque_cmd:={FAULTS_PREFIX}torque_cmd']

@@ -284,7 +284,7 @@ def condition_list(sc: MapScenario, form: str = 'full') -> list[tuple[int, dict[
 def condition_setup(sc: MapScenario, condition: dict[str, Any], form: str = 'full'
                     ) -> dict[str, Any]:
     """Sample rate, duration and node parameters of a condition (without the grid's values)."""
-    from hil_bridge.workbench.experiment import shipped_params
+    from hil_bridge.loop_nodes import shipped_params
 
     f = _form(sc, form)
     rate = float(condition.get('sample_rate', sc.sample_rate))
@@ -406,13 +406,14 @@ def run_map_point(task: dict[str, Any]) -> dict[str, Any]:
 
     from haptic_common.isolation import isolated_context
     from haptic_common.lockstep import LockstepGraph
-    from hil_bridge.workbench.experiment import _node_classes, _overrides
+    from hil_bridge.loop_nodes import node_classes
+    from hil_bridge.workbench.experiment import _overrides
     from hil_bridge.workbench.stability import StabilityError, classify_run, saturation_samples_of
 
     wall0 = time.monotonic()
     ident = {k: task[k] for k in ('key', 'condition', 'label', 'ix', 'iy', 'x', 'y')
              if k in task}
-    classes = _node_classes()
+    classes = node_classes()
     nodes = []
     for name in (*task['params'], 'map_operator', 'lockstep_probe'):
         # The nodes' start-up messages would flood a sweep's progress line.

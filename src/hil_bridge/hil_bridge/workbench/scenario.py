@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from hil_bridge.loop_nodes import LOOP_NODES
 from hil_bridge.workbench.errors import WorkbenchError
 
 __all__ = [
@@ -54,15 +55,8 @@ __all__ = [
 ]
 
 # Node name -> (package, executable, shipped params file).
-NODES = {
-    'haptic_device': ('haptic_device_sim', 'device_node', 'device.yaml'),
-    'force_sensor': ('hil_bridge', 'force_sensor_node', 'force_sensor.yaml'),
-    'virtual_env': ('virtual_env', 've_node', 've.yaml'),
-    'impedance_controller': ('haptic_controllers', 'impedance_node', 'impedance.yaml'),
-    'admittance_controller': ('haptic_controllers', 'admittance_node', 'admittance.yaml'),
-    'torque_guard': ('hil_bridge', 'torque_guard_node', 'torque_guard.yaml'),
-    'recorder': ('hil_bridge', 'recorder_node', 'recorder.yaml'),
-}
+# The nodes a scenario configures: the loop's nodes but the UDP rig (scenarios run the simulator).
+NODES = {name: row for name, row in LOOP_NODES.items() if name != 'udp_rig'}
 CONTROLLERS = {'impedance': 'impedance_controller', 'admittance': 'admittance_controller'}
 REPORTS = ('holds', 'motion', 'noise', 'mb_sweep', 'rates', 'extremes', 'mechanism')
 PROFILES = ('hold', 'sinusoid', 'waypoints')
