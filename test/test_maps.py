@@ -130,6 +130,11 @@ def test_map_scenarios_are_shipped_and_validated(tmp_path):
         maps.load_map(bad)
     with pytest.raises(ScenarioError, match='no map'):
         maps.load_map('no_such_map')
+    # The node parameters are checked as a scenario's, but a map may not configure the recorder.
+    ok = maps.load_map('zwidth_open_loop').path.read_text()
+    bad.write_text(ok + '\nparams: {recorder: {storage: mcap}}\n')
+    with pytest.raises(ScenarioError, match="unknown node 'recorder'"):
+        maps.load_map(bad)
     assert np.all(np.diff(xs) > 0)
 
 

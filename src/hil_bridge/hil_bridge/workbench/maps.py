@@ -51,7 +51,12 @@ import numpy as np
 import yaml
 
 from hil_bridge.torque_guard import configured_torque_limits
-from hil_bridge.workbench.scenario import NODES, ScenarioError, flatten_params, shipped_dir
+from hil_bridge.workbench.scenario import (
+    ScenarioError,
+    check_node_params,
+    merge_node_params,
+    shipped_dir,
+)
 
 __all__ = [
     'KINDS',
@@ -80,6 +85,8 @@ CLASS_COLOURS = {'stable': '#2ca02c', 'limit_cycle': '#ff7f0e', 'unstable': '#d6
 COMMAND_TIMEOUT_S = 60.0
 # Bisection runs refining the simulated largest stable K of the first grid row (B = 0).
 DEFAULT_REFINE = 4
+# A map runs without the recorder: its points are analysed from probes, not bags.
+MAP_EXCLUDED = ('recorder',)
 
 
 @dataclass
@@ -147,21 +154,6 @@ def _axis_values(spec: dict[str, Any], where: str) -> np.ndarray:
     return values
 
 
-def _check_node_params(params: Any, where: str) -> dict[str, dict[str, Any]]:
-    if params is None:
-        return {}
-    if not isinstance(params, dict):
-        raise ScenarioError(f'{where}: params must map node names to parameters')
-    out = {}
-    for node, values in params.items():
-        if node not in NODES or node == 'recorder':
-            raise ScenarioError(f'{where}: unknown node {node!r}')
-        if not isinstance(values, dict):
-            raise ScenarioError(f'{where}: params of {node} must be a mapping')
-        out[node] = flatten_params(values)
-    return out
-
-
 def load_map(path_or_name: str | Path) -> MapScenario:
     """Read and validate a map scenario by path or shipped name (``zwidth_open_loop``)."""
     path = Path(path_or_name)
@@ -199,7 +191,7 @@ def load_map(path_or_name: str | Path) -> MapScenario:
     for i, c in enumerate(conditions):
         if not isinstance(c, dict) or 'label' not in c:
             raise ScenarioError(f'{where}: conditions[{i}] needs a label')
-        _check_node_params(c.get('params'), f'{where} conditions[{i}]')
+        check_node_params(c.get('params'), f'{where} conditions[{i}]', MAP_EXCLUDED)
     exc = dict(data.get('excitation') or {})
     exc.setdefault('v0', 0.02)
     if kind == 'wall':
@@ -212,20 +204,14 @@ def load_map(path_or_name: str | Path) -> MapScenario:
         name=str(data.get('name', path.stem)), title=str(data.get('title', path.stem)),
         reference=str(data.get('reference', '')), kind=kind, controller=controller,
         sample_rate=rate, duration=duration, settle_s=float(data.get('settle_s', 0.05)),
-        params=_check_node_params(data.get('params'), where), excitation=exc, grid=grid,
+        params=check_node_params(data.get('params'), where, MAP_EXCLUDED), excitation=exc,
+        grid=grid,
         conditions=conditions, forms=forms, classify=dict(data.get('classify') or {}),
         refine=int(data.get('refine', DEFAULT_REFINE)), path=path,
     )
 
 
 # --- tasks ----------------------------------------------------------------------------------
-
-
-def _merge(base: dict[str, dict], extra: dict[str, dict]) -> dict[str, dict]:
-    out = copy.deepcopy(base)
-    for node, values in extra.items():
-        out.setdefault(node, {}).update(values)
-    return out
 
 
 def _form(sc: MapScenario, form: str) -> dict[str, Any]:
@@ -289,7 +275,8 @@ def condition_setup(sc: MapScenario, condition: dict[str, Any], form: str = 'ful
     f = _form(sc, form)
     rate = float(condition.get('sample_rate', sc.sample_rate))
     duration = float(f.get('duration', condition.get('duration', sc.duration)))
-    params = _merge(sc.params, _check_node_params(condition.get('params'), sc.name))
+    params = merge_node_params(sc.params, check_node_params(condition.get('params'), sc.name,
+                                                        MAP_EXCLUDED))
     nodes = ['haptic_device', 'force_sensor', 'virtual_env', f'{sc.controller}_controller',
              'torque_guard']
     full: dict[str, dict[str, Any]] = {}

@@ -52,6 +52,8 @@ __all__ = [
     'scenario_dir',
     'list_scenarios',
     'flatten_params',
+    'check_node_params',
+    'merge_node_params',
 ]
 
 # Node name -> (package, executable, shipped params file).
@@ -165,18 +167,35 @@ def _require(data: dict, key: str, kind: type | tuple, where: str):
     return value
 
 
-def _check_params(params: Any, where: str) -> dict[str, dict[str, Any]]:
+def check_node_params(params: Any, where: str, exclude: tuple[str, ...] = ()
+                      ) -> dict[str, dict[str, Any]]:
+    """A scenario's ``params`` (node -> nested parameters), flattened per node; nodes checked.
+
+    Args:
+        params: the mapping as read from YAML (``None``: no parameters).
+        where: what the error messages name (file and key).
+        exclude: nodes of :data:`NODES` that this kind of scenario may not configure.
+    """
     if params is None:
         return {}
     if not isinstance(params, dict):
         raise ScenarioError(f'{where}: params must map node names to parameters')
+    known = sorted(set(NODES) - set(exclude))
     out = {}
     for node, values in params.items():
-        if node not in NODES:
-            raise ScenarioError(f'{where}: unknown node {node!r}; known: {sorted(NODES)}')
+        if node not in known:
+            raise ScenarioError(f'{where}: unknown node {node!r}; known: {known}')
         if not isinstance(values, dict):
             raise ScenarioError(f'{where}: params of {node} must be a mapping')
         out[node] = flatten_params(values)
+    return out
+
+
+def merge_node_params(base: dict[str, dict], extra: dict[str, dict]) -> dict[str, dict]:
+    """``base`` with ``extra``'s values set over it, node by node (``base`` unchanged)."""
+    out = copy.deepcopy(base)
+    for node, values in extra.items():
+        out.setdefault(node, {}).update(values)
     return out
 
 
@@ -235,7 +254,7 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
     if not isinstance(sweep, list) or not all(isinstance(s, dict) for s in sweep):
         raise ScenarioError(f'{where}: sweep must be a list of mappings')
     for i, point in enumerate(sweep):
-        _check_params(point.get('params'), f'{where} sweep[{i}]')
+        check_node_params(point.get('params'), f'{where} sweep[{i}]')
         if 'operator' in point:
             _check_operator({**operator, **point['operator']}, f'{where} sweep[{i}]')
     return Scenario(
@@ -244,7 +263,7 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
         reference=str(data.get('reference', '')),
         controller=controller,
         sample_rate=rate,
-        params=_check_params(data.get('params'), where),
+        params=check_node_params(data.get('params'), where),
         operator=operator,
         duration=duration,
         settle_s=float(data.get('settle_s', 0.5)),
@@ -255,13 +274,6 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
         path=path,
         raw=data,
     )
-
-
-def _merge(base: dict[str, dict], extra: dict[str, dict]) -> dict[str, dict]:
-    out = copy.deepcopy(base)
-    for node, values in extra.items():
-        out.setdefault(node, {}).update(values)
-    return out
 
 
 def run_points(scenario: Scenario, short: bool = False, form: str | None = None
@@ -304,7 +316,8 @@ def run_points(scenario: Scenario, short: bool = False, form: str | None = None
         dur = float(entry.get('duration', duration))
         if op['profile'] == 'hold' and 'duration' not in entry:
             dur = len(op['points']) * float(op['hold_s'])
-        params = _merge(scenario.params, _check_params(entry.get('params'), scenario.name))
+        params = merge_node_params(
+            scenario.params, check_node_params(entry.get('params'), scenario.name))
         label = str(entry.get('label', scenario.name if len(scenario.sweep) == 1 else index))
         extra = {k: v for k, v in entry.items()
                  if k not in ('params', 'operator', 'label', 'sample_rate', 'duration')}
