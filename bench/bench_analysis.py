@@ -68,7 +68,9 @@ def write_bag(path: Path, seconds: float) -> tuple[int, float]:
     from hil_bridge.recorder import BAG_VERSION, DEFAULT_TOPICS, haptic_typestore
 
     store = haptic_typestore()
-    topics = {t: m for t, m in DEFAULT_TOPICS.items() if t not in SKIP}
+    # The recorder's topics as a graph without a namespace resolves them.
+    resolved = {t if t.startswith('/') else f'/{t}': m for t, m in DEFAULT_TOPICS.items()}
+    topics = {t: m for t, m in resolved.items() if t not in SKIP}
     templates = {t: np.frombuffer(bytes(store.serialize_cdr(_default_message(store, m), m)),
                                   np.uint8) for t, m in topics.items()}
     varying = {t for t, m in topics.items()

@@ -148,7 +148,7 @@ def bench_cores(controller: str, n: int) -> tuple[float, float]:
         sim = nodes['haptic_device'].sim
         fs = nodes['force_sensor']
         cal = fs._calibration
-        fs_params = fs._params
+        fs_params = fs.params.values
         filt = ButterworthLowPass(int(fs_params['filter_order']), float(fs_params['cutoff_hz']),
                                   float(fs_params['sample_rate']), n_channels=2)
         ve = nodes['virtual_env']
