@@ -62,6 +62,9 @@ def test_bad_scenarios_are_refused(tmp_path):
     bad.write_text('name: bad\nsample_rate: 20000\n')
     with pytest.raises(ScenarioError, match='sample_rate'):
         load_scenario(bad)
+    bad.write_text('just a string\n')
+    with pytest.raises(ScenarioError, match='a scenario file must be a mapping of keys, got str'):
+        load_scenario(bad)
 
 
 def _check_run(summary, out):

@@ -135,6 +135,9 @@ def test_map_scenarios_are_shipped_and_validated(tmp_path):
     bad.write_text(ok + '\nparams: {recorder: {storage: mcap}}\n')
     with pytest.raises(ScenarioError, match="unknown node 'recorder'"):
         maps.load_map(bad)
+    bad.write_text('- 1\n- 2\n')
+    with pytest.raises(ScenarioError, match='a map file must be a mapping of keys, got list'):
+        maps.load_map(bad)
     assert np.all(np.diff(xs) > 0)
 
 

@@ -48,13 +48,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from hil_bridge.torque_guard import configured_torque_limits
 from hil_bridge.workbench.scenario import (
     ScenarioError,
     check_node_params,
     merge_node_params,
+    read_scenario_file,
     shipped_dir,
 )
 
@@ -156,17 +156,7 @@ def _axis_values(spec: dict[str, Any], where: str) -> np.ndarray:
 
 def load_map(path_or_name: str | Path) -> MapScenario:
     """Read and validate a map scenario by path or shipped name (``zwidth_open_loop``)."""
-    path = Path(path_or_name)
-    if not path.is_file():
-        candidate = map_dir() / f'{path_or_name}.yaml'
-        if not candidate.is_file():
-            raise ScenarioError(f'no map {path_or_name!r}; shipped: '
-                                f'{[p.stem for p in list_maps()]}')
-        path = candidate
-    try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f'{path}: not valid YAML: {exc}') from exc
+    path, data = read_scenario_file(path_or_name, map_dir(), 'map')
     where = str(path)
     kind = data.get('kind')
     if kind not in KINDS:

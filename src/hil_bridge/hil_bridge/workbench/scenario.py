@@ -53,6 +53,7 @@ __all__ = [
     'list_scenarios',
     'flatten_params',
     'check_node_params',
+    'read_scenario_file',
     'merge_node_params',
 ]
 
@@ -215,19 +216,35 @@ def _check_operator(op: Any, where: str) -> dict[str, Any]:
     return op
 
 
-def load_scenario(path_or_name: str | Path) -> Scenario:
-    """Read and validate a scenario by path or by shipped name (``static_holds``)."""
+def read_scenario_file(path_or_name: str | Path, folder: Path, what: str
+                       ) -> tuple[Path, dict[str, Any]]:
+    """The path and the YAML mapping of a scenario file, by path or by name in ``folder``.
+
+    Args:
+        path_or_name: a file, or the name of a shipped one (its stem).
+        folder: where the shipped files of this kind are.
+        what: the kind, for the error messages (``'scenario'``, ``'map'``).
+    """
     path = Path(path_or_name)
     if not path.is_file():
-        candidate = scenario_dir() / f'{path_or_name}.yaml'
+        candidate = folder / f'{path_or_name}.yaml'
         if not candidate.is_file():
-            names = [p.stem for p in list_scenarios()]
-            raise ScenarioError(f'no scenario {path_or_name!r}; shipped: {names}')
+            names = [p.stem for p in sorted(folder.glob('*.yaml'))]
+            raise ScenarioError(f'no {what} {path_or_name!r}; shipped: {names}')
         path = candidate
     try:
         data = yaml.safe_load(path.read_text()) or {}
     except yaml.YAMLError as exc:
         raise ScenarioError(f'{path}: not valid YAML: {exc}') from exc
+    if not isinstance(data, dict):
+        raise ScenarioError(f'{path}: a {what} file must be a mapping of keys, '
+                            f'got {type(data).__name__}')
+    return path, data
+
+
+def load_scenario(path_or_name: str | Path) -> Scenario:
+    """Read and validate a scenario by path or by shipped name (``static_holds``)."""
+    path, data = read_scenario_file(path_or_name, scenario_dir(), 'scenario')
     where = str(path)
     name = _require(data, 'name', str, where)
     controller = data.get('controller', 'impedance')
