@@ -132,7 +132,7 @@ def bench_cores(controller: str, n: int) -> tuple[float, float]:
     """Wall and CPU microseconds per sample of the loop's cores in the loop's order (no ROS)."""
     import rclpy
 
-    from hil_bridge.butterworth import ButterworthLowPass
+    from haptic_common.filters import ButterworthLowPass
     from hil_bridge.loop_nodes import node_classes
     from hil_bridge.workbench import experiment
 

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from hil_bridge.butterworth import SignalLayerError
+from hil_bridge.errors import SignalLayerError
 
 __all__ = [
     'CalibrationError',

@@ -49,13 +49,13 @@ from haptic_common.ros_util import (
 )
 from haptic_common.timing import ExactTimeSync
 from haptic_device_sim.arm import BASE_FRAME, JOINT_NAMES
-from hil_bridge.butterworth import SignalLayerError
 from hil_bridge.calibration import (
     Calibration,
     fit_calibration,
     load_calibration,
     save_calibration,
 )
+from hil_bridge.errors import SignalLayerError
 from hil_bridge.params import FORCE_SENSOR
 
 __all__ = ['ForceSensorNode', 'main']

@@ -23,7 +23,7 @@ from rcl_interfaces.msg import ParameterType
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 
-from hil_bridge.butterworth import SignalLayerError
+from hil_bridge.errors import SignalLayerError
 
 __all__ = ['DEVICE_NODES', 'GraphClient', 'GraphClientError', 'coerce_value', 'format_value',
            'message_class']

@@ -12,7 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from hil_bridge.butterworth import SignalLayerError
+from hil_bridge.errors import SignalLayerError
 
 __all__ = ['LOOP_NODES', 'LoopNodeError', 'node_classes', 'shipped_params']
 

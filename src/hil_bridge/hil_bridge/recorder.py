@@ -43,7 +43,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
-from hil_bridge.butterworth import SignalLayerError
+from hil_bridge.errors import SignalLayerError
 
 __all__ = [
     'BAG_VERSION',

@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from haptic_common.joints import JointOrderError, values_by_name
-from hil_bridge.butterworth import SignalLayerError
+from hil_bridge.errors import SignalLayerError
 
 __all__ = [
     'GuardConfigError',

@@ -29,7 +29,7 @@ from haptic_common.ros_util import (
     set_stamp,
     stamp_to_ns,
 )
-from hil_bridge.butterworth import SignalLayerError
+from hil_bridge.errors import SignalLayerError
 from hil_bridge.params import TORQUE_GUARD
 from hil_bridge.torque_guard import GuardOutput, TorqueGuard, default_torque_limits
 

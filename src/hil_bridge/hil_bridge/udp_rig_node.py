@@ -57,7 +57,7 @@ from haptic_common.ros_util import (
     stamp_to_ns,
 )
 from haptic_device_sim.arm import JOINT_NAMES, TOOL_FRAME, urdf_torque_limits
-from hil_bridge.butterworth import SignalLayerError
+from hil_bridge.errors import SignalLayerError
 from hil_bridge.params import DEFAULT_HOST_PORT, DEFAULT_TARGET_PORT, UDP_RIG
 from hil_bridge.udp_protocol import (
     FLAG_ENABLE,

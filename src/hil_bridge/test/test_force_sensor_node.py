@@ -13,9 +13,9 @@ from scipy.signal import lfilter, lfilter_zi
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from haptic_common.filters import design_butterworth
 from haptic_common.ros_util import load_params_file, ns_to_stamp, stamp_to_ns
 from haptic_common.testing import NodeHarness
-from hil_bridge.butterworth import design_butterworth
 from hil_bridge.force_sensor_node import ForceSensorNode
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'force_sensor.yaml'

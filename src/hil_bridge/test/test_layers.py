@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from hil_bridge.butterworth import SignalLayerError
+from hil_bridge.errors import SignalLayerError
 from hil_bridge.workbench.errors import WorkbenchError
 
 PACKAGE = Path(__file__).resolve().parents[1] / 'hil_bridge'
@@ -49,10 +49,11 @@ def _workbench_imports(path: Path) -> tuple[list[str], list[str]]:
 
 def test_the_modules_are_split_between_the_layers():
     assert {'force_sensor_node', 'torque_guard_node', 'udp_rig_node', 'recorder_node',
-            'workstation', 'butterworth'} <= set(SIGNAL)
+            'workstation', 'errors', 'loop_nodes'} <= set(SIGNAL)
     assert {'experiment', 'scenario', 'analysis', 'report', 'maps', 'stability', 'faults',
             'errors'} <= set(WORKBENCH)
-    assert not set(SIGNAL) & set(WORKBENCH), 'a module in both layers'
+    # Each layer has its own error base, in its own ``errors`` module; nothing else is in both.
+    assert set(SIGNAL) & set(WORKBENCH) == {'errors'}, 'a module in both layers'
 
 
 @pytest.mark.parametrize('module', SIGNAL)

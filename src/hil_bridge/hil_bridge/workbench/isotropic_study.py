@@ -41,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from haptic_common.filters import ButterworthLowPass
 from haptic_controllers.identification import (
     DEFAULT_DIRECTIONS,
     ISOTROPIC_THRESHOLD,
@@ -63,7 +64,6 @@ from haptic_controllers.isotropic import (
 )
 from haptic_device_sim.arm import ArmModel
 from haptic_device_sim.device import DeviceConfig, DeviceSimulator
-from hil_bridge.butterworth import ButterworthLowPass
 from hil_bridge.calibration import THESIS_GAIN_V_PER_N, THESIS_ZERO_LOAD_V, Calibration
 
 __all__ = [

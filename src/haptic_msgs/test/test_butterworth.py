@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.signal import freqz, lfilter, lfilter_zi
 
-from hil_bridge.butterworth import (
+from haptic_common.filters import (
     ButterworthLowPass,
     FilterConfigError,
     design_butterworth,
