@@ -297,7 +297,7 @@ def bench_workstation(case: str, sample_rate: float, seconds: float) -> dict:
         executor = SingleThreadedExecutor(context=ctx)
         executor.add_node(node)
         msgs: list = []
-        node.create_subscription(LoopTiming, '/device/timing', msgs.append,
+        node.create_subscription(LoopTiming, 'device/timing', msgs.append,
                                  QoSProfile(depth=10000))
         proc = subprocess.Popen([str(executable('hil_bridge', 'workstation')), '--ros-args',
                                  '--params-file', str(path)],

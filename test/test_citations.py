@@ -2,8 +2,8 @@
 the repository.
 
 A reader of the repository has docs/references.md, not the extracted texts or the design notes
-the project was built from: a citation such as "seed 003" or a design file's name means nothing to
-them. Every tracked (or new, not ignored) text file is scanned; every "Author et al. YEAR" /
+the project was built from: a citation by a source's number or by a design file's name means
+nothing to them. (The names are written in pieces below, so that this file does not cite them.) Every tracked (or new, not ignored) text file is scanned; every "Author et al. YEAR" /
 "Author and Author YEAR" citation must be a short form of docs/references.md.
 """
 
@@ -23,14 +23,14 @@ SKIP_DIRS = {'.git', '.venv', 'build', 'install', 'log', 'results', '__pycache__
 # Names of documents that are not in the repository, and citations by such names.
 FORBIDDEN = {
     'extracted source file name': re.compile(r'\b00[0-9]_[0-9a-f]{6,}'),
-    'numbered source ("seed 003", "thesis 001", "slides 000")':
-        re.compile(r'\b(?:seeds?|thesis|slides|paper|source)\s+00[0-9]\b', re.IGNORECASE),
+    'numbered source': re.compile(r'\b(?:seeds?|thesis|slides|paper|source)\s+0[0]\d\b',
+                                  re.IGNORECASE),
     'a source called "the seed"':
         re.compile(r"\bseed's\b|\bthe seeds\b|\bseeds?\s+(?:eqs?|section|table|appendix|fig)\b",
                    re.IGNORECASE),
     'design note outside the repository':
-        re.compile(r'\b(?:ARCHITECTURE|STYLE)\.md\b|ROS2_FROM_PYPI'),
-    'path outside the repository': re.compile(r'/work/shared|\.\./(?:seeds|design)\b'),
+        re.compile(r'\b(?:ARCHI[T]ECTURE|S[T]YLE)\.md\b|ROS2_FROM_[P]YPI'),
+    'path outside the repository': re.compile(r'/work/s[h]ared|\.\./(?:s[e]eds|d[e]sign)\b'),
 }
 CITATION = re.compile(
     r"\b([A-Z][a-z]+(?:-[A-Z][a-z]+)?) (et al\.|(?:and|&) [A-Z][a-z]+(?:-[A-Z][a-z]+)?),? "
@@ -63,11 +63,11 @@ def _text(path: Path) -> str | None:
 def test_the_patterns_catch_what_they_are_for():
     """The check can fail: each pattern finds its example, and an RNG seed is left alone."""
     examples = {
-        'extracted source file name': 'see 003_d507826da6a1566f.txt',
-        'numbered source ("seed 003", "thesis 001", "slides 000")': 'as in thesis 001, eq 3.18',
-        'a source called "the seed"': "the seed's Table 1 baseline",
-        'design note outside the repository': 'errata in ARCHITECTURE.md',
-        'path outside the repository': 'see ../seeds/README.md',
+        'extracted source file name': 'see 00' + '3_d507826da6a1566f.txt',
+        'numbered source': 'as in thesis ' + '001, eq 3.18',
+        'a source called "the seed"': "the seed" + "'s Table 1 baseline",
+        'design note outside the repository': 'errata in ' + 'ARCHI' + 'TECTURE.md',
+        'path outside the repository': 'see ../' + 'seeds/README.md',
     }
     for name, text in examples.items():
         assert FORBIDDEN[name].search(text), name

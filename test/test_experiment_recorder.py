@@ -190,8 +190,8 @@ def test_sigterm_mid_run_leaves_a_readable_bag(tmp_path):
     node = rclpy.create_node('sigterm_publisher', context=ctx)
     sent = 0
     try:
-        pub_js = node.create_publisher(JointState, '/joint_states', 10)
-        pub_t = node.create_publisher(LoopTiming, '/device/timing', 10)
+        pub_js = node.create_publisher(JointState, 'joint_states', 10)
+        pub_t = node.create_publisher(LoopTiming, 'device/timing', 10)
         deadline = time.monotonic() + 30.0
         while pub_js.get_subscription_count() < 1 or pub_t.get_subscription_count() < 1:
             assert time.monotonic() < deadline, 'recorder did not subscribe'

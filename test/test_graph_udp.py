@@ -45,12 +45,12 @@ class PdController(Node):
 
     def __init__(self, **kwargs):
         super().__init__('test_controller', **kwargs)
-        self.pub = self.create_publisher(JointState, '/torque_cmd', 10)
+        self.pub = self.create_publisher(JointState, 'torque_cmd', 10)
         self.sync = ExactTimeSync(('js', 'wrench'), self._on_sample)
-        self.create_subscription(JointState, '/joint_states',
+        self.create_subscription(JointState, 'joint_states',
                                  lambda m: self.sync.add('js', stamp_to_ns(m.header.stamp), m), 10)
         self.create_subscription(
-            WrenchStamped, '/force_sensor/wrench',
+            WrenchStamped, 'force_sensor/wrench',
             lambda m: self.sync.add('wrench', stamp_to_ns(m.header.stamp), m), 10)
 
     def _on_sample(self, stamp_ns, inputs):

@@ -40,8 +40,8 @@ class ZeroTorque(Node):
 
     def __init__(self, **kwargs):
         super().__init__('zero_torque', **kwargs)
-        self.pub = self.create_publisher(JointState, '/device/torque_cmd', 10)
-        self.create_subscription(JointState, '/joint_states', self._on_state, 10)
+        self.pub = self.create_publisher(JointState, 'device/torque_cmd', 10)
+        self.create_subscription(JointState, 'joint_states', self._on_state, 10)
 
     def _on_state(self, msg):
         cmd = JointState(name=['joint1', 'joint2'], effort=[0.0, 0.0])

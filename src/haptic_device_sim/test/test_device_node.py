@@ -291,8 +291,8 @@ def test_operator_topics_follow_target_and_extra_force(ctx):
     )
     responder = Responder(lambda m: [command(m.header.stamp, effort=(0.0, 0.0))], context=ctx)
     driver = rclpy.create_node('operator_driver', context=ctx)
-    target_pub = driver.create_publisher(PointStamped, '/operator/target', 10)
-    wrench_pub = driver.create_publisher(WrenchStamped, '/operator/wrench', 10)
+    target_pub = driver.create_publisher(PointStamped, 'operator/target', 10)
+    wrench_pub = driver.create_publisher(WrenchStamped, 'operator/wrench', 10)
     try:
         with LockstepGraph([device, responder, driver], context=ctx) as graph:
             truth = graph.probe('/device/ground_truth', DeviceGroundTruth)
