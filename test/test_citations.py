@@ -3,7 +3,8 @@ the repository.
 
 A reader of the repository has docs/references.md, not the extracted texts or the design notes
 the project was built from: a citation by a source's number or by a design file's name means
-nothing to them. (The names are written in pieces below, so that this file does not cite them.) Every tracked (or new, not ignored) text file is scanned; every "Author et al. YEAR" /
+nothing to them. (The names are written in pieces below, so that this file does not cite them.)
+Every tracked (or new, not ignored) text file is scanned; every "Author et al. YEAR" /
 "Author and Author YEAR" citation must be a short form of docs/references.md.
 """
 
