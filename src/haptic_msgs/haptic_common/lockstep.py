@@ -225,24 +225,20 @@ class LockstepGraph:
                 subs[s.topic_name] += 1
         missing = []
         for node in nodes:
-            for p in node.publishers:
-                topic = p.topic_name
-                if topic in IGNORED_TOPICS:
-                    continue
-                if p.get_subscription_count() < subs[topic]:
-                    missing.append(
-                        f'{node.get_name()} publisher {topic}: {p.get_subscription_count()}'
-                        f'/{subs[topic]} subscriptions'
-                    )
-            for s in node.subscriptions:
-                topic = s.topic_name
-                if topic in IGNORED_TOPICS:
-                    continue
-                if s.get_publisher_count() < pubs[topic]:
-                    missing.append(
-                        f'{node.get_name()} subscription {topic}: {s.get_publisher_count()}'
-                        f'/{pubs[topic]} publishers'
-                    )
+            # Each endpoint must see as many peers as the graph has on the other side.
+            sides = (('publisher', node.publishers, 'get_subscription_count', subs,
+                      'subscriptions'),
+                     ('subscription', node.subscriptions, 'get_publisher_count', pubs,
+                      'publishers'))
+            for kind, endpoints, count, peers, peer_kind in sides:
+                for endpoint in endpoints:
+                    topic = endpoint.topic_name
+                    if topic in IGNORED_TOPICS:
+                        continue
+                    have = getattr(endpoint, count)()
+                    if have < peers[topic]:
+                        missing.append(f'{node.get_name()} {kind} {topic}: '
+                                       f'{have}/{peers[topic]} {peer_kind}')
         return missing
 
     def wait_for_matched(self, timeout: float = 10.0) -> None:
