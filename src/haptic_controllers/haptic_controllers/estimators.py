@@ -19,7 +19,7 @@ import numpy as np
 
 from haptic_common.filters import ButterworthLowPass, FilterConfigError
 
-__all__ = ['HapticControllerError', 'EstimatorError', 'ButterworthLowPass', 'FilteredDerivative']
+__all__ = ['HapticControllerError', 'EstimatorError', 'FilteredDerivative']
 
 
 class HapticControllerError(ValueError):

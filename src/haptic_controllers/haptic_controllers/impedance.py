@@ -53,10 +53,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import optimize
 
-from haptic_common.filters import FilterConfigError
+from haptic_common.filters import ButterworthLowPass, FilterConfigError
 from haptic_common.linalg import damped_pseudo_inverse
 from haptic_controllers.estimators import (
-    ButterworthLowPass,
     EstimatorError,
     FilteredDerivative,
     HapticControllerError,

@@ -4,11 +4,8 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from haptic_controllers.estimators import (
-    ButterworthLowPass,
-    EstimatorError,
-    FilteredDerivative,
-)
+from haptic_common.filters import ButterworthLowPass
+from haptic_controllers.estimators import EstimatorError, FilteredDerivative
 
 
 def test_coefficients_match_thesis_table_4_1():
@@ -78,6 +75,4 @@ def test_bad_designs_are_refused_with_reason(fs, fc, order):
 
 
 def test_the_low_pass_is_the_workstations_one_butterworth():
-    import haptic_common.filters as shared
-
-    assert ButterworthLowPass is shared.ButterworthLowPass
+    assert isinstance(FilteredDerivative(1000.0, 35.0, 3).lowpass, ButterworthLowPass)
