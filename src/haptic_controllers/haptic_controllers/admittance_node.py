@@ -25,6 +25,7 @@ from haptic_msgs.msg import ControllerState, VirtualEnvState
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from haptic_common import intra
 from haptic_common.joints import joint_state_by_name
 from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
@@ -93,16 +94,16 @@ class AdmittanceNode(Node):
         self._samples_since_check = 0
         self._make_sync()
 
-        self._torque_msg = TorqueCommand(JOINT_NAMES)  # reused each sample
-        self.pub_torque = self.create_publisher(JointState, 'torque_cmd', PUBLISHER_DEPTH)
-        self.pub_state = self.create_publisher(ControllerState, '~/state', PUBLISHER_DEPTH)
-        self.create_subscription(
-            JointState, 'joint_states', lambda m: self._on_input(JOINT_STATES, m), QOS_DEPTH)
-        self.create_subscription(
-            WrenchStamped, 'force_sensor/wrench', lambda m: self._on_input(WRENCH, m),
+        self._torque_msg = TorqueCommand(JOINT_NAMES)
+        self.pub_torque = intra.create_publisher(self, JointState, 'torque_cmd', PUBLISHER_DEPTH)
+        self.pub_state = intra.create_publisher(self, ControllerState, '~/state', PUBLISHER_DEPTH)
+        intra.create_subscription(
+            self, JointState, 'joint_states', lambda m: self._on_input(JOINT_STATES, m), QOS_DEPTH)
+        intra.create_subscription(
+            self, WrenchStamped, 'force_sensor/wrench', lambda m: self._on_input(WRENCH, m),
             QOS_DEPTH)
-        self.create_subscription(
-            VirtualEnvState, 'virtual_env/state', lambda m: self._on_input(VE_STATE, m),
+        intra.create_subscription(
+            self, VirtualEnvState, 'virtual_env/state', lambda m: self._on_input(VE_STATE, m),
             QOS_DEPTH)
         self.get_logger().info(
             f'virtual dynamics {values["virtual_dynamics_source"]}, m_v {values["m_v"]} kg, '

@@ -36,6 +36,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from haptic_common import intra
 from haptic_common.joints import JointOrderError, joint_state_by_name
 from haptic_common.lockstep import LockstepHold
 from haptic_common.params import ParameterError
@@ -99,20 +100,20 @@ class DeviceNode(LockstepHold, Node):
         self._period_ns = period_ns(self.sample_rate)
 
         self._pub_clock = self.create_publisher(ClockMsg, '/clock', PUBLISHER_DEPTH)
-        self._pub_joints = self.create_publisher(JointState, 'joint_states', PUBLISHER_DEPTH)
-        self._pub_raw = self.create_publisher(AnalogReading, 'force_sensor/raw', PUBLISHER_DEPTH)
-        self._pub_truth = self.create_publisher(
-            DeviceGroundTruth, 'device/ground_truth', PUBLISHER_DEPTH)
-        self._pub_timing = self.create_publisher(LoopTiming, 'device/timing', PUBLISHER_DEPTH)
-        self._sub_cmd = self.create_subscription(
-            JointState, 'device/torque_cmd', self._on_command, 10
-        )
-        self._sub_target = self.create_subscription(
-            PointStamped, 'operator/target', self._on_target, 10
-        )
-        self._sub_wrench = self.create_subscription(
-            WrenchStamped, 'operator/wrench', self._on_wrench, 10
-        )
+        self._pub_joints = intra.create_publisher(self, JointState, 'joint_states',
+                                                  PUBLISHER_DEPTH)
+        self._pub_raw = intra.create_publisher(self, AnalogReading, 'force_sensor/raw',
+                                               PUBLISHER_DEPTH)
+        self._pub_truth = intra.create_publisher(self, DeviceGroundTruth, 'device/ground_truth',
+                                                 PUBLISHER_DEPTH)
+        self._pub_timing = intra.create_publisher(self, LoopTiming, 'device/timing',
+                                                  PUBLISHER_DEPTH)
+        self._sub_cmd = intra.create_subscription(
+            self, JointState, 'device/torque_cmd', self._on_command, 10)
+        self._sub_target = intra.create_subscription(
+            self, PointStamped, 'operator/target', self._on_target, 10)
+        self._sub_wrench = intra.create_subscription(
+            self, WrenchStamped, 'operator/wrench', self._on_wrench, 10)
         self._srv_start = self.create_service(Trigger, '~/start', self._on_start)
 
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -199,49 +200,48 @@ class DeviceNode(LockstepHold, Node):
 
     # --- messages --------------------------------------------------------------------------------
     def _make_messages(self) -> None:
-        self._msg_js = JointState()
-        self._msg_js.name = list(JOINT_NAMES)
-        self._msg_raw = AnalogReading()
-        self._msg_raw.header.frame_id = TOOL_FRAME
-        self._msg_raw.channel_names = list(CHANNEL_NAMES)
-        self._msg_raw.full_scale_v = float(self.sim.gauge.full_scale_v)
-        self._msg_raw.resolution_bits = int(self.sim.gauge.adc_bits)
-        self._msg_truth = DeviceGroundTruth()
-        self._msg_truth.header.frame_id = 'base_link'
-        self._msg_truth.joint_names = list(JOINT_NAMES)
-        self._msg_timing = LoopTiming()
-        self._msg_timing.clock_mode = self.clock_mode
+        # The constant fields of the published messages; each sample gets new messages (the
+        # in-process subscribers hold them, haptic_common.intra).
+        self._joint_names = list(JOINT_NAMES)
+        self._channel_names = list(CHANNEL_NAMES)
+        self._full_scale_v = float(self.sim.gauge.full_scale_v)
+        self._resolution_bits = int(self.sim.gauge.adc_bits)
         self._msg_clock = ClockMsg()
 
     def _publish(self) -> None:
-        # A topic without subscribers is not serialized (a later subscriber gets the next sample).
-        # The messages are reused; their stamps are written in place.
+        # A topic without subscribers is not built (a later subscriber gets the next sample).
         s = self.sim.sample
         ns = self.stamp_ns
         if self.clock_mode == 'lockstep':
             for listener in self.clock_listeners:
                 listener(ns)
             if self._pub_clock.get_subscription_count():
-                set_stamp(self._msg_clock.clock, ns)
+                set_stamp(self._msg_clock.clock, ns)  # DDS only: serialized by publish
                 self._pub_clock.publish(self._msg_clock)
         if self._pub_joints.get_subscription_count():
-            js = self._msg_js
+            js = JointState()
             set_stamp(js.header.stamp, ns)
+            js.name = self._joint_names
             js.position = _darray(s.position.tolist())
             js.velocity = _darray(s.velocity.tolist())
             js.effort = _darray(s.effort.tolist())
             self._pub_joints.publish(js)
         if self._pub_raw.get_subscription_count():
-            raw = self._msg_raw
+            raw = AnalogReading()
             set_stamp(raw.header.stamp, ns)
+            raw.header.frame_id = TOOL_FRAME
+            raw.channel_names = self._channel_names
+            raw.full_scale_v = self._full_scale_v
+            raw.resolution_bits = self._resolution_bits
             raw.voltage = _darray(s.volts.tolist())
             raw.counts = array.array('i', s.counts.tolist())
             self._pub_raw.publish(raw)
         if self._pub_truth.get_subscription_count():
             self._publish_truth(s, ns)
         if self._pub_timing.get_subscription_count():
-            tm = self._msg_timing
+            tm = LoopTiming()
             set_stamp(tm.header.stamp, ns)
+            tm.clock_mode = self.clock_mode
             tm.sample = self.k
             tm.missed_commands = self.missed_commands
             tm.deadline_misses = self.deadline_misses
@@ -255,8 +255,10 @@ class DeviceNode(LockstepHold, Node):
             self._pub_timing.publish(tm)
 
     def _publish_truth(self, s, ns: int) -> None:
-        gt = self._msg_truth
+        gt = DeviceGroundTruth()
         set_stamp(gt.header.stamp, ns)
+        gt.header.frame_id = 'base_link'
+        gt.joint_names = self._joint_names
         gt.position = _darray(s.true_position.tolist())
         gt.velocity = _darray(s.true_velocity.tolist())
         gt.acceleration = _darray(s.true_acceleration.tolist())

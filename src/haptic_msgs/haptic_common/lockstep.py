@@ -52,6 +52,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
+from haptic_common import intra
 from haptic_common.ros_util import stamp_to_ns
 from haptic_common.shared_clock import SharedSimClock
 
@@ -206,7 +207,7 @@ class LockstepGraph:
         def record(msg: Any) -> None:
             records.append((message_stamp_ns(msg), msg))
 
-        self._probe_node.create_subscription(msg_type, topic, record, 100)
+        intra.create_subscription(self._probe_node, msg_type, topic, record, 100)
         self._probes[key] = records
         return records
 

@@ -74,18 +74,20 @@ def set_stamp(stamp: Time, ns: int) -> Time:
 
 
 class TorqueCommand:
-    """One reused torque-command message, :func:`joint_effort_msg` without a new one per sample.
+    """Torque commands of fixed joint names: :func:`joint_effort_msg` with the names kept.
 
-    Publishing serializes the message, so reusing it after ``publish`` is safe.
+    Each call gives a new message: an in-process subscriber holds what was published
+    (:mod:`haptic_common.intra`).
     """
 
     def __init__(self, names: Sequence[str]) -> None:
-        self.msg = joint_effort_msg(0, names, [0.0] * len(names))
+        self.names = [str(n) for n in names]
 
     def __call__(self, stamp_ns: int, effort: Sequence[float]) -> JointState:
         """The message stamped ``stamp_ns`` with ``effort`` [Nm]."""
-        msg = self.msg
+        msg = JointState()
         set_stamp(msg.header.stamp, stamp_ns)
+        msg.name = self.names
         msg.effort = [float(t) for t in effort]
         return msg
 

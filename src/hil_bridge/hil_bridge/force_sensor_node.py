@@ -33,6 +33,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from haptic_common import intra
 from haptic_common.filters import (
     ButterworthLowPass,
     FilterConfigError,
@@ -91,12 +92,11 @@ class ForceSensorNode(Node):
         self._recent: deque[np.ndarray] = deque(maxlen=int(values['tare_samples']))
         self._channel_names: tuple[str, ...] = ()
 
-        self._msg = WrenchStamped()
-        self._msg.header.frame_id = BASE_FRAME
-        self._pub = self.create_publisher(WrenchStamped, 'force_sensor/wrench', PUBLISHER_DEPTH)
+        self._pub = intra.create_publisher(self, WrenchStamped, 'force_sensor/wrench',
+                                           PUBLISHER_DEPTH)
         self._sync = ExactTimeSync(SYNC_INPUTS, self._on_sample)
-        self.create_subscription(AnalogReading, 'force_sensor/raw', self._on_raw, 10)
-        self.create_subscription(JointState, 'joint_states', self._on_joint_states, 10)
+        intra.create_subscription(self, AnalogReading, 'force_sensor/raw', self._on_raw, 10)
+        intra.create_subscription(self, JointState, 'joint_states', self._on_joint_states, 10)
         self.create_service(Trigger, '~/tare', self._on_tare)
         self.create_service(Calibrate, '~/calibrate', self._on_calibrate)
         self.samples = 0
@@ -173,8 +173,9 @@ class ForceSensorNode(Node):
         f = self._filter.update(force_tool)
         phi = float(q[0] + q[1])
         c, s = math.cos(phi), math.sin(phi)
-        out = self._msg  # reused: publish serializes it
+        out = WrenchStamped()
         set_stamp(out.header.stamp, stamp_ns)
+        out.header.frame_id = BASE_FRAME
         out.wrench.force.x = c * f[0] - s * f[1]  # eq 5.7
         out.wrench.force.y = s * f[0] + c * f[1]  # eq 5.8 (erratum: sin with F_mx, cos with F_my)
         self._pub.publish(out)

@@ -20,6 +20,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 
+from haptic_common import intra
 from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
@@ -54,13 +55,12 @@ class TorqueGuardNode(Node):
             tuple(float(x) for x in self.params['torque_limits']),
             int(self.params['watchdog_timeout_samples']),
         )
-        self._cmd = JointState()
-        self._cmd.name = list(self.guard.joint_names)
-        self._pub = self.create_publisher(JointState, 'device/torque_cmd', PUBLISHER_DEPTH)
-        self._status_pub = self.create_publisher(
-            GuardStatus, 'torque_guard/status', PUBLISHER_DEPTH)
-        self.create_subscription(JointState, 'torque_cmd', self._on_command, 10)
-        self.create_subscription(JointState, 'joint_states', self._on_joint_states, 10)
+        self._joint_names = list(self.guard.joint_names)
+        self._pub = intra.create_publisher(self, JointState, 'device/torque_cmd', PUBLISHER_DEPTH)
+        self._status_pub = intra.create_publisher(
+            self, GuardStatus, 'torque_guard/status', PUBLISHER_DEPTH)
+        intra.create_subscription(self, JointState, 'torque_cmd', self._on_command, 10)
+        intra.create_subscription(self, JointState, 'joint_states', self._on_joint_states, 10)
         self.create_service(SetBool, '~/enable', self._on_enable)
 
     def _apply_pending(self) -> None:
@@ -70,10 +70,11 @@ class TorqueGuardNode(Node):
                 watchdog_timeout_samples=int(update.values['watchdog_timeout_samples']))
 
     def _send(self, out: GuardOutput, status_always: bool = False) -> None:
-        # The command message is reused (publish serializes it); the status is built only when
-        # someone subscribes to it (or for the final zero, whose delivery is awaited).
-        cmd = self._cmd
+        # The status is built only when someone subscribes to it (or for the final zero, whose
+        # delivery is awaited).
+        cmd = JointState()
         set_stamp(cmd.header.stamp, out.stamp_ns)
+        cmd.name = self._joint_names
         cmd.effort = list(out.effort)
         self._pub.publish(cmd)
         if not (status_always or self._status_pub.get_subscription_count()):

@@ -46,6 +46,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from haptic_common import intra
 from haptic_common.joints import JointOrderError, joint_state_by_name
 from haptic_common.lockstep import LockstepHold
 from haptic_common.ros_params import NodeParameters
@@ -114,12 +115,17 @@ class UdpRigNode(LockstepHold, Node):
         self.status_period = int(p('status_period_samples').value)
 
         self._pub_clock = self.create_publisher(ClockMsg, '/clock', PUBLISHER_DEPTH)
-        self._pub_joints = self.create_publisher(JointState, 'joint_states', PUBLISHER_DEPTH)
-        self._pub_raw = self.create_publisher(AnalogReading, 'force_sensor/raw', PUBLISHER_DEPTH)
-        self._pub_timing = self.create_publisher(LoopTiming, 'device/timing', PUBLISHER_DEPTH)
-        self._pub_status = self.create_publisher(
-            DiagnosticArray, 'udp_rig/status', PUBLISHER_DEPTH)
-        self.create_subscription(JointState, 'device/torque_cmd', self._on_command, 10)
+        # Published from the receive thread; in process the subscribers get them on their
+        # executor's thread (haptic_common.intra).
+        self._pub_joints = intra.create_publisher(self, JointState, 'joint_states',
+                                                  PUBLISHER_DEPTH)
+        self._pub_raw = intra.create_publisher(self, AnalogReading, 'force_sensor/raw',
+                                               PUBLISHER_DEPTH)
+        self._pub_timing = intra.create_publisher(self, LoopTiming, 'device/timing',
+                                                  PUBLISHER_DEPTH)
+        self._pub_status = intra.create_publisher(
+            self, DiagnosticArray, 'udp_rig/status', PUBLISHER_DEPTH)
+        intra.create_subscription(self, JointState, 'device/torque_cmd', self._on_command, 10)
         self.create_service(Trigger, '~/start', self._on_start)
 
         self._lock = threading.RLock()

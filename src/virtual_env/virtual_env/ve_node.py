@@ -32,6 +32,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from haptic_common import intra
 from haptic_common.joints import JointOrderError, joint_state_by_name
 from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
@@ -85,15 +86,14 @@ class VirtualEnvNode(Node):
         self.period_mismatches = 0
         self._sync = ExactTimeSync((JOINT_STATES, SENSOR_WRENCH), self._on_synced)
 
-        self._wrench_msg = WrenchStamped()
-        self._wrench_msg.header.frame_id = BASE_FRAME
-        self.pub_wrench = self.create_publisher(
-            WrenchStamped, 'virtual_env/wrench', PUBLISHER_DEPTH)
-        self.pub_state = self.create_publisher(
-            VirtualEnvState, 'virtual_env/state', PUBLISHER_DEPTH)
-        self.create_subscription(JointState, 'joint_states', self._on_joint_states, QOS_DEPTH)
-        self.create_subscription(
-            WrenchStamped, 'force_sensor/wrench', self._on_sensor_wrench, QOS_DEPTH)
+        self.pub_wrench = intra.create_publisher(
+            self, WrenchStamped, 'virtual_env/wrench', PUBLISHER_DEPTH)
+        self.pub_state = intra.create_publisher(
+            self, VirtualEnvState, 'virtual_env/state', PUBLISHER_DEPTH)
+        intra.create_subscription(
+            self, JointState, 'joint_states', self._on_joint_states, QOS_DEPTH)
+        intra.create_subscription(
+            self, WrenchStamped, 'force_sensor/wrench', self._on_sensor_wrench, QOS_DEPTH)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._log_model(params)
 
@@ -173,8 +173,9 @@ class VirtualEnvNode(Node):
                                      f'{self.sample_rate:g} Hz: the VE integrates with '
                                      f'{dt * 1e3:.3f} ms')
         self._last_joint_stamp = stamp
-        out = self._wrench_msg  # reused: publish serializes it
+        out = WrenchStamped()
         set_stamp(out.header.stamp, stamp)
+        out.header.frame_id = BASE_FRAME
         force = out.wrench.force
         force.x, force.y = float(tool.force[0]), float(tool.force[1])
         self.pub_wrench.publish(out)

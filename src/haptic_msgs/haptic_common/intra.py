@@ -1,0 +1,296 @@
+"""In-process delivery of the loop's topics: rclpy's counterpart of rclcpp's intra-process comms.
+
+When several of the loop's nodes share one process (``workstation``, ``haptic_experiment`` in
+process, the integration tests), a message published on a topic that a node of the same rclpy
+context subscribes to is handed to that subscription as the Python object itself: no
+serialization, no DDS, no deserialization. Everything else is as with separate processes:
+
+* every publisher and subscription also exists on DDS, so ``ros2 topic``, a recorder in another
+  process, ``unmatched()`` and ``get_subscription_count()`` see the graph as before;
+* a publication also goes out on DDS when a subscription that is not served here exists (another
+  process, a plain rclpy subscription, a node not yet added to an executor); the subscriptions
+  served here drop the DDS copy of a message they were handed already (same header stamp);
+* a publication from a node's callback is delivered after that callback returns, by a task of the
+  subscribing node's executor, in publication order; one task delivers at most
+  :data:`DELIVERIES_PER_TASK` messages before it gives the executor back, so services, timers and
+  parameter sets are served while a lockstep run goes on;
+* a subscription's history depth is kept: when more messages than its depth wait for it, the
+  oldest is dropped, as a keep-last DDS reader would;
+* only stamped messages (a ``header``) travel this way; the others take DDS.
+
+What a publisher hands over is shared: a node must not change a message after publishing it, and a
+subscriber must not change one it received (every node of the loop builds a new message per
+sample). ``HAPTIC_INTRA_PROCESS=0`` in the environment turns it off for the nodes created after
+(every topic then takes DDS), which is how the benchmark measures what it buys.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import weakref
+from collections import deque
+from collections.abc import Callable
+from typing import Any
+
+from rclpy.node import Node
+from rclpy.publisher import Publisher
+from rclpy.subscription import Subscription
+
+__all__ = ['BusPublisher', 'create_publisher', 'create_subscription', 'enabled',
+           'DELIVERIES_PER_TASK', 'ENV_VAR']
+
+ENV_VAR = 'HAPTIC_INTRA_PROCESS'
+# Messages one executor task delivers before it gives the executor back (about 20 samples).
+DELIVERIES_PER_TASK = 256
+# Stamps a subscription remembers to recognise the DDS copy of a message it was handed.
+ECHO_MEMORY = 64
+
+
+def enabled() -> bool:
+    """True unless ``HAPTIC_INTRA_PROCESS`` is ``0``, ``false``, ``off`` or ``no``."""
+    return os.environ.get(ENV_VAR, '1').strip().lower() not in ('0', 'false', 'off', 'no')
+
+
+def _stamp_ns(msg: Any) -> int:
+    stamp = msg.header.stamp
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+class _Queue:
+    """The messages waiting for the subscriptions of one executor, delivered by its tasks.
+
+    An entry is ``[subscription, message]``; a dropped one has ``None`` as its subscription.
+    """
+
+    __slots__ = ('executor', 'items', 'scheduled', 'lock')
+
+    def __init__(self, executor: Any) -> None:
+        self.executor = weakref.ref(executor)
+        self.items: deque = deque()
+        self.scheduled = False
+        # A publisher may run on another thread (udp_rig's receive thread).
+        self.lock = threading.Lock()
+
+    def offer(self, sub: _BusSubscription, msg: Any) -> None:
+        with self.lock:
+            entries = sub.entries
+            while entries and entries[0][0] is None:  # delivered or dropped since
+                entries.popleft()
+            if sub.waiting >= sub.depth and entries:  # keep-last: the oldest waiting one goes
+                entries.popleft()[0] = None
+                sub.waiting -= 1
+            entry = [sub, msg]
+            entries.append(entry)
+            sub.waiting += 1
+            self.items.append(entry)
+            if not self.scheduled:
+                self._schedule()
+
+    def _schedule(self) -> None:
+        executor = self.executor()
+        if executor is not None:
+            self.scheduled = True
+            try:
+                executor.create_task(self.deliver)
+                return
+            except Exception:  # noqa: BLE001, S110 - shut down: as a DDS reader never taken
+                pass
+        for entry in self.items:
+            if entry[0] is not None:
+                entry[0].waiting -= 1
+                entry[0] = None
+        self.items.clear()
+        self.scheduled = False
+
+    def _next(self) -> tuple[_BusSubscription | None, Any]:
+        with self.lock:
+            entry = self.items.popleft()
+            sub = entry[0]
+            if sub is not None:
+                entry[0] = None
+                sub.waiting -= 1
+            return sub, entry[1]
+
+    def deliver(self) -> None:
+        items = self.items
+        try:
+            for _ in range(DELIVERIES_PER_TASK):
+                if not items:
+                    break
+                sub, msg = self._next()
+                if sub is not None and sub.alive():
+                    sub.callback(msg)
+        finally:
+            with self.lock:
+                if items:
+                    self._schedule()
+                else:
+                    self.scheduled = False
+
+
+# One queue per executor (an executor takes no attributes of its own).
+_queues: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _queue(executor: Any) -> _Queue:
+    q = _queues.get(executor)
+    if q is None:
+        q = _queues[executor] = _Queue(executor)
+    return q
+
+
+class _BusSubscription:
+    """A subscription served in process: its node, callback, depth and remembered stamps."""
+
+    __slots__ = ('node', 'subscription', 'callback', 'depth', 'waiting', 'entries', 'recent',
+                 'recent_order', '_owner')
+
+    def __init__(self, node: Node, callback: Callable[[Any], None], depth: int) -> None:
+        self.node = node
+        self.subscription: Subscription | None = None
+        self.callback = callback
+        self.depth = max(1, depth)
+        self.waiting = 0  # messages queued for it, not yet delivered
+        self.entries: deque = deque()  # its queue entries, oldest first
+        self.recent: set[int] = set()
+        self.recent_order: deque = deque()
+        # The node's own list of subscriptions (destroy_subscription removes from it).
+        self._owner = getattr(node, '_subscriptions', None)
+
+    def alive(self) -> bool:
+        owner = self._owner if self._owner is not None else list(self.node.subscriptions)
+        return self.subscription in owner
+
+    def remember(self, stamp: int) -> None:
+        self.recent.add(stamp)
+        self.recent_order.append(stamp)
+        if len(self.recent_order) > ECHO_MEMORY:
+            self.recent.discard(self.recent_order.popleft())
+
+
+class _Route:
+    """The subscriptions of one topic and type in one context."""
+
+    __slots__ = ('msg_type', 'subs')
+
+    def __init__(self, msg_type: type) -> None:
+        self.msg_type = msg_type
+        self.subs: list[_BusSubscription] = []
+
+
+# context -> {(resolved topic, type): route}
+_routes: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _route(node: Node, topic: str, msg_type: type) -> _Route:
+    table = _routes.get(node.context)
+    if table is None:
+        table = _routes[node.context] = {}
+    key = (topic, msg_type)
+    route = table.get(key)
+    if route is None:
+        route = table[key] = _Route(msg_type)
+    return route
+
+
+def _depth(qos: Any) -> int:
+    return int(qos) if isinstance(qos, int) else int(getattr(qos, 'depth', 10) or 10)
+
+
+def _stamped(msg_type: type) -> bool:
+    return 'header' in getattr(msg_type, '__slots__', ()) or hasattr(msg_type(), 'header')
+
+
+class BusPublisher:
+    """A publisher that hands its messages to the subscriptions of its process (module docstring).
+
+    It has the rclpy publisher's ``publish``, ``get_subscription_count`` and ``topic_name``; the
+    rclpy publisher itself is :attr:`publisher` (and in ``node.publishers``).
+    """
+
+    __slots__ = ('publisher', 'topic_name', '_route')
+
+    def __init__(self, publisher: Publisher, route: _Route) -> None:
+        self.publisher = publisher
+        self.topic_name = publisher.topic_name
+        self._route = route
+
+    def get_subscription_count(self) -> int:
+        """Subscriptions matched on DDS (those served here included), as rclpy counts them."""
+        return self.publisher.get_subscription_count()
+
+    def publish(self, msg: Any) -> None:
+        """Hand ``msg`` to the subscriptions here, and publish it on DDS if others exist.
+
+        ``msg`` must not be changed afterwards: the subscriptions hold it.
+        """
+        served = []
+        dds = False
+        for sub in self._route.subs:
+            executor = sub.node.executor
+            if executor is None or not sub.alive():
+                dds = True  # not spun here (yet): it takes the DDS copy
+                continue
+            served.append(sub)
+            _queue(executor).offer(sub, msg)
+        if dds or self.publisher.get_subscription_count() > len(served):
+            if served:
+                stamp = _stamp_ns(msg)
+                for sub in served:
+                    sub.remember(stamp)
+            self.publisher.publish(msg)
+
+    def wait_for_all_acked(self, timeout: Any) -> bool:
+        """The DDS publisher's acknowledgement; the subscriptions here get it at the next spin."""
+        return self.publisher.wait_for_all_acked(timeout)
+
+
+def create_publisher(node: Node, msg_type: type, topic: str, qos: Any) -> Any:
+    """``node.create_publisher`` with in-process delivery for a stamped type (module docstring).
+
+    Returns a :class:`BusPublisher`, or the plain rclpy publisher when the type has no header or
+    ``HAPTIC_INTRA_PROCESS=0``.
+    """
+    publisher = node.create_publisher(msg_type, topic, qos)
+    if not enabled() or not _stamped(msg_type):
+        return publisher
+    return BusPublisher(publisher, _route(node, publisher.topic_name, msg_type))
+
+
+def create_subscription(
+    node: Node,
+    msg_type: type,
+    topic: str,
+    callback: Callable[[Any], None],
+    qos: Any,
+    *,
+    raw: bool = False,
+    bus_callback: Callable[[Any], None] | None = None,
+    stamp_of_raw: Callable[[bytes], int] | None = None,
+    **kwargs: Any,
+) -> Subscription:
+    """``node.create_subscription`` that is also served in process (module docstring).
+
+    ``callback`` gets what DDS delivers (bytes when ``raw``); ``bus_callback`` (default
+    ``callback``; required with ``raw``) gets the message objects handed over in process. With
+    ``raw``, ``stamp_of_raw`` reads the stamp from the bytes, to recognise a DDS copy.
+    """
+    if not enabled() or not _stamped(msg_type):
+        return node.create_subscription(msg_type, topic, callback, qos, raw=raw, **kwargs)
+    if raw and (bus_callback is None or stamp_of_raw is None):
+        raise ValueError('a raw subscription served in process needs bus_callback and '
+                         'stamp_of_raw')
+    bus = _BusSubscription(node, bus_callback or callback, _depth(qos))
+    stamp_of = stamp_of_raw if raw else _stamp_ns
+
+    def from_dds(msg: Any) -> None:
+        if bus.recent and stamp_of(msg) in bus.recent:
+            return  # the DDS copy of a message handed over in process
+        callback(msg)
+
+    subscription = node.create_subscription(msg_type, topic, from_dds, qos, raw=raw, **kwargs)
+    bus.subscription = subscription
+    route = _route(node, subscription.topic_name, msg_type)
+    route.subs = [s for s in route.subs if s.alive()] + [bus]
+    return subscription
