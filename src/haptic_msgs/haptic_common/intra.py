@@ -35,7 +35,10 @@ from typing import Any
 
 from rclpy.node import Node
 from rclpy.publisher import Publisher
+from rclpy.serialization import deserialize_message
 from rclpy.subscription import Subscription
+
+from haptic_common.timing import cdr_stamp_ns
 
 __all__ = ['BusPublisher', 'create_publisher', 'create_subscription', 'enabled',
            'DELIVERIES_PER_TASK', 'ENV_VAR']
@@ -264,33 +267,26 @@ def create_subscription(
     topic: str,
     callback: Callable[[Any], None],
     qos: Any,
-    *,
-    raw: bool = False,
-    bus_callback: Callable[[Any], None] | None = None,
-    stamp_of_raw: Callable[[bytes], int] | None = None,
     **kwargs: Any,
 ) -> Subscription:
     """``node.create_subscription`` that is also served in process (module docstring).
 
-    ``callback`` gets what DDS delivers (bytes when ``raw``); ``bus_callback`` (default
-    ``callback``; required with ``raw``) gets the message objects handed over in process. With
-    ``raw``, ``stamp_of_raw`` reads the stamp from the bytes, to recognise a DDS copy.
+    ``callback`` gets each message once, handed over in process or taken from DDS. The DDS side
+    is taken raw: a copy of a message already handed over is recognised from its stamp and
+    dropped without being deserialized; any other is deserialized for ``callback``.
     """
     if not enabled() or not _stamped(msg_type):
-        return node.create_subscription(msg_type, topic, callback, qos, raw=raw, **kwargs)
-    if raw and (bus_callback is None or stamp_of_raw is None):
-        raise ValueError('a raw subscription served in process needs bus_callback and '
-                         'stamp_of_raw')
-    bus = _BusSubscription(node, bus_callback or callback, _depth(qos))
-    stamp_of = stamp_of_raw if raw else _stamp_ns
+        return node.create_subscription(msg_type, topic, callback, qos, **kwargs)
+    bus = _BusSubscription(node, callback, _depth(qos))
 
-    def from_dds(msg: Any) -> None:
-        if bus.recent and stamp_of(msg) in bus.recent:
+    def from_dds(data: bytes) -> None:
+        if bus.recent and cdr_stamp_ns(data) in bus.recent:
             return  # the DDS copy of a message handed over in process
-        callback(msg)
+        callback(deserialize_message(data, msg_type))
 
-    subscription = node.create_subscription(msg_type, topic, from_dds, qos, raw=raw, **kwargs)
+    subscription = node.create_subscription(msg_type, topic, from_dds, qos, raw=True, **kwargs)
     bus.subscription = subscription
     route = _route(node, subscription.topic_name, msg_type)
     route.subs = [s for s in route.subs if s.alive()] + [bus]
     return subscription
+

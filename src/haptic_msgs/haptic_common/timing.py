@@ -10,15 +10,21 @@ and 200 Hz: 1, 1.25, 2 and 5 ms) this equals ``sample_stamp_ns(k, sample_rate)``
 
 from __future__ import annotations
 
+import struct
 from collections import OrderedDict
 from collections.abc import Callable, Hashable
 from fractions import Fraction
 from typing import Any
 
-__all__ = ['ExactTimeSync', 'period_ns', 'sample_stamp_ns', 'MIN_SAMPLE_RATE', 'MAX_SAMPLE_RATE']
+__all__ = ['ExactTimeSync', 'cdr_stamp_ns', 'period_ns', 'sample_stamp_ns', 'MIN_SAMPLE_RATE',
+           'MAX_SAMPLE_RATE']
 
 MIN_SAMPLE_RATE = 50.0
 MAX_SAMPLE_RATE = 10000.0
+# CDR encapsulation header, then the stamp of a std_msgs/Header.
+_CDR_HEADER = 4
+_TIME_LE = struct.Struct('<iI')
+_TIME_BE = struct.Struct('>iI')
 
 
 def period_ns(sample_rate: float) -> int:
@@ -30,6 +36,23 @@ def sample_stamp_ns(k: int, sample_rate: float) -> int:
     """Stamp of sample ``k`` [ns] for a loop at ``sample_rate`` [Hz]."""
     period = Fraction(10**9) / Fraction(sample_rate).limit_denominator(10**6)
     return int(round(k * period))
+
+
+def cdr_stamp_ns(data: bytes | memoryview) -> int:
+    """Stamp [ns] of a serialized message whose first field is a builtin_interfaces/Time.
+
+    The first field of a std_msgs/Header (and of rosgraph_msgs/Clock) is ``int32 sec`` then
+    ``uint32 nanosec``, right after the 4-byte CDR encapsulation header (whose second byte is odd
+    for little-endian data), so the stamp is read without deserializing the message.
+
+    Raises:
+        ValueError: fewer than 12 bytes.
+    """
+    if len(data) < _CDR_HEADER + _TIME_LE.size:
+        raise ValueError(f'serialized message of {len(data)} bytes is too short for a stamp')
+    little = data[0] == 0 and data[1] in (1, 3)
+    sec, nanosec = (_TIME_LE if little else _TIME_BE).unpack_from(data, _CDR_HEADER)
+    return sec * 1_000_000_000 + nanosec
 
 
 class ExactTimeSync:

@@ -31,7 +31,6 @@ Usage::
 from __future__ import annotations
 
 import errno
-import struct
 import threading
 import time
 from collections import deque
@@ -43,6 +42,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from haptic_common import timing
 from hil_bridge.errors import SignalLayerError
 
 __all__ = [
@@ -108,35 +108,20 @@ STAMPED_TYPES = frozenset({
     'haptic_msgs/msg/LoopTiming',
 })
 
-# CDR encapsulation header: 2 bytes representation id (0x0001 little endian), 2 bytes options.
-_CDR_HEADER = 4
-_CDR_LE = (0, 1)
-_TIME = struct.Struct('<iI')
-_TIME_BE = struct.Struct('>iI')
-
 
 class RecordingError(SignalLayerError):
     """The bag cannot be opened or written, or a topic or type is unknown."""
 
 
 def cdr_stamp_ns(data: bytes | memoryview) -> int:
-    """Stamp [ns] of a serialized message that begins with a builtin_interfaces/Time.
+    """Stamp [ns] of a serialized message of one of :data:`STAMPED_TYPES`, not deserialized.
 
-    The first field of a std_msgs/Header (and of rosgraph_msgs/Clock) is ``int32 sec`` then
-    ``uint32 nanosec``, right after the 4-byte CDR encapsulation header, so the stamp is read
-    without deserializing the message.
-
-    Args:
-        data: CDR bytes of a message of one of :data:`STAMPED_TYPES`.
-
-    Returns:
-        The stamp in integer nanoseconds.
+    :func:`haptic_common.timing.cdr_stamp_ns`, with a :class:`RecordingError` for data too short.
     """
-    if len(data) < _CDR_HEADER + _TIME.size:
-        raise RecordingError(f'serialized message of {len(data)} bytes is too short for a stamp')
-    little = data[0] == _CDR_LE[0] and data[1] in (1, 3)
-    sec, nanosec = (_TIME if little else _TIME_BE).unpack_from(data, _CDR_HEADER)
-    return sec * 1_000_000_000 + nanosec
+    try:
+        return timing.cdr_stamp_ns(data)
+    except ValueError as exc:
+        raise RecordingError(str(exc)) from exc
 
 
 def haptic_msg_dir() -> Path:

@@ -36,11 +36,10 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import deserialize_message
 
-from haptic_common import intra
 from haptic_common.ros_params import NodeParameters
-from haptic_common.ros_util import refuse_unnamed_parameters, run_node, stamp_to_ns
+from haptic_common.ros_util import refuse_unnamed_parameters, run_node
 from hil_bridge.params import RECORDER
 from hil_bridge.recorder import (
     DEFAULT_TOPICS,
@@ -162,18 +161,8 @@ class RecorderNode(Node):
         events = SubscriptionEventCallbacks(
             incompatible_qos=lambda _status, topic=topic: self._on_incompatible(topic)
         )
-        if stamped and topic != PARAMETER_EVENTS:
-            # In process, the loop's messages are handed over as objects (haptic_common.intra)
-            # and serialized here, as DDS would have.
-            def from_bus(msg, topic: str = topic) -> None:
-                put(topic, stamp_to_ns(msg.header.stamp), serialize_message(msg))
-
-            self._recording[topic] = intra.create_subscription(
-                self, cls, topic, callback, qos, raw=True, bus_callback=from_bus,
-                stamp_of_raw=cdr_stamp_ns, event_callbacks=events)
-        else:
-            self._recording[topic] = self.create_subscription(
-                cls, topic, callback, qos, raw=True, event_callbacks=events)
+        self._recording[topic] = self.create_subscription(
+            cls, topic, callback, qos, raw=True, event_callbacks=events)
 
     def _on_incompatible(self, topic: str) -> None:
         self.incompatible_qos[topic] = self.incompatible_qos.get(topic, 0) + 1
