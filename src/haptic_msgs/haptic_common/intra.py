@@ -40,7 +40,8 @@ from rclpy.subscription import Subscription
 
 from haptic_common.timing import cdr_stamp_ns
 
-__all__ = ['BusPublisher', 'create_publisher', 'create_subscription', 'enabled',
+__all__ = ['BusPublish', 'create_publisher', 'create_subscription', 'enabled',
+           'served_in_process',
            'DELIVERIES_PER_TASK', 'ENV_VAR']
 
 ENV_VAR = 'HAPTIC_INTRA_PROCESS'
@@ -205,25 +206,20 @@ def _stamped(msg_type: type) -> bool:
     return 'header' in getattr(msg_type, '__slots__', ()) or hasattr(msg_type(), 'header')
 
 
-class BusPublisher:
-    """A publisher that hands its messages to the subscriptions of its process (module docstring).
+class BusPublish:
+    """``publish`` of a publisher whose messages are handed to the subscriptions of its process.
 
-    It has the rclpy publisher's ``publish``, ``get_subscription_count`` and ``topic_name``; the
-    rclpy publisher itself is :attr:`publisher` (and in ``node.publishers``).
+    :func:`create_publisher` puts it in place of the rclpy publisher's own ``publish``; the
+    publisher is otherwise unchanged (its type, counts, QoS and ``destroy``).
     """
 
-    __slots__ = ('publisher', 'topic_name', '_route')
+    __slots__ = ('publisher', '_route')
 
     def __init__(self, publisher: Publisher, route: _Route) -> None:
         self.publisher = publisher
-        self.topic_name = publisher.topic_name
         self._route = route
 
-    def get_subscription_count(self) -> int:
-        """Subscriptions matched on DDS (those served here included), as rclpy counts them."""
-        return self.publisher.get_subscription_count()
-
-    def publish(self, msg: Any) -> None:
+    def __call__(self, msg: Any) -> None:
         """Hand ``msg`` to the subscriptions here, and publish it on DDS if others exist.
 
         ``msg`` must not be changed afterwards: the subscriptions hold it.
@@ -242,23 +238,24 @@ class BusPublisher:
                 stamp = _stamp_ns(msg)
                 for sub in served:
                     sub.remember(stamp)
-            self.publisher.publish(msg)
-
-    def wait_for_all_acked(self, timeout: Any) -> bool:
-        """The DDS publisher's acknowledgement; the subscriptions here get it at the next spin."""
-        return self.publisher.wait_for_all_acked(timeout)
+            Publisher.publish(self.publisher, msg)
 
 
-def create_publisher(node: Node, msg_type: type, topic: str, qos: Any) -> Any:
+def served_in_process(publisher: Publisher) -> bool:
+    """True when ``publisher`` hands its messages to the subscriptions of its process."""
+    return isinstance(publisher.__dict__.get('publish'), BusPublish)
+
+
+def create_publisher(node: Node, msg_type: type, topic: str, qos: Any) -> Publisher:
     """``node.create_publisher`` with in-process delivery for a stamped type (module docstring).
 
-    Returns a :class:`BusPublisher`, or the plain rclpy publisher when the type has no header or
+    The publisher's ``publish`` becomes a :class:`BusPublish`, unless the type has no header or
     ``HAPTIC_INTRA_PROCESS=0``.
     """
     publisher = node.create_publisher(msg_type, topic, qos)
-    if not enabled() or not _stamped(msg_type):
-        return publisher
-    return BusPublisher(publisher, _route(node, publisher.topic_name, msg_type))
+    if enabled() and _stamped(msg_type):
+        publisher.publish = BusPublish(publisher, _route(node, publisher.topic_name, msg_type))
+    return publisher
 
 
 def create_subscription(

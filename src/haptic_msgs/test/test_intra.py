@@ -1,0 +1,200 @@
+"""In-process delivery of stamped topics (haptic_common.intra): once, in order, keep-last, and
+the DDS side for everything that is not served in process."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+import rclpy
+from geometry_msgs.msg import WrenchStamped
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from haptic_common import intra
+from haptic_common.isolation import init_context
+from haptic_common.timing import cdr_stamp_ns
+
+try:
+    from rclpy.experimental import EventsExecutor
+except ImportError:  # pragma: no cover - rclpy without the events executor
+    EventsExecutor = None
+
+EXECUTORS = ['single'] + (['events'] if EventsExecutor is not None else [])
+
+
+def _js(k: int) -> JointState:
+    msg = JointState()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * 1_000_000, 1_000_000_000)
+    msg.name = ['joint1']
+    msg.effort = [float(k)]
+    return msg
+
+
+class Graph:
+    """Two nodes in a private context, spun by one executor."""
+
+    def __init__(self, kind: str) -> None:
+        self.ctx = init_context()
+        make = EventsExecutor if kind == 'events' else rclpy.executors.SingleThreadedExecutor
+        self.executor = make(context=self.ctx)
+        self.a = rclpy.create_node('a', context=self.ctx)
+        self.b = rclpy.create_node('b', context=self.ctx)
+
+    def spin(self, until=lambda: False, seconds: float = 2.0) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and not until():
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        for node in (self.a, self.b):
+            node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+
+
+@pytest.fixture(params=EXECUTORS)
+def g(request):
+    graph = Graph(request.param)
+    yield graph
+    graph.close()
+
+
+def test_handed_over_once_in_order_without_dds(g):
+    got = []
+    pub = intra.create_publisher(g.a, JointState, 'js', 10)
+    assert intra.served_in_process(pub)
+    intra.create_subscription(g.b, JointState, 'js', got.append, 100)
+    g.executor.add_node(g.a)
+    g.executor.add_node(g.b)
+    g.spin(lambda: pub.get_subscription_count() == 1)
+    sent = [_js(k) for k in range(1, 51)]
+    for msg in sent:
+        pub.publish(msg)
+    g.spin(lambda: len(got) == 50)
+    g.spin(seconds=0.2)  # a DDS copy would arrive by now
+    assert len(got) == 50
+    assert all(x is y for x, y in zip(got, sent, strict=True))  # the objects themselves, in order
+
+
+def test_other_subscribers_get_dds_and_served_ones_no_echo(g):
+    served, plain = [], []
+    pub = intra.create_publisher(g.a, JointState, 'js', 10)
+    intra.create_subscription(g.b, JointState, 'js', served.append, 100)
+    g.b.create_subscription(JointState, 'js', plain.append, 100)  # not served in process
+    g.executor.add_node(g.a)
+    g.executor.add_node(g.b)
+    g.spin(lambda: pub.get_subscription_count() == 2)
+    g.spin(seconds=0.1)
+    for k in range(1, 21):
+        pub.publish(_js(k))
+    g.spin(lambda: len(plain) == 20)
+    g.spin(seconds=0.2)
+    assert [m.effort[0] for m in plain] == [float(k) for k in range(1, 21)]
+    assert [m.effort[0] for m in served] == [float(k) for k in range(1, 21)]  # no DDS echo
+
+
+def test_foreign_publisher_reaches_a_served_subscription(g):
+    got = []
+    intra.create_subscription(g.b, JointState, 'js', got.append, 10)
+    foreign = g.a.create_publisher(JointState, 'js', 10)  # a plain rclpy publisher
+    g.executor.add_node(g.a)
+    g.executor.add_node(g.b)
+    g.spin(lambda: foreign.get_subscription_count() == 1)
+    foreign.publish(_js(7))
+    g.spin(lambda: got)
+    assert len(got) == 1 and got[0].effort[0] == 7.0 and got[0] is not None
+
+
+def test_keep_last_depth(g):
+    got = []
+    pub = intra.create_publisher(g.a, JointState, 'js', 10)
+    intra.create_subscription(g.b, JointState, 'js', got.append, 3)
+    g.executor.add_node(g.a)
+    g.executor.add_node(g.b)
+    for k in range(1, 11):  # no spin in between: only the newest 3 wait
+        pub.publish(_js(k))
+    g.spin(lambda: len(got) >= 3)
+    g.spin(seconds=0.1)
+    assert [m.effort[0] for m in got] == [8.0, 9.0, 10.0]
+
+
+def test_publication_order_kept_across_topics(g):
+    order = []
+    js = intra.create_publisher(g.a, JointState, 'js', 10)
+    wr = intra.create_publisher(g.a, WrenchStamped, 'wrench', 10)
+    intra.create_subscription(g.b, JointState, 'js', lambda m: order.append('js'), 10)
+    intra.create_subscription(g.b, WrenchStamped, 'wrench', lambda m: order.append('w'), 10)
+    g.executor.add_node(g.a)
+    g.executor.add_node(g.b)
+    for k in range(1, 6):
+        js.publish(_js(k))
+        w = WrenchStamped()
+        w.header.stamp.sec = k
+        wr.publish(w)
+    g.spin(lambda: len(order) == 10)
+    assert order == ['js', 'w'] * 5
+
+
+def test_node_not_spun_takes_dds_then_delivery_resumes(g):
+    got = []
+    pub = intra.create_publisher(g.a, JointState, 'js', 10)
+    intra.create_subscription(g.b, JointState, 'js', got.append, 10)
+    g.executor.add_node(g.a)  # b not spun yet: its copy goes over DDS
+    g.spin(lambda: pub.get_subscription_count() == 1)
+    pub.publish(_js(1))
+    g.executor.add_node(g.b)
+    g.spin(lambda: got)
+    pub.publish(_js(2))  # b is spun now: handed over
+    g.spin(lambda: len(got) == 2)
+    g.spin(seconds=0.1)
+    assert [m.effort[0] for m in got] == [1.0, 2.0]
+
+
+def test_destroyed_subscription_gets_nothing(g):
+    got = []
+    pub = intra.create_publisher(g.a, JointState, 'js', 10)
+    sub = intra.create_subscription(g.b, JointState, 'js', got.append, 10)
+    g.executor.add_node(g.a)
+    g.executor.add_node(g.b)
+    pub.publish(_js(1))
+    g.b.destroy_subscription(sub)
+    pub.publish(_js(2))
+    g.spin(seconds=0.2)
+    assert got == []
+
+
+def test_publisher_on_another_thread_delivers_on_the_executor_thread(g):
+    threads = []
+    pub = intra.create_publisher(g.a, JointState, 'js', 10)
+    intra.create_subscription(g.b, JointState, 'js',
+                              lambda m: threads.append(threading.get_ident()), 100)
+    g.executor.add_node(g.a)
+    g.executor.add_node(g.b)
+
+    def publish_all():
+        for k in range(1, 31):
+            pub.publish(_js(k))
+
+    t = threading.Thread(target=publish_all)
+    t.start()
+    g.spin(lambda: len(threads) == 30 and not t.is_alive(), seconds=5.0)
+    t.join()
+    assert threads == [threading.get_ident()] * 30
+
+
+def test_unstamped_types_and_switch_off_take_plain_rclpy(g, monkeypatch):
+    assert not intra.served_in_process(intra.create_publisher(g.a, String, 's', 10))
+    monkeypatch.setenv(intra.ENV_VAR, '0')
+    assert not intra.enabled()
+    assert not intra.served_in_process(intra.create_publisher(g.a, JointState, 'js', 10))
+
+
+def test_cdr_stamp_of_a_serialized_header():
+    msg = _js(0)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = 12, 345_678_901
+    assert cdr_stamp_ns(serialize_message(msg)) == 12_345_678_901
+    with pytest.raises(ValueError, match='too short'):
+        cdr_stamp_ns(b'\x00\x01\x00\x00\x01')
