@@ -28,6 +28,7 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 from rclpy.exceptions import ParameterNotDeclaredException
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 from rosidl_parser.definition import (
     AbstractSequence,
     AbstractString,
@@ -66,7 +67,7 @@ class Direct:
             pub.get_subscription_count = lambda: 1  # publishers that skip unheard topics
         self.callbacks: dict[str, list] = defaultdict(list)
         for sub in node.subscriptions:
-            self.callbacks[sub.topic_name].append(sub.callback)
+            self.callbacks[sub.topic_name].append((sub.callback, sub.raw))
         self.k = 10
 
     def _capture(self, topic):
@@ -75,8 +76,9 @@ class Direct:
         return publish
 
     def feed(self, topic, msg):
-        for callback in self.callbacks[topic]:
-            callback(msg)
+        for callback, raw in self.callbacks[topic]:
+            # a raw subscription (the DDS side of haptic_common.intra) takes the CDR bytes
+            callback(serialize_message(msg) if raw else msg)
 
     def clear(self):
         self.out.clear()

@@ -11,9 +11,9 @@ serialization, no DDS, no deserialization. Everything else is as with separate p
   process, a plain rclpy subscription, a node not yet added to an executor); the subscriptions
   served here drop the DDS copy of a message they were handed already (same header stamp);
 * a publication from a node's callback is delivered after that callback returns, by a task of the
-  subscribing node's executor, in publication order; one task delivers at most
-  :data:`DELIVERIES_PER_TASK` messages before it gives the executor back, so services, timers and
-  parameter sets are served while a lockstep run goes on;
+  subscribing node's executor, in publication order; a task delivers what waited when it began
+  (at most :data:`DELIVERIES_PER_TASK`), and what those callbacks publish waits for the next one,
+  behind what the executor got meanwhile (DDS messages, timers, services), as over DDS;
 * a subscription's history depth is kept: when more messages than its depth wait for it, the
   oldest is dropped, as a keep-last DDS reader would;
 * only stamped messages (a ``header``) travel this way; the others take DDS.
@@ -45,7 +45,7 @@ __all__ = ['BusPublish', 'create_publisher', 'create_subscription', 'enabled',
            'DELIVERIES_PER_TASK', 'ENV_VAR']
 
 ENV_VAR = 'HAPTIC_INTRA_PROCESS'
-# Messages one executor task delivers before it gives the executor back (about 20 samples).
+# Messages one executor task delivers at most before it gives the executor back.
 DELIVERIES_PER_TASK = 256
 # Stamps a subscription remembers to recognise the DDS copy of a message it was handed.
 ECHO_MEMORY = 64
@@ -117,11 +117,11 @@ class _Queue:
             return sub, entry[1]
 
     def deliver(self) -> None:
+        # Only what waits now: what these callbacks publish goes behind whatever else the
+        # executor has ready (DDS messages, timers, services), as with DDS.
         items = self.items
         try:
-            for _ in range(DELIVERIES_PER_TASK):
-                if not items:
-                    break
+            for _ in range(min(len(items), DELIVERIES_PER_TASK)):
                 sub, msg = self._next()
                 if sub is not None and sub.alive():
                     sub.callback(msg)
