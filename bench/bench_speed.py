@@ -6,7 +6,9 @@ One run prints a table and writes ``bench/results.json`` (docs/speed.md explains
   loop's number of message deliveries per sample;
 - ``cores``: the loop's cores (device, force sensor, VE, controller, guard) called as plain
   functions in the loop's order, with the graph's parameters;
-- ``graph``: the whole graph in one process, lockstep, recorder off and on;
+- ``floor``, in process: the same chain handed over in process (:mod:`haptic_common.intra`);
+- ``graph``: the whole graph in one process, lockstep, recorder off and on, with the loop's
+  in-process delivery and with every topic over DDS (the loop before it: before/after in one run);
 - ``processes``: one process per node, lockstep (recorder on, as ``haptic_experiment``);
 - ``workstation``: the ``workstation`` executable in realtime (deadline misses, command age median
   and p99, samples published / stepped) at 1 kHz and 2 kHz;
@@ -72,11 +74,30 @@ def _point(controller: str, seconds: float, sample_rate: float = 1000.0):
 
 # --- transport floor -----------------------------------------------------------------------------
 
-def bench_floor(n: int, hops: int = LOOP_DELIVERIES) -> tuple[float, float]:
-    """Wall and CPU microseconds per sample of ``hops`` deliveries along a chain of nodes."""
+def bench_floor(n: int, hops: int = LOOP_DELIVERIES, intra: bool = False) -> tuple[float, float]:
+    """Wall and CPU microseconds per sample of ``hops`` deliveries along a chain of nodes.
+
+    Over DDS (rclpy's publishers and subscriptions), or with ``intra`` handed over in process
+    (:mod:`haptic_common.intra`, as the loop's nodes do).
+    """
     import rclpy
     from rclpy.experimental import EventsExecutor
     from sensor_msgs.msg import JointState
+
+    from haptic_common import intra as bus
+
+    if intra:
+        def publisher(node, topic):
+            return bus.create_publisher(node, JointState, topic, 10)
+
+        def subscribe(node, topic, cb):
+            bus.create_subscription(node, JointState, topic, cb, 10)
+    else:
+        def publisher(node, topic):
+            return node.create_publisher(JointState, topic, 10)
+
+        def subscribe(node, topic, cb):
+            node.create_subscription(JointState, topic, cb, 10)
 
     ctx = _context()
     nodes, executor = [], EventsExecutor(context=ctx)
@@ -89,7 +110,7 @@ def bench_floor(n: int, hops: int = LOOP_DELIVERIES) -> tuple[float, float]:
         for i in range(hops):
             node = rclpy.create_node(f'hop{i}', context=ctx)
             nodes.append(node)
-            pubs.append(node.create_publisher(JointState, f'/hop{i}', 10))
+            pubs.append(publisher(node, f'/hop{i}'))
         for i, node in enumerate(nodes):
             nxt = (i + 1) % hops
             if nxt == 0:
@@ -100,7 +121,7 @@ def bench_floor(n: int, hops: int = LOOP_DELIVERIES) -> tuple[float, float]:
             else:
                 def cb(m, pub=pubs[nxt]):
                     pub.publish(m)
-            node.create_subscription(JointState, f'/hop{i}', cb, 10)
+            subscribe(node, f'/hop{i}', cb)
             executor.add_node(node)
         deadline = time.monotonic() + 10.0
         while any(p.get_subscription_count() < 1 for p in pubs) and time.monotonic() < deadline:
@@ -203,8 +224,24 @@ def bench_cores(controller: str, n: int) -> tuple[float, float]:
 
 # --- the graph in one process --------------------------------------------------------------------
 
-def bench_graph(controller: str, n: int, record: bool) -> dict:
-    """The whole graph in one process, lockstep, ``n`` samples timed after a warm-up."""
+def bench_graph(controller: str, n: int, record: bool, intra: bool = True) -> dict:
+    """The whole graph in one process, lockstep, ``n`` samples timed after a warm-up.
+
+    ``intra=False``: every topic over DDS (``HAPTIC_INTRA_PROCESS=0``, the loop as it was before
+    the in-process delivery), for the before/after figures of one run.
+    """
+    previous = os.environ.get('HAPTIC_INTRA_PROCESS')
+    os.environ['HAPTIC_INTRA_PROCESS'] = '1' if intra else '0'
+    try:
+        return _bench_graph(controller, n, record)
+    finally:
+        if previous is None:
+            del os.environ['HAPTIC_INTRA_PROCESS']
+        else:
+            os.environ['HAPTIC_INTRA_PROCESS'] = previous
+
+
+def _bench_graph(controller: str, n: int, record: bool) -> dict:
     import rclpy
 
     from haptic_common.lockstep import LockstepGraph
@@ -371,29 +408,39 @@ def main() -> int:
         print(rows[-1], flush=True)
 
     res['floor_us'], res['floor_cpu_us'] = bench_floor(n)
-    row(f'floor: chain of {LOOP_DELIVERIES} deliveries, one process', res['floor_us'],
+    row(f'floor: chain of {LOOP_DELIVERIES} DDS deliveries, one process', res['floor_us'],
         f'cpu {res["floor_cpu_us"]:.0f} us')
+    res['intra_floor_us'], res['intra_floor_cpu_us'] = bench_floor(n, intra=True)
+    row(f'floor: chain of {LOOP_DELIVERIES} in-process deliveries', res['intra_floor_us'],
+        f'cpu {res["intra_floor_cpu_us"]:.0f} us')
     for controller in ('impedance', 'admittance'):
         c = res[controller] = {}
         c['cores_us'], c['cores_cpu_us'] = bench_cores(controller, n)
         row(f'{controller}: cores as plain functions', c['cores_us'],
             f'cpu {c["cores_cpu_us"]:.0f} us')
-        for record in (False, True):
-            key = 'graph_recorder_on' if record else 'graph_recorder_off'
-            c[key] = bench_graph(controller, n, record)
+        for intra, record in ((False, False), (False, True), (True, False), (True, True)):
+            key = ('graph_recorder_on' if record else 'graph_recorder_off') + (
+                '' if intra else '_dds')
+            c[key] = bench_graph(controller, n, record, intra=intra)
             extra = f'cpu {c[key]["cpu_us_per_sample"]:.0f} us'
             if record:
                 extra += f', recorder drops {c[key]["recorder_dropped"]}'
-            row(f'{controller}: graph in process, recorder {"on" if record else "off"}',
-                c[key]['us_per_sample'], extra)
+            row(f'{controller}: graph in process, {"in-process" if intra else "DDS only"}, '
+                f'recorder {"on" if record else "off"}', c[key]['us_per_sample'], extra)
         c['ratio_graph_to_floor_plus_cores'] = (
             c['graph_recorder_off']['us_per_sample'] / (res['floor_us'] + c['cores_us']))
         c['cpu_ratio_graph_to_floor_plus_cores'] = (
             c['graph_recorder_off']['cpu_us_per_sample']
             / (res['floor_cpu_us'] + c['cores_cpu_us']))
-        row(f'{controller}: ratio graph / (floor + cores)', None,
+        c['ratio_graph_to_intra_floor_plus_cores'] = (
+            c['graph_recorder_off']['us_per_sample'] / (res['intra_floor_us'] + c['cores_us']))
+        c['speedup_intra_over_dds'] = (c['graph_recorder_off_dds']['us_per_sample']
+                                       / c['graph_recorder_off']['us_per_sample'])
+        row(f'{controller}: ratio graph / (DDS floor + cores)', None,
             f'{c["ratio_graph_to_floor_plus_cores"]:.2f} (cpu '
-            f'{c["cpu_ratio_graph_to_floor_plus_cores"]:.2f})')
+            f'{c["cpu_ratio_graph_to_floor_plus_cores"]:.2f}); / (in-process floor + cores) '
+            f'{c["ratio_graph_to_intra_floor_plus_cores"]:.2f}; in-process / DDS only '
+            f'{c["speedup_intra_over_dds"]:.2f}x')
         if not args.skip_processes:
             c['processes'] = bench_processes(controller, min(args.seconds, 1.0))
             row(f'{controller}: one process per node, lockstep', c['processes']['us_per_sample'])

@@ -48,7 +48,7 @@ import scipy.linalg
 import scipy.signal
 
 from haptic_common.filters import ButterworthLowPass, design_butterworth
-from haptic_common.linalg import damped_pseudo_inverse
+from haptic_common.linalg import damped_pseudo_inverse, smallest_singular_value
 from haptic_controllers.estimators import HapticControllerError
 from haptic_device_sim.arm import ArmModel, urdf_torque_limits
 
@@ -86,7 +86,7 @@ def _axis_array(value: float | Sequence[float], n_axes: int, name: str) -> np.nd
         a = np.full(n_axes, float(a[0]))
     if a.shape != (n_axes,):
         raise AdmittanceError(f'{name} must be a scalar or have {n_axes} values, got {a.tolist()}')
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise AdmittanceError(f'{name} must be finite, got {a.tolist()}')
     return a
 
@@ -548,7 +548,7 @@ class AdmittanceController:
         dq = np.asarray(dq, dtype=float)
         f_hand = np.asarray(f_hand, dtype=float)
         for name, value in (('q', q), ('dq', dq), ('f_hand', f_hand)):
-            if value.shape != (2,) or not np.all(np.isfinite(value)):
+            if value.shape != (2,) or not np.isfinite(value).all():
                 raise AdmittanceError(f'{name} must be 2 finite values, got {value.tolist()}')
         if self._pending or self._dt is None or abs(dt - self._dt) > 1e-12:
             self._rebuild(dt)
@@ -598,6 +598,6 @@ class AdmittanceController:
             f_m=ref.f_m,
             force_command=jt_inv @ computed,
             dq_d=dq_d,
-            sigma_min=float(np.linalg.svd(jac, compute_uv=False)[-1]),
+            sigma_min=smallest_singular_value(jac),
             guard_active=guard,
         )

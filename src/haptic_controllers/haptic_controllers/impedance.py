@@ -54,7 +54,7 @@ import numpy as np
 from scipy import optimize
 
 from haptic_common.filters import ButterworthLowPass, FilterConfigError
-from haptic_common.linalg import damped_pseudo_inverse
+from haptic_common.linalg import damped_pseudo_inverse, smallest_singular_value
 from haptic_controllers.estimators import (
     EstimatorError,
     FilteredDerivative,
@@ -103,7 +103,7 @@ def _pair(value, name: str, nonnegative: bool = True) -> np.ndarray:
     a = np.asarray(value, dtype=float).reshape(-1)
     if a.size == 1:
         a = np.repeat(a, 2)
-    if a.shape != (2,) or not np.all(np.isfinite(a)):
+    if a.shape != (2,) or not np.isfinite(a).all():
         raise ImpedanceError(f'{name} must be a finite scalar or [joint1, joint2], got {value}')
     if nonnegative and np.any(a < 0.0):
         raise ImpedanceError(f'{name} must be >= 0 per joint, got {a.tolist()}')
@@ -435,7 +435,7 @@ class ImpedanceController:
         dq = np.asarray(inputs.dq, dtype=float)
         arm = self.arm
         jac = arm.jacobian(q)
-        sigma_min = float(np.linalg.svd(jac, compute_uv=False)[-1])
+        sigma_min = smallest_singular_value(jac)
         ddq_hat = np.asarray(self._acc.update(dq), dtype=float)
         terms: dict[str, np.ndarray] = {}
         force_command: np.ndarray | None = None

@@ -116,7 +116,7 @@ class PortPassivity:
         dq = np.asarray(dq, dtype=float)
         tau = None if effort is None or len(effort) == 0 else np.asarray(effort, float)[:len(q)]
         for name, v in (('q', q), ('dq', dq)) + ((('effort', tau),) if tau is not None else ()):
-            if not np.all(np.isfinite(v)) or v.shape != q.shape:
+            if not np.isfinite(v).all() or v.shape != q.shape:
                 raise TdpaError(f'{name} must be {len(q)} finite values, got {v}')
         if self._q is not None:
             dqk = q - self._q

@@ -305,7 +305,7 @@ class DeviceSimulator:
     def set_operator_force(self, f: Sequence[float]) -> None:
         """Extra force of the operator on the handle, base_link [N]."""
         f = np.asarray(f, dtype=float).reshape(-1)[:2]
-        if f.shape != (2,) or not np.all(np.isfinite(f)) or np.any(
+        if f.shape != (2,) or not np.isfinite(f).all() or np.any(
                 np.abs(f) > MAX_OPERATOR_FORCE_N):
             raise DeviceSimError(f'operator force must be a finite [x, y] in N, each within '
                                  f'+-{MAX_OPERATOR_FORCE_N:g} N, got {f!r}')

@@ -344,7 +344,7 @@ class DeviceNode(LockstepHold, Node):
         except JointOrderError:
             self.refused_commands += 1
             return None
-        if not np.all(np.isfinite(effort)):
+        if not np.isfinite(effort).all():
             self.refused_commands += 1  # a NaN or an infinity would poison the arm's state
             return None
         return effort

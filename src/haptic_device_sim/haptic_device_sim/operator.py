@@ -57,7 +57,7 @@ class OperatorError(DeviceSimError):
 
 def _points(values: Sequence[float], name: str) -> np.ndarray:
     a = np.asarray(values, dtype=float).reshape(-1)
-    if a.size % 2 or not np.all(np.isfinite(a)):
+    if a.size % 2 or not np.isfinite(a).all():
         raise OperatorError(
             f'{name} must be a flat list x1, y1, x2, y2, ... of finite values [m], got {values!r}'
         )
@@ -166,7 +166,7 @@ class SinusoidProfile(_Profile):
         self, amplitude: float, frequency_hz: float, direction: Sequence[float] = (1.0, 0.0)
     ) -> None:
         u = np.asarray(direction, dtype=float).reshape(-1)
-        if u.shape != (2,) or not np.all(np.isfinite(u)) or np.linalg.norm(u) == 0.0:
+        if u.shape != (2,) or not np.isfinite(u).all() or np.linalg.norm(u) == 0.0:
             raise OperatorError(f'sinusoid direction must be a non-zero [x, y], got {direction!r}')
         if not (math.isfinite(amplitude) and amplitude >= 0.0):
             raise OperatorError(f'sinusoid amplitude must be >= 0 m, got {amplitude!r}')
@@ -211,7 +211,7 @@ class FollowProfile(_Profile):
     def set_target(self, x: Sequence[float]) -> None:
         """New voluntary position in base_link [m]."""
         p = np.asarray(x, dtype=float).reshape(-1)[:2]
-        if p.shape != (2,) or not np.all(np.isfinite(p)) or np.hypot(*p) > MAX_TARGET_DISTANCE_M:
+        if p.shape != (2,) or not np.isfinite(p).all() or np.hypot(*p) > MAX_TARGET_DISTANCE_M:
             raise OperatorError(f'operator target must be a finite [x, y] in m within '
                                 f'{MAX_TARGET_DISTANCE_M:g} m of the base, got {x!r}')
         self.point = p

@@ -58,7 +58,7 @@ def _pair(value: Sequence[float] | float, name: str, minimum: float = 0.0) -> np
     a = np.asarray(value, dtype=float)
     if a.shape == ():
         a = np.full(2, float(a))
-    if a.shape != (2,) or not np.all(np.isfinite(a)) or np.any(a < minimum):
+    if a.shape != (2,) or not np.isfinite(a).all() or np.any(a < minimum):
         raise PlantError(f'{name} must be 2 finite values >= {minimum}, got {value!r}')
     return a
 

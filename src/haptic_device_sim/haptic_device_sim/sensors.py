@@ -150,7 +150,7 @@ class StrainGauge:
         """Set the sensitivity [V/lbf] and the zero-load output [V] per channel."""
         gain = np.asarray(gain_v_per_lb, dtype=float)
         zero = np.asarray(zero_load_v, dtype=float)
-        if gain.shape != (2,) or not np.all(np.isfinite(gain)) or np.any(gain == 0.0):
+        if gain.shape != (2,) or not np.isfinite(gain).all() or np.any(gain == 0.0):
             raise SensorError(
                 f'gain_v_per_lb must be 2 finite non-zero V/lb, got {gain_v_per_lb!r}'
             )

@@ -33,6 +33,7 @@ from collections import deque
 from collections.abc import Callable
 from typing import Any
 
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.serialization import deserialize_message
@@ -209,15 +210,30 @@ def _stamped(msg_type: type) -> bool:
 class BusPublish:
     """``publish`` of a publisher whose messages are handed to the subscriptions of its process.
 
-    :func:`create_publisher` puts it in place of the rclpy publisher's own ``publish``; the
-    publisher is otherwise unchanged (its type, counts, QoS and ``destroy``).
+    :func:`create_publisher` puts it in place of the rclpy publisher's own ``publish``, and its
+    :meth:`subscription_count` in place of ``get_subscription_count``; the publisher is otherwise
+    unchanged (its type, QoS and ``destroy``).
     """
 
-    __slots__ = ('publisher', '_route')
+    __slots__ = ('publisher', 'count', '_route')
 
     def __init__(self, publisher: Publisher, route: _Route) -> None:
         self.publisher = publisher
         self._route = route
+        # DDS subscriptions matched (those served here included), kept by the matched events.
+        self.count = Publisher.get_subscription_count(publisher)
+
+    def matched(self, status: Any) -> None:
+        """Publisher matched event: the count of matched subscriptions changed."""
+        self.count = int(status.current_count)
+
+    def subscription_count(self) -> int:
+        """Subscriptions matched on DDS, as of the last matched event the executor handled.
+
+        rclpy's own count asks the middleware (a few microseconds, several times per sample);
+        this one is what the executor has been told.
+        """
+        return self.count
 
     def __call__(self, msg: Any) -> None:
         """Hand ``msg`` to the subscriptions here, and publish it on DDS if others exist.
@@ -233,7 +249,7 @@ class BusPublish:
                 continue
             served.append(sub)
             _queue(executor).offer(sub, msg)
-        if dds or self.publisher.get_subscription_count() > len(served):
+        if dds or self.count > len(served):
             if served:
                 stamp = _stamp_ns(msg)
                 for sub in served:
@@ -252,9 +268,15 @@ def create_publisher(node: Node, msg_type: type, topic: str, qos: Any) -> Publis
     The publisher's ``publish`` becomes a :class:`BusPublish`, unless the type has no header or
     ``HAPTIC_INTRA_PROCESS=0``.
     """
-    publisher = node.create_publisher(msg_type, topic, qos)
-    if enabled() and _stamped(msg_type):
-        publisher.publish = BusPublish(publisher, _route(node, publisher.topic_name, msg_type))
+    if not enabled() or not _stamped(msg_type):
+        return node.create_publisher(msg_type, topic, qos)
+    holder: list[BusPublish] = []
+    events = PublisherEventCallbacks(matched=lambda status: holder[0].matched(status))
+    publisher = node.create_publisher(msg_type, topic, qos, event_callbacks=events)
+    bus = BusPublish(publisher, _route(node, publisher.topic_name, msg_type))
+    holder.append(bus)
+    publisher.publish = bus
+    publisher.get_subscription_count = bus.subscription_count
     return publisher
 
 

@@ -2,9 +2,27 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-__all__ = ['damped_pseudo_inverse']
+__all__ = ['damped_pseudo_inverse', 'smallest_singular_value']
+
+
+def smallest_singular_value(jac: np.ndarray) -> float:
+    """The smallest singular value of a matrix; closed form for the 2 x 2 of a planar arm.
+
+    For ``J = [[a, b], [c, d]]``: ``s_max^2 + s_min^2 = a^2 + b^2 + c^2 + d^2`` and
+    ``s_max s_min = |ad - bc|``, so ``s_max = sqrt((F + sqrt(F^2 - 4 det^2)) / 2)`` and
+    ``s_min = |det| / s_max`` (no cancellation near a singularity). Other shapes: numpy's SVD.
+    """
+    if jac.shape != (2, 2):
+        return float(np.linalg.svd(jac, compute_uv=False)[-1])
+    (a, b), (c, d) = jac.tolist()
+    frob = a * a + b * b + c * c + d * d
+    det = abs(a * d - b * c)
+    s_max = math.sqrt(0.5 * (frob + math.sqrt(max(frob * frob - 4.0 * det * det, 0.0))))
+    return det / s_max if s_max > 0.0 else 0.0
 
 
 def damped_pseudo_inverse(
@@ -24,7 +42,7 @@ def damped_pseudo_inverse(
     Returns:
         The (damped) inverse, and True when damping was active.
     """
-    s = np.linalg.svd(jac, compute_uv=False)[-1]
+    s = smallest_singular_value(jac)
     if s >= sigma_min:
         return np.linalg.inv(jac), False
     lam2 = (1.0 - (s / sigma_min) ** 2) * damping**2

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
-from haptic_common.linalg import damped_pseudo_inverse
+from haptic_common.linalg import damped_pseudo_inverse, smallest_singular_value
 
 
 def test_plain_inverse_away_from_the_singularity() -> None:
@@ -31,3 +33,21 @@ def test_bounded_at_the_singularity() -> None:
     assert np.all(np.isfinite(inv))
     # At s = 0 the gain along the singular direction is 0 and the largest gain is bounded.
     assert np.linalg.norm(inv, 2) == pytest.approx(2.0 / (4.0 + 1e-4), rel=1e-9)
+
+
+@given(st.lists(st.floats(-1e3, 1e3, allow_nan=False), min_size=4, max_size=4))
+def test_smallest_singular_value_of_2x2_equals_the_svd(values) -> None:
+    # s_max s_min = |det J| and s_max^2 + s_min^2 = |J|_F^2 (closed form of the 2 x 2 case).
+    jac = np.array(values).reshape(2, 2)
+    expected = np.linalg.svd(jac, compute_uv=False)
+    assert smallest_singular_value(jac) == pytest.approx(expected[-1], rel=1e-9,
+                                                         abs=1e-12 * max(expected[0], 1.0))
+
+
+def test_smallest_singular_value_cases() -> None:
+    assert smallest_singular_value(np.zeros((2, 2))) == 0.0
+    assert smallest_singular_value(np.array([[1.0, 1.0], [1.0, 1.0]])) == 0.0  # singular
+    assert smallest_singular_value(np.diag([3.0, -2e-9])) == pytest.approx(2e-9, rel=1e-12)
+    jac = np.arange(9.0).reshape(3, 3) + np.eye(3)  # other shapes: the SVD
+    assert smallest_singular_value(jac) == pytest.approx(
+        np.linalg.svd(jac, compute_uv=False)[-1], rel=1e-12)

@@ -115,7 +115,7 @@ class Calibration:
             raise CalibrationError(
                 f'tare needs N >= 1 readings of {self.n_channels} channels, got shape {v.shape}'
             )
-        if not np.all(np.isfinite(v)):
+        if not np.isfinite(v).all():
             raise CalibrationError('tare readings contain NaN or Inf')
         return Calibration(
             self.gain_v_per_n,
@@ -159,7 +159,7 @@ def fit_channel(force_n: Sequence[float], voltage_v: Sequence[float]) -> Channel
         raise CalibrationError(f'loads {f.shape} and voltages {v.shape} must be 1-D and equal')
     if f.size < 2 or np.ptp(f) == 0.0:
         raise CalibrationError('a fit needs at least two different known loads')
-    if not (np.all(np.isfinite(f)) and np.all(np.isfinite(v))):
+    if not (np.isfinite(f).all() and np.isfinite(v).all()):
         raise CalibrationError('loads and voltages must be finite')
     design = np.column_stack([f, np.ones_like(f)])
     (gain, offset), *_ = np.linalg.lstsq(design, v, rcond=None)

@@ -155,11 +155,11 @@ class ForceSensorNode(Node):
         volts = np.asarray(raw.voltage, dtype=float)
         q = self._joint_angles(inputs['joint_states'])
         cal = self._calibration
-        if q is None or volts.size != cal.n_channels or not np.all(np.isfinite(volts)):
+        if q is None or volts.size != cal.n_channels or not np.isfinite(volts).all():
             self.dropped += 1
             self.get_logger().error(
                 f'sample {stamp_ns} ns dropped: {volts.size} channels for a calibration of '
-                f'{cal.n_channels}, finite={bool(np.all(np.isfinite(volts)))}, joint angles '
+                f'{cal.n_channels}, finite={bool(np.isfinite(volts).all())}, joint angles '
                 f'{"missing" if q is None else "ok"}', throttle_duration_sec=1.0)
             return
         self._channel_names = tuple(raw.channel_names)

@@ -380,7 +380,7 @@ class UdpRigNode(LockstepHold, Node):
                                             unnamed=True)
         except JointOrderError:
             return None
-        return effort if np.all(np.isfinite(effort)) else None
+        return effort if np.isfinite(effort).all() else None
 
     def _on_command(self, msg: JointState) -> None:
         with self._lock:

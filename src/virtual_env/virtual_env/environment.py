@@ -55,7 +55,7 @@ def _vec2(name: str, v: np.ndarray) -> np.ndarray:
     a = np.asarray(v, dtype=float)
     if a.shape != (2,):
         raise VirtualEnvInputError(f'{name} must have shape (2,), got {a.shape}')
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise VirtualEnvInputError(f'{name} must be finite, got {a.tolist()}')
     return a
 
@@ -259,7 +259,7 @@ class VirtualEnvironment:
         m = np.array(self._params.M)
         with np.errstate(over='ignore', invalid='ignore'):
             x, v = self._step_object(model, self._object_x, self._object_v, f_hand, m, dt)
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
+        if not (np.isfinite(x).all() and np.isfinite(v).all()):
             # Only reachable with extreme parameters (e.g. a block far too light for its springs
             # at this rate); restart at the tool rather than publish NaN.
             self.object_restarts += 1
