@@ -12,8 +12,9 @@ serialization, no DDS, no deserialization. Everything else is as with separate p
   served here drop the DDS copy of a message they were handed already (same header stamp);
 * a publication from a node's callback is delivered after that callback returns, by a task of the
   subscribing node's executor, in publication order; a task delivers what waited when it began
-  (at most :data:`DELIVERIES_PER_TASK`), and what those callbacks publish waits for the next one,
-  behind what the executor got meanwhile (DDS messages, timers, services), as over DDS;
+  and what its callbacks publish for the same samples (stamps), at most
+  :data:`DELIVERIES_PER_TASK`; a message of a later sample waits for the next task, behind what
+  the executor got meanwhile (DDS messages, timers, services), as over DDS;
 * a subscription's history depth is kept: when more messages than its depth wait for it, the
   oldest is dropped, as a keep-last DDS reader would;
 * only stamped messages (a ``header``) travel this way; the others take DDS.
@@ -118,11 +119,20 @@ class _Queue:
             return sub, entry[1]
 
     def deliver(self) -> None:
-        # Only what waits now: what these callbacks publish goes behind whatever else the
-        # executor has ready (DDS messages, timers, services), as with DDS.
+        # What waited when the task began, and what its callbacks publish for the samples (the
+        # stamps) it delivered; a message of a later sample waits for the next task, behind
+        # whatever the executor got meanwhile (DDS messages, timers, services), as over DDS.
         items = self.items
+        first = min(len(items), DELIVERIES_PER_TASK)
+        stamps: set[int] = set()
         try:
-            for _ in range(min(len(items), DELIVERIES_PER_TASK)):
+            for i in range(DELIVERIES_PER_TASK):
+                if not items:
+                    break
+                stamp = _stamp_ns(items[0][1])
+                if i >= first and stamp not in stamps:
+                    break
+                stamps.add(stamp)
                 sub, msg = self._next()
                 if sub is not None and sub.alive():
                     sub.callback(msg)
