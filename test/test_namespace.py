@@ -150,6 +150,7 @@ def _solo(bag: Path, k: float | None = None, namespace: str | None = None):
         graph = Graph(ctx, _params(bag, k), namespace)
         try:
             graph.lockstep.wait_for_matched(timeout=30.0)
+            graph.snapshot()  # the run can be over before the recorder's discovery would be
             graph.lockstep.run(N, timeout=120.0)
             assert graph.nodes[0].missed_commands == 0
             names = graph.names()

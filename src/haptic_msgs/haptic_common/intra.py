@@ -42,9 +42,8 @@ from rclpy.subscription import Subscription
 
 from haptic_common.timing import cdr_stamp_ns
 
-__all__ = ['BusPublish', 'create_publisher', 'create_subscription', 'enabled',
-           'served_in_process',
-           'DELIVERIES_PER_TASK', 'ENV_VAR']
+__all__ = ['BusPublish', 'DELIVERIES_PER_TASK', 'ENV_VAR', 'create_publisher',
+           'create_subscription', 'enabled', 'served_in_process']
 
 ENV_VAR = 'HAPTIC_INTRA_PROCESS'
 # Messages one executor task delivers at most before it gives the executor back.
@@ -187,10 +186,9 @@ class _BusSubscription:
 class _Route:
     """The subscriptions of one topic and type in one context."""
 
-    __slots__ = ('msg_type', 'subs')
+    __slots__ = ('subs',)
 
-    def __init__(self, msg_type: type) -> None:
-        self.msg_type = msg_type
+    def __init__(self) -> None:
         self.subs: list[_BusSubscription] = []
 
 
@@ -205,7 +203,7 @@ def _route(node: Node, topic: str, msg_type: type) -> _Route:
     key = (topic, msg_type)
     route = table.get(key)
     if route is None:
-        route = table[key] = _Route(msg_type)
+        route = table[key] = _Route()
     return route
 
 
