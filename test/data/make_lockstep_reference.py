@@ -8,8 +8,9 @@ and the force-sensor and VE wrenches.
 
     python test/data/make_lockstep_reference.py            # writes test/data/lockstep_ref_*.npz
 
-The committed files were recorded with the code as it was before the speed work; the test reruns
-:func:`record` on the current code and compares.
+The test reruns :func:`record` on the current code and compares. The committed files were last
+recorded when the device's interaction force started to use the acceleration of the sample
+instant (see the test's docstring for the history).
 """
 
 from __future__ import annotations

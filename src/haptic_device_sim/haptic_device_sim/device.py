@@ -130,10 +130,12 @@ class DeviceSample:
         effort: torque the motors apply [Nm].
         counts: A/D codes of the force-sensor channels [counts].
         volts: quantized force-sensor voltages [V].
-        true_position, true_velocity, true_acceleration: joint state [rad, rad/s, rad/s^2].
+        true_position, true_velocity, true_acceleration: joint state [rad, rad/s, rad/s^2]; the
+            acceleration is that of the sample instant (``ArmPlant.a``).
         friction_torque: friction torque acting on the joints [Nm].
         tool_position, tool_velocity, tool_acceleration: tool point in base_link [m, m/s, m/s^2].
-        interaction_force: force the device applies to the hand, base_link [N].
+        interaction_force: force the device applies to the hand, base_link [N], at the sample
+            instant: ``m_h a - F_hand`` with the tool acceleration of that instant.
         interaction_force_tool: the same in the tool frame [N].
         hand_target: voluntary hand position, base_link [m].
         grip: the hand holds the handle.

@@ -17,6 +17,10 @@ part, positions advanced with ``pinocchio.integrate``, followed by the Coulomb f
 is the one that stops the joint if it can, else the full ``tau_c h`` against the motion). Such a
 model sticks exactly at rest and does not chatter at any step size, unlike ``sign(qd)``.
 
+The acceleration ``a`` after a sample is that of the sample instant (one more ABA at the final
+state), not the mean over the last substep, which lies half a substep behind: the force sensor
+sees the hand's inertial force ``m_h a(t_k)`` of the instant, as a real sensor does.
+
 Usage::
 
     limits = urdf_torque_limits()          # the motors' peak torques [Nm], from the URDF
@@ -223,7 +227,8 @@ def coulomb_impulse(
 class ArmPlant:
     """Motors, friction and rigid-body dynamics of the arm, integrated over one sample.
 
-    State: joint angles ``q`` [rad], velocities ``v`` [rad/s], motor torque [Nm], time [s].
+    State: joint angles ``q`` [rad], velocities ``v`` [rad/s], motor torque [Nm], time [s];
+    ``a`` the joint acceleration at that time [rad/s^2].
 
     Args:
         arm: the arm model; this plant owns it (the hand's mass is attached to it as a payload).
@@ -249,7 +254,6 @@ class ArmPlant:
         self._decay_h = -1.0
         self._decay_tc = None
         self._e = (0.0, 0.0, 0.0, 0.0, 1.0, 1.0)
-        self._a = (0.0, 0.0)
         self._qb, self._vb, self._tb = np.zeros(2), np.zeros(2), np.zeros(2)
 
     def set_substeps(self, substeps: int) -> None:
@@ -371,15 +375,63 @@ class ArmPlant:
                 fr0, fr1 = -b0 * n0, -b1 * n1
             vb[0], vb[1] = dq0, dq1
             q = integrate(model, q, vb)
-            self._a = ((n0 - v0) / h, (n1 - v1) / h)
             v0, v1 = n0, n1
             t += h
             # A convex combination of torques within the limits: the saturation holds.
             tm0, tm1 = tq0 + d0 * ef0, tq1 + d1 * ef1
         self.q = q
         self.v = np.array((v0, v1))
-        self.a = np.array(self._a)
         self.friction_torque = np.array((fr0, fr1))
         self.motor.torque = np.array((tm0, tm1))
         self.time = t
+        self.a = self._acceleration_at_end(hand, has_coulomb)
+
+    def _acceleration_at_end(self, hand: HandForce | None, has_coulomb: bool) -> np.ndarray:
+        """Joint acceleration at the sample instant ``t`` [rad/s^2] (the state after a sample).
+
+        ABA at the final state with the motor torque there (continuous through its lag), the
+        viscous friction and the hand's force at the final state, and the Coulomb friction of the
+        instant: ``-F_c sign(qd)`` for a sliding joint; for a joint at rest, the torque that keeps
+        it at rest if it can (:func:`coulomb_impulse_2` on accelerations, ``W = M^-1``), else
+        ``F_c`` against its acceleration. This is what the force sensor sees at ``t_k``; the
+        difference of the last substep's velocities would be the acceleration half a substep
+        earlier.
+        """
+        model, data, tool = self.model, self.data, self.arm.tool_id
+        q = self.q
+        v0, v1 = self.v.tolist()
+        b0, b1 = self.friction.viscous.tolist()
+        tau0, tau1 = self.motor.torque.tolist()
+        tau0 -= b0 * v0
+        tau1 -= b1 * v1
+        if hand is not None:
+            jac = pin.computeFrameJacobian(model, data, q, tool, _LWA)
+            (j00, j01), (j10, j11) = jac[:2].tolist()
+            x, y = pin.updateFramePlacement(model, data, tool).translation[:2].tolist()
+            fx, fy = hand(self.time, x, y, j00 * v0 + j01 * v1, j10 * v0 + j11 * v1)
+            tau0 += j00 * fx + j10 * fy
+            tau1 += j01 * fx + j11 * fy
+        c0 = c1 = 0.0
+        if has_coulomb:
+            fc0, fc1 = self.friction.coulomb.tolist()
+            # A sliding joint's friction is known; only a joint at rest is left to the
+            # complementarity problem (bound 0 for the sliding one).
+            if v0 != 0.0:
+                tau0 -= math.copysign(fc0, v0)
+            else:
+                c0 = fc0
+            if v1 != 0.0:
+                tau1 -= math.copysign(fc1, v1)
+            else:
+                c1 = fc1
+        tb = self._tb
+        tb[0], tb[1] = tau0, tau1
+        a0, a1 = pin.aba(model, data, q, self.v, tb).tolist()
+        if c0 > 0.0 or c1 > 0.0:
+            minv = pin.computeMinverse(model, data, q)
+            k0, k1, _, _ = coulomb_impulse_2(
+                a0, a1, minv[0, 0], minv[0, 1], minv[1, 1], c0, c1)
+            a0 += minv[0, 0] * k0 + minv[0, 1] * k1
+            a1 += minv[0, 1] * k0 + minv[1, 1] * k1
+        return np.array((a0, a1))
 
