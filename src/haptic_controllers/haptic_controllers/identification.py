@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import signal
 
+from haptic_common.excitation import multisine_period, random_phases
 from haptic_controllers.estimators import HapticControllerError
 
 __all__ = [
@@ -110,10 +111,8 @@ class Multisine:
 
     def period(self) -> np.ndarray:
         """One period of the scalar multisine ``sum_k b_k sin(w_k t + alpha_k)``, shape (N,)."""
-        t = np.arange(self.period_samples) / self.sample_rate
-        w = 2.0 * np.pi * self.frequencies_hz
-        return np.sum(self.amplitudes[:, None] * np.sin(w[:, None] * t + self.phases[:, None]),
-                      axis=0)
+        return multisine_period(self.freq_bins, self.period_samples, self.sample_rate,
+                                self.amplitudes, self.phases)
 
     def signals(self, directions: np.ndarray = DEFAULT_DIRECTIONS, periods: int = 1
                 ) -> np.ndarray:
@@ -166,7 +165,7 @@ def multisine(freq_bins: Sequence[int], period_samples: int, sample_rate: float,
     amp = np.broadcast_to(np.asarray(amplitudes, dtype=float), bins.shape).copy()
     if not np.all(np.isfinite(amp)) or np.any(amp <= 0):
         raise IdentificationError('amplitudes must be finite and > 0')
-    phases = np.random.default_rng(seed).uniform(0.0, 2.0 * np.pi, bins.size)
+    phases = random_phases(bins.size, seed)
     return Multisine(bins, amp, phases, n, float(sample_rate))
 
 

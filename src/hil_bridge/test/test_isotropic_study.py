@@ -9,11 +9,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from haptic_controllers.identification import fit_second_order
 from haptic_controllers.impedance import ImpedanceParams
 from haptic_controllers.isotropic import ImpedanceModel, ModelSchedule, save_models
 from hil_bridge.workbench.isotropic_study import (
-    WEIGHT_CORNER_HZ,
     StudyConfig,
     identify_pose,
     metric_run,
@@ -48,15 +46,12 @@ def test_identification_recovers_the_simulator(ident):
     hand, th = ident['hand'], truth['hand']
     np.testing.assert_allclose(np.diag(hand.M), np.diag(th.M), rtol=0.03)
     np.testing.assert_allclose(np.diag(hand.K), np.diag(th.K), rtol=0.03)
-    # The device's interaction force takes the acceleration averaged over the last substep, half
-    # a sample late: m_h s^2 e^{-sT/2} reads as extra damping m_h w^2 T / 2. The same WLS fit of
-    # that model predicts the identified hand damping to 3 %.
-    f = ident['frequencies_hz']
-    s = 2j * np.pi * f
-    z = 1.0 * s**2 * np.exp(-s * 0.5e-3) + 10.0 * s + 300.0
-    b_pred = fit_second_order(f, z[:, None, None] * np.eye(2), a=2 * np.pi * WEIGHT_CORNER_HZ).B
-    assert b_pred[0, 0] > 1.2 * th.B[0, 0]
-    np.testing.assert_allclose(np.diag(hand.B), np.diag(b_pred), rtol=0.03)
+    # The hand damping: the device reports the interaction force at the sample instant (the
+    # acceleration of the mean over the last substep, half a sample late, made it +41 %). What is
+    # left (+8 % here) is aliasing of the sampled force: the held torque's images at f +- 1 kHz
+    # fold back, and the inertial term m_h a carries them (w^2 times the motion's). The study's
+    # target: damping diagonal within 15 %.
+    np.testing.assert_allclose(np.diag(hand.B), np.diag(th.B), rtol=0.15)
 
 
 def test_mimo_metric_beats_siso(ident, tmp_path):

@@ -21,6 +21,11 @@ object's state at t_k+1, after the hand force of t_k has acted over [t_k, t_k+1)
 for the next period, as a discrete admittance's own virtual dynamics gives it (no extra sample
 of delay).
 
+The ``multisine`` model is no environment but a periodic force (``virtual_env.models.Multisine``)
+injected as ``F_e``: identification's excitation under the ``open_loop`` controller and the
+desired force of the isotropic-bandwidth runs (Lee et al. 2004, eq 9 and §3.1). Its sample count
+starts at the first sample and restarts when a multisine parameter or the model changes.
+
 Parameter changes (:meth:`VirtualEnvironment.set_params`) take effect at the next sample.
 """
 
@@ -31,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from virtual_env.models import MBK, TwoSpring, Wall
+from virtual_env.models import MBK, Multisine, TwoSpring, Wall
 from virtual_env.params import VirtualEnvError, VirtualEnvParams
 
 __all__ = [
@@ -150,6 +155,8 @@ class VirtualEnvironment:
         self._object_v_prev = 0.0
         self._model: MBK | TwoSpring | Wall | None = None
         self._wall: Wall | None = None
+        self._multisine: Multisine | None = None
+        self._multisine_k = 0
 
     def set_params(self, params: VirtualEnvParams) -> None:
         """Use ``params`` from the next sample on.
@@ -177,6 +184,8 @@ class VirtualEnvironment:
             self._object_v_prev = 0.0
         self._model = None
         self._wall = None
+        if params.multisine_signature() != old.multisine_signature():
+            self._multisine, self._multisine_k = None, 0
 
     def _tool_wall(self) -> Wall:
         if self._wall is None:
@@ -190,6 +199,10 @@ class VirtualEnvironment:
             a = p.as_arrays()
             if p.model == 'mbk':
                 self._model = MBK(a['M'], a['B'], a['K'], self._start)
+            elif p.model == 'multisine':
+                # The virtual object of the admittance side: a free mass driven by the hand and
+                # the multisine force.
+                self._model = MBK(a['M'], np.zeros(2), np.zeros(2), self._start)
             elif p.model == 'two_spring':
                 self._model = TwoSpring(p.spring_K, p.spring_rest_length, p.spring_angle_deg,
                                         self._start, a['B'])
@@ -229,9 +242,22 @@ class VirtualEnvironment:
         self._tool_d_prev = d
         if isinstance(model, Wall):
             force, contact, depth = f_wall, d > 0.0, d
+        elif self._params.model == 'multisine':
+            force, contact, depth = self._multisine_force(dt), False, 0.0
         else:
             force, contact, depth = model.force(x, xd), False, 0.0
         return ToolSample(x, xd, force, contact, depth)
+
+    def _multisine_force(self, dt: float) -> np.ndarray:
+        """The multisine's force of this sample; the sample count starts with the model."""
+        if self._multisine is None:
+            p = self._params
+            self._multisine = Multisine(p.multisine_bins, p.multisine_period_samples, 1.0 / dt,
+                                        p.multisine_amplitude, p.multisine_corner_hz,
+                                        p.multisine_seed, p.multisine_direction)
+        force = self._multisine.force_at(self._multisine_k)
+        self._multisine_k += 1
+        return force
 
     def admittance(self, f_hand: np.ndarray, tool: ToolSample, dt: float) -> VirtualEnvState:
         """Virtual object driven by the hand's force ``f_hand`` [N], and the desired acceleration.
@@ -257,8 +283,10 @@ class VirtualEnvironment:
             self._object_v = np.zeros(2)
         model = self._active_model()
         m = np.array(self._params.M)
+        # The multisine model's object is a free mass that the multisine force drives too.
+        drive = f_hand + tool.force if self._params.model == 'multisine' else f_hand
         with np.errstate(over='ignore', invalid='ignore'):
-            x, v = self._step_object(model, self._object_x, self._object_v, f_hand, m, dt)
+            x, v = self._step_object(model, self._object_x, self._object_v, drive, m, dt)
         if not (np.isfinite(x).all() and np.isfinite(v).all()):
             # Only reachable with extreme parameters (e.g. a block far too light for its springs
             # at this rate); restart at the tool rather than publish NaN.

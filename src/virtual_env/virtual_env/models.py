@@ -12,6 +12,10 @@ object obeys ``M x_dd = F_hand + F_e`` with ``F_hand`` the force of the hand on 
 - :class:`Wall`: unilateral spring-damper along a normal with Colgate's discrete damper,
   ``H(z) = K + B (z - 1) / (T z)`` (Bouri 2024; Colgate and Brown 1994), engaged only
   in penetration.
+- :class:`Multisine`: no environment but a periodic force, ``F_e[k] = d r[k mod N]``, the
+  multisine of Lee et al. 2004, eq 9 (``haptic_common.excitation``) along a direction ``d``: the
+  excitation of identification (with the ``open_loop`` controller, ``F_cmd = F_e``) and the
+  desired force of the isotropic-bandwidth runs (§3.1).
 
 All positions and forces are (x, y) in base_link, [m] and [N].
 """
@@ -23,8 +27,11 @@ import math
 import numpy as np
 from scipy.linalg import expm
 
+from haptic_common.excitation import multisine_period, random_phases, rising_amplitudes
+
 __all__ = [
     'MBK',
+    'Multisine',
     'TwoSpring',
     'Wall',
     'colgate_passivity_damping',
@@ -119,6 +126,44 @@ class MBK:
         e_next = phi[:, 0, 0] * e + phi[:, 0, 1] * v + gamma[:, 0] * f
         v_next = phi[:, 1, 0] * e + phi[:, 1, 1] * v + gamma[:, 1] * f
         return self.x0 + e_next, v_next
+
+
+class Multisine:
+    """A periodic force: ``F_e[k] = d r[k mod N]``, ``r`` one period of eq 9 (Lee et al. 2004).
+
+    ``r[n] = sum_i b_i sin(2 pi bin_i n / N + alpha_i)``, ``alpha_i`` uniform in ``[0, 2 pi)``
+    from ``seed``, ``b_i = amplitude sqrt(1 + (f_i / corner_hz)^2)`` (flat for ``corner_hz`` 0),
+    ``f_i = bin_i f_s / N``. Sample ``k`` is the ``k``-th call of :meth:`force_at` since the
+    model started.
+
+    Args:
+        bins: excited DFT bins, distinct integers in [1, N/2).
+        period_samples: samples per period ``N``.
+        sample_rate: ``f_s`` [Hz].
+        amplitude: amplitude per line at low frequency [N].
+        corner_hz: corner of the rising amplitudes [Hz]; 0 = flat.
+        seed: seed of the phases.
+        direction: ``d``, base_link [-].
+    """
+
+    def __init__(self, bins, period_samples: int, sample_rate: float, amplitude: float,
+                 corner_hz: float, seed: int, direction) -> None:
+        bins = np.asarray(bins, dtype=int)
+        f = bins * float(sample_rate) / int(period_samples)
+        amps = rising_amplitudes(f, amplitude, corner_hz)
+        r = multisine_period(bins, period_samples, sample_rate, amps, random_phases(bins.size,
+                                                                                   seed))
+        self.frequencies_hz = f
+        self.period = r
+        self.values = np.outer(r, np.asarray(direction, dtype=float))
+
+    def force_at(self, k: int) -> np.ndarray:
+        """``F_e`` of sample ``k`` [N]."""
+        return self.values[int(k) % len(self.values)].copy()
+
+    def potential_energy(self, x: np.ndarray) -> float:  # noqa: ARG002
+        """No energy is stored: 0 J."""
+        return 0.0
 
 
 class TwoSpring:

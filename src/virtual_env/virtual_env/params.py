@@ -18,6 +18,8 @@ import numpy as np
 from haptic_common.params import (
     DOUBLE,
     DOUBLE_ARRAY,
+    INTEGER,
+    INTEGER_ARRAY,
     NUMBER_OR_PAIR,
     STRING,
     NodeParams,
@@ -36,7 +38,7 @@ __all__ = [
 ]
 
 # Names of the VE models (parameter ``model``).
-MODELS = ('mbk', 'two_spring', 'wall')
+MODELS = ('mbk', 'two_spring', 'wall', 'multisine')
 
 # Number of Cartesian axes the VE acts on (x, y of base_link; the arm is planar).
 N_AXES = 2
@@ -140,6 +142,14 @@ class VirtualEnvParams:
         wall_B: wall damping of Colgate's discrete damper [N s/m], >= 0.
         wall_velocity_cutoff_hz: first-order low-pass of the wall damper's backward-difference
             velocity [Hz], >= 0; 0 = unfiltered (Colgate's ``B (z - 1) / (T z)``).
+        multisine_bins: excited DFT bins of the multisine model, distinct integers in
+            [1, N/2) (Lee et al. 2004, eq 9; odd bins for an odd multisine).
+        multisine_period_samples: samples per period ``N`` of the multisine, >= 4.
+        multisine_amplitude: amplitude per line at low frequency [N], > 0.
+        multisine_corner_hz: the amplitudes rise as ``sqrt(1 + (f / corner)^2)`` [Hz], >= 0;
+            0 = flat.
+        multisine_seed: seed of the random phases, >= 0.
+        multisine_direction: direction of the multisine force, base_link [x, y].
     """
 
     model: str = 'mbk'
@@ -155,6 +165,12 @@ class VirtualEnvParams:
     wall_K: float = 2000.0
     wall_B: float = 0.0
     wall_velocity_cutoff_hz: float = 0.0
+    multisine_bins: tuple[int, ...] = tuple(range(1, 60, 2))
+    multisine_period_samples: int = 2000
+    multisine_amplitude: float = 0.4
+    multisine_corner_hz: float = 0.0
+    multisine_seed: int = 2
+    multisine_direction: tuple[float, float] = (1.0, 1.0)
 
     def __post_init__(self) -> None:
         """Validate every field (the dataclass cannot hold an invalid set)."""
@@ -194,6 +210,42 @@ class VirtualEnvParams:
         set_(self, 'wall_velocity_cutoff_hz', _scalar(
             'wall_velocity_cutoff_hz', self.wall_velocity_cutoff_hz, minimum=0.0, strict=False,
             unit='[Hz] (0 = unfiltered)'))
+        self._check_multisine()
+
+    def _check_multisine(self) -> None:
+        set_ = object.__setattr__
+        n = self.multisine_period_samples
+        if not (_is_number(n) and float(n) == int(n) and int(n) >= 4):
+            raise VirtualEnvParameterError('multisine_period_samples', n, 'an integer >= 4')
+        n = int(n)
+        set_(self, 'multisine_period_samples', n)
+        bins = self.multisine_bins
+        allowed = f'a non-empty list of distinct integers in [1, {n // 2 + n % 2 - 1}] (DFT bins ' \
+                  'of one period: below half the period)'
+        if (not isinstance(bins, Sequence | np.ndarray) or isinstance(bins, str | bytes)
+                or len(bins) == 0 or not all(_is_number(b) and float(b) == int(b) for b in bins)):
+            raise VirtualEnvParameterError('multisine_bins', bins, allowed)
+        ints = tuple(int(b) for b in bins)
+        if len(set(ints)) != len(ints) or min(ints) < 1 or max(ints) >= n / 2:
+            raise VirtualEnvParameterError('multisine_bins', bins, allowed)
+        set_(self, 'multisine_bins', ints)
+        set_(self, 'multisine_amplitude', _scalar(
+            'multisine_amplitude', self.multisine_amplitude, minimum=0.0, strict=True, unit='[N]'))
+        set_(self, 'multisine_corner_hz', _scalar(
+            'multisine_corner_hz', self.multisine_corner_hz, minimum=0.0, strict=False,
+            unit='[Hz] (0 = flat)'))
+        seed = self.multisine_seed
+        if not (_is_number(seed) and float(seed) == int(seed) and int(seed) >= 0):
+            raise VirtualEnvParameterError('multisine_seed', seed, 'an integer >= 0')
+        set_(self, 'multisine_seed', int(seed))
+        set_(self, 'multisine_direction', _point('multisine_direction', self.multisine_direction,
+                                                 '[-]'))
+
+    def multisine_signature(self) -> tuple:
+        """The values that define the multisine signal (a change restarts its period)."""
+        return (self.model, self.multisine_bins, self.multisine_period_samples,
+                self.multisine_amplitude, self.multisine_corner_hz, self.multisine_seed,
+                self.multisine_direction)
 
     @classmethod
     def names(cls) -> tuple[str, ...]:
@@ -261,6 +313,21 @@ VIRTUAL_ENV = NodeParams('virtual_env', (
     ParamSpec('wall_normal', DOUBLE_ARRAY, [-1.0, 0.0], length=N_AXES, dynamic=True,
               constraint='non-zero length (it is normalised)',
               description='outward wall normal (wall -> free space), base_link [x, y]'),
+    ParamSpec('multisine_bins', INTEGER_ARRAY, list(range(1, 60, 2)), minimum=1, dynamic=True,
+              constraint='distinct, below multisine_period_samples / 2',
+              description='multisine model: excited DFT bins of one period (f = bin '
+                          'sample_rate / N; Lee et al. 2004 eq 9)'),
+    ParamSpec('multisine_period_samples', INTEGER, 2000, unit='samples', minimum=4,
+              dynamic=True, description='multisine model: samples per period N'),
+    ParamSpec('multisine_amplitude', DOUBLE, 0.4, unit='N', minimum=0.0, min_exclusive=True,
+              dynamic=True, description='multisine model: amplitude per line at low frequency'),
+    ParamSpec('multisine_corner_hz', DOUBLE, 0.0, unit='Hz', minimum=0.0, dynamic=True,
+              description='multisine model: amplitudes rise as sqrt(1 + (f / corner)^2); '
+                          '0 = flat'),
+    ParamSpec('multisine_seed', INTEGER, 2, minimum=0, dynamic=True,
+              description='multisine model: seed of the random phases'),
+    ParamSpec('multisine_direction', DOUBLE_ARRAY, [1.0, 1.0], length=N_AXES, dynamic=True,
+              description='multisine model: direction of the force, base_link [x, y]'),
     ParamSpec('sample_rate', DOUBLE, 1000.0, unit='Hz', minimum=MIN_SAMPLE_RATE,
               maximum=MAX_SAMPLE_RATE,
               description='loop sample rate; the VE integrates with the period 1 / sample_rate'),
