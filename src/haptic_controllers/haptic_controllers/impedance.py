@@ -187,6 +187,10 @@ class ImpedanceInputs:
         f_env: force the VE wants displayed to the hand, base_link [N] (``/virtual_env/wrench``).
         f_meas: measured force of the device on the hand, base_link [N] (``/force_sensor/wrench``).
         xdd_desired: VE's desired tool acceleration, base_link [m/s^2] (``/virtual_env/state``).
+        grip: the grip switch (a handle switch or dead-man): False = no hand on the handle. The
+            force loops (``force_feedback``, ``isotropic_force``, ``siso_force``) then command
+            zero force and restart their states: with no hand the measured force stays zero
+            whatever the command, and a loop on it drives the tool away.
     """
 
     q: np.ndarray
@@ -194,6 +198,7 @@ class ImpedanceInputs:
     f_env: np.ndarray | None = None
     f_meas: np.ndarray | None = None
     xdd_desired: np.ndarray | None = None
+    grip: bool = True
 
 
 @dataclass
@@ -450,6 +455,11 @@ class ImpedanceController:
                 force_command = f_env
             else:
                 terms.update(self._model_feedforward_terms(q, dq, ddq_hat))
+        elif not inputs.grip and (v == 'force_feedback' or v in FORCE_LOOP_VARIANTS):
+            force_command = np.zeros(2)
+            terms['force_loop'] = np.zeros(2)
+            if self._force_loop is not None:
+                self._force_loop.reset()
         elif v == 'force_feedback':
             f_env = self._need(inputs.f_env, 'f_env', v)
             f_meas = self._need(inputs.f_meas, 'f_meas', v)

@@ -169,13 +169,34 @@ def save_models(path: str | Path, schedule: ModelSchedule, sample_rate: float,
     return path
 
 
+def shipped_models_dir() -> Path:
+    """Folder of the shipped models files: ``share/haptic_controllers/config`` (or sources')."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        path = Path(get_package_share_directory('haptic_controllers')) / 'config'
+        if path.is_dir():
+            return path
+    except (ImportError, LookupError, ValueError):
+        pass
+    return Path(__file__).resolve().parents[1] / 'config'
+
+
 def load_models(path: str | Path) -> ModelSchedule:
     """Read a models file (module docstring).
+
+    A bare file name that is not found in the working directory is looked for among the shipped
+    models (``isotropic_models.yaml``: identified on the simulated rig by
+    ``haptic_experiment isotropic``).
 
     Raises:
         ForceLoopError: when the file is missing or malformed.
     """
     path = Path(path)
+    if not path.is_file() and not path.is_absolute() and len(path.parts) == 1:
+        shipped = shipped_models_dir() / path
+        if shipped.is_file():
+            path = shipped
     if not path.is_file():
         raise ForceLoopError(f'isotropic model file {str(path)!r} not found: identify the models '
                              'first (haptic_experiment isotropic identify)')

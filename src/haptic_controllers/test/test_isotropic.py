@@ -139,3 +139,29 @@ def test_impedance_controller_variants(tmp_path):
         ImpedanceController(ImpedanceParams(variant='isotropic_force'))
     with pytest.raises(ImpedanceError, match='siso_gains'):
         ImpedanceController(ImpedanceParams(variant='siso_force', siso_gains=np.array([1, 0])))
+
+
+@pytest.mark.parametrize('variant', ['isotropic_force', 'siso_force', 'force_feedback'])
+def test_grip_switch_turns_the_force_loop_off(tmp_path, variant):
+    """Grip released: zero force command and torque; on re-grip the loop starts afresh."""
+    hand = ImpedanceModel(np.eye(2), 60 * np.eye(2), 900 * np.eye(2))
+    path = save_models(tmp_path / 'm.yaml', ModelSchedule([(0.0, 1.5)], [TOTAL], hand), FS)
+    params = ImpedanceParams(variant=variant, isotropic_model_file=str(path), K_F=2.0,
+                             force_loop_gain=2.0, siso_gains=np.array([3.0, 7.0]),
+                             force_loop_lag_zero_hz=20.0, force_loop_lag_pole_hz=2.0)
+    q, e = np.array([0.0, 1.5]), np.array([1.0, 0.5])
+
+    def inputs(grip):
+        return ImpedanceInputs(q=q, dq=np.zeros(2), f_env=e, f_meas=np.zeros(2), grip=grip)
+
+    ctrl, fresh = ImpedanceController(params), ImpedanceController(params)
+    for _ in range(50):
+        out = ctrl.update(inputs(True))
+    assert np.linalg.norm(out.force_command) > 0.5
+    for _ in range(5):
+        out = ctrl.update(inputs(False))
+        np.testing.assert_array_equal(out.force_command, np.zeros(2))
+        np.testing.assert_array_equal(out.torque, np.zeros(2))
+    for _ in range(20):
+        np.testing.assert_allclose(ctrl.update(inputs(True)).force_command,
+                                   fresh.update(inputs(True)).force_command, rtol=1e-12)

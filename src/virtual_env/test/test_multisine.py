@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from virtual_env.environment import VirtualEnvironment
 from virtual_env.models import Multisine
 from virtual_env.params import VirtualEnvParameterError, VirtualEnvParams

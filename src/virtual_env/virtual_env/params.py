@@ -220,8 +220,8 @@ class VirtualEnvParams:
         n = int(n)
         set_(self, 'multisine_period_samples', n)
         bins = self.multisine_bins
-        allowed = f'a non-empty list of distinct integers in [1, {n // 2 + n % 2 - 1}] (DFT bins ' \
-                  'of one period: below half the period)'
+        allowed = (f'a non-empty list of distinct integers in [1, {n // 2 + n % 2 - 1}] (DFT '
+                   'bins of one period: below half the period)')
         if (not isinstance(bins, Sequence | np.ndarray) or isinstance(bins, str | bytes)
                 or len(bins) == 0 or not all(_is_number(b) and float(b) == int(b) for b in bins)):
             raise VirtualEnvParameterError('multisine_bins', bins, allowed)

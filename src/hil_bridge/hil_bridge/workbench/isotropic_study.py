@@ -70,8 +70,12 @@ __all__ = [
     'StudyConfig',
     'SimRig',
     'identify_pose',
+    'identification_runs',
+    'identify_records',
     'design_gain',
     'metric_run',
+    'metric_runs',
+    'metric_records',
     'run_study',
     'main',
 ]
@@ -186,10 +190,11 @@ def _run(rig: SimRig, n: int, command) -> dict[str, np.ndarray]:
     return out
 
 
-def _lags(cfg: StudyConfig, freqs: np.ndarray, filter_order: int, device: dict) -> dict:
+def _lags(cfg: StudyConfig, freqs: np.ndarray, filter_order: int, device: dict,
+          cutoff_hz: float = 20.0) -> dict:
     bw = np.asarray(device.get('motor_bandwidth_hz', DeviceConfig.motor_bandwidth_hz), float)
     return known_lags(freqs, cfg.sample_rate, motor_bandwidth_hz=float(np.mean(bw)), hold=True,
-                      filter_order=filter_order, filter_cutoff_hz=20.0,
+                      filter_order=filter_order, filter_cutoff_hz=cutoff_hz,
                       delay_samples=int(device.get('command_delay_steps', 0)))
 
 
@@ -213,22 +218,47 @@ def true_models(q, device: dict) -> dict[str, ImpedanceModel]:
 def identify_pose(q, cfg: StudyConfig, filter_order: int = 2, device: dict | None = None,
                   seed: int = 1) -> dict[str, Any]:
     """Identification at pose ``q`` (module docstring, step 1)."""
+    recs = identification_runs(q, cfg, filter_order, device, seed)
+    return identify_records(q, recs, cfg, filter_order, device)
+
+
+def identification_runs(q, cfg: StudyConfig, filter_order: int = 2, device: dict | None = None,
+                        seed: int = 1, experiments: tuple[int, ...] = (0, 1)) -> list[dict]:
+    """The open-loop multisine experiments of :func:`identify_pose`, one record each."""
     device = {**cfg.device, **(device or {})}
     freqs_bins = np.asarray(cfg.ident_bins)
     f_hz = freqs_bins * cfg.sample_rate / cfg.period_samples
     amp = cfg.ident_force_n * np.sqrt(1.0 + (f_hz / 4.0) ** 2)
     ms = multisine(freqs_bins, cfg.period_samples, cfg.sample_rate, amp, seed=seed)
     u = ms.signals(DEFAULT_DIRECTIONS, cfg.periods)
-    F_cmd, F_meas, X = [], [], []
-    sat = 0
-    for c in range(u.shape[0]):
+    recs = []
+    for c in experiments:
         rig = SimRig(q, cfg.sample_rate, filter_order, **device)
         uc = u[c]
 
         def command(k, qm, dq, f_meas, uc=uc, rig=rig):
             return rig.arm.jacobian(qm).T @ uc[k], uc[k]
 
-        rec = _run(rig, u.shape[1], command)
+        recs.append(_run(rig, u.shape[1], command))
+    return recs
+
+
+def identify_records(q, recs: list[dict[str, np.ndarray]], cfg: StudyConfig,
+                     filter_order: int = 2, device: dict | None = None) -> dict[str, Any]:
+    """Identification from two recorded experiments (module docstring, step 1).
+
+    Each record holds, per sample from the first of the multisine: ``f_cmd`` (the commanded
+    force), ``f_meas`` (the force sensor's), ``x`` (forward kinematics of the resolver angles)
+    and ``saturated`` (samples beyond the torque limits). The ROS-free runs of
+    :func:`identify_pose` and the bags of the graph route
+    (:mod:`hil_bridge.workbench.isotropic_graph`) both end here.
+    """
+    device = {**cfg.device, **(device or {})}
+    freqs_bins = np.asarray(cfg.ident_bins)
+    f_hz = freqs_bins * cfg.sample_rate / cfg.period_samples
+    F_cmd, F_meas, X = [], [], []
+    sat = 0
+    for rec in recs:
         sat += int(rec['saturated'])
         x = rec['x'] - rec['x'][: cfg.period_samples].mean(axis=0)
         F_cmd.append(spectra(rec['f_cmd'], cfg.period_samples, freqs_bins, cfg.skip))
@@ -389,31 +419,63 @@ def _params(law: str, design: dict, sample_rate: float, model_file: Path) -> Imp
 
 
 def metric_run(q, params: ImpedanceParams, cfg: StudyConfig, filter_order: int = 2,
-               device: dict | None = None, seed: int = 2) -> dict[str, Any]:
-    """``T(jw)`` on the measured and the true force at pose ``q`` under ``params``."""
+               device: dict | None = None, seed: int = 2, cutoff_hz: float = 20.0,
+               grip_switch: bool = False) -> dict[str, Any]:
+    """``T(jw)`` on the measured and the true force at pose ``q`` under ``params``.
+
+    ``grip_switch``: the controller is told the grip (the device's, as a handle switch would
+    report it); without it the controller assumes a gripping hand.
+    """
+    recs = metric_runs(q, params, cfg, filter_order, device, seed, cutoff_hz, grip_switch)
+    return metric_records(recs, cfg)
+
+
+def metric_runs(q, params: ImpedanceParams, cfg: StudyConfig, filter_order: int = 2,
+                device: dict | None = None, seed: int = 2, cutoff_hz: float = 20.0,
+                grip_switch: bool = False, experiments: tuple[int, ...] = (0, 1)
+                ) -> list[dict]:
+    """The closed-loop multisine runs of :func:`metric_run`, one record each."""
     device = {**cfg.device, **(device or {})}
     bins = np.asarray(cfg.metric_bins)
-    f_hz = bins * cfg.sample_rate / cfg.period_samples
     ms = multisine(bins, cfg.period_samples, cfg.sample_rate, cfg.metric_force_n, seed=seed)
     u = ms.signals(DEFAULT_DIRECTIONS, cfg.periods)
-    D, Fm, Ft = [], [], []
-    sat, peak_tau, peak_cmd, excursion = 0, np.zeros(2), 0.0, 0.0
-    for c in range(u.shape[0]):
-        rig = SimRig(q, cfg.sample_rate, filter_order, **device)
+    recs = []
+    for c in experiments:
+        rig = SimRig(q, cfg.sample_rate, filter_order, cutoff_hz, **device)
         ctrl = ImpedanceController(params, arm=rig.arm)
         uc = u[c]
 
-        def command(k, qm, dq, f_meas, uc=uc, ctrl=ctrl):
-            out = ctrl.update(ImpedanceInputs(q=qm, dq=dq, f_env=uc[k], f_meas=f_meas))
+        def command(k, qm, dq, f_meas, uc=uc, ctrl=ctrl, rig=rig):
+            grip = bool(rig.sample.grip) if grip_switch else True
+            out = ctrl.update(ImpedanceInputs(q=qm, dq=dq, f_env=uc[k], f_meas=f_meas,
+                                              grip=grip))
             return out.torque, out.force_command
 
         rec = _run(rig, u.shape[1], command)
+        rec['f_d'] = uc
+        recs.append(rec)
+    return recs
+
+
+def metric_records(recs: list[dict[str, np.ndarray]], cfg: StudyConfig) -> dict[str, Any]:
+    """``T(jw)`` and the isotropic bandwidth from two closed-loop records (section 3.1).
+
+    Each record holds, per sample from the first of the multisine: ``f_d`` (the desired force),
+    ``f_meas``, ``f_true`` (the device's interaction force), ``f_cmd``, ``tau`` (the torque the
+    controller computed), ``x_true`` and ``saturated``. Shared by :func:`metric_run` and the
+    graph route.
+    """
+    bins = np.asarray(cfg.metric_bins)
+    f_hz = bins * cfg.sample_rate / cfg.period_samples
+    D, Fm, Ft = [], [], []
+    sat, peak_tau, peak_cmd, excursion = 0, np.zeros(2), 0.0, 0.0
+    for rec in recs:
         sat += int(rec['saturated'])
         peak_tau = np.maximum(peak_tau, np.max(np.abs(rec['tau']), axis=0))
         peak_cmd = max(peak_cmd, float(np.max(np.linalg.norm(rec['f_cmd'], axis=1))))
         excursion = max(excursion, float(np.max(np.linalg.norm(
             rec['x_true'] - rec['x_true'][0], axis=1))))
-        D.append(spectra(uc, cfg.period_samples, bins, cfg.skip))
+        D.append(spectra(rec['f_d'], cfg.period_samples, bins, cfg.skip))
         Fm.append(spectra(rec['f_meas'], cfg.period_samples, bins, cfg.skip))
         Ft.append(spectra(rec['f_true'], cfg.period_samples, bins, cfg.skip))
     D, Fm, Ft = (np.stack(v, axis=2) for v in (D, Fm, Ft))
@@ -421,6 +483,7 @@ def metric_run(q, params: ImpedanceParams, cfg: StudyConfig, filter_order: int =
     s_meas, s_true = isotropic_error(T_meas), isotropic_error(T_true)
     finite = bool(np.all(np.isfinite(s_meas)))
     return {'frequencies_hz': f_hz, 'sigma_meas': s_meas, 'sigma_true': s_true,
+            'T_meas': T_meas, 'T_true': T_true,
             'bw_meas': isotropic_bandwidth(f_hz, s_meas[:, 0]) if finite else None,
             'bw_true': isotropic_bandwidth(f_hz, s_true[:, 0]) if finite else None,
             'saturated_samples': sat, 'torque_peak': peak_tau.tolist(),
@@ -430,6 +493,22 @@ def metric_run(q, params: ImpedanceParams, cfg: StudyConfig, filter_order: int =
 # --- the study ---------------------------------------------
 
 LAWS = ('open_loop', 'force_feedback', 'siso_force', 'isotropic_force')
+# Force filters of the metric conditions: name -> (Butterworth order, 0 = off; cut-off [Hz]).
+FILTERS = {'filter20': (2, 20.0), 'filter50': (2, 50.0), 'nofilter': (0, 20.0)}
+# Without the filter the loops track beyond the 29.5 Hz of the default lines: the metric then
+# excites odd bins up to 99.5 Hz, with 0.22 N per line (the same rms force as 30 lines of 0.4 N).
+WIDE_BINS = tuple(range(1, 200, 2))
+WIDE_FORCE_N = 0.22
+
+
+def _filter_config(cfg: StudyConfig, name: str) -> StudyConfig:
+    """The study's configuration for the metric runs under the force filter ``name``."""
+    if name != 'nofilter':
+        return cfg
+    top = cfg.period_samples // 2
+    bins = tuple(b for b in WIDE_BINS if b < top) if cfg.metric_bins == StudyConfig.metric_bins \
+        else tuple(b for b in range(1, 4 * max(cfg.metric_bins), 2) if b < top)
+    return dataclasses.replace(cfg, metric_bins=bins, metric_force_n=WIDE_FORCE_N)
 
 
 def _fmt_bw(v) -> str:
@@ -446,10 +525,11 @@ def run_study(out: Path, cfg: StudyConfig | None = None, plots: bool = True,
     summary: dict[str, Any] = {'config': dataclasses.asdict(cfg), 'identification': {},
                                'design': {}, 'metric': []}
     all_conditions = {
-        # name: (force filter order, device overrides, poses)
-        'filter20_coulomb': (2, {}, 'all'),
-        'nofilter_coulomb': (0, {}, 'ident'),
-        'filter20_nocoulomb': (2, {'coulomb_friction': (0.0, 0.0)}, 'ident'),
+        # name: (force filter, device overrides, poses)
+        'filter20_coulomb': ('filter20', {}, 'all'),
+        'filter50_coulomb': ('filter50', {}, 'ident'),
+        'nofilter_coulomb': ('nofilter', {}, 'ident'),
+        'filter20_nocoulomb': ('filter20', {'coulomb_friction': (0.0, 0.0)}, 'ident'),
     }
     conditions = conditions or tuple(all_conditions)
     schedules: dict[int, ModelSchedule] = {}
@@ -467,9 +547,6 @@ def run_study(out: Path, cfg: StudyConfig | None = None, plots: bool = True,
                 f'{e_h["B"]:.1f} % K {e_h["K"]:.2f} % ({r["total"].method}/{r["hand"].method})')
         idents[tag] = rows
         summary['identification'][tag] = [_ident_summary(r) for r in rows]
-    # The half-sample acceleration of the interaction force: hand damping with 10 substeps.
-    r10 = identify_pose(cfg.poses[1], cfg, 2, {'coulomb_friction': (0.0, 0.0), 'substeps': 10})
-    summary['identification']['substeps10_pose1'] = _ident_summary(r10)
     # Models file: the ones identified with Coulomb friction on (as a rig would see it).
     rows = idents['coulomb']
     hand = ImpedanceModel(np.mean([r['hand'].M for r in rows], axis=0),
@@ -482,42 +559,53 @@ def run_study(out: Path, cfg: StudyConfig | None = None, plots: bool = True,
                              extra={'weight_corner_hz': WEIGHT_CORNER_HZ,
                                     'source': 'haptic_experiment isotropic'})
     f_dense = np.geomspace(0.1, 0.49 * cfg.sample_rate, 600)
-    f_metric = np.asarray(cfg.metric_bins) * cfg.sample_rate / cfg.period_samples
     final: dict[tuple, dict] = {}
     totals_id = [schedule.total_at(q) for q in cfg.poses]
-    for fo in (2, 0):
-        lags_d = _lags(cfg, f_dense, fo, cfg.device)
-        lags_m = _lags(cfg, f_metric, fo, cfg.device)
+    filters = {name: FILTERS[name] for name in dict.fromkeys(
+        all_conditions[c][0] for c in conditions)}
+    filters.setdefault('filter20', FILTERS['filter20'])  # the grip-released runs
+    cfgs = {name: _filter_config(cfg, name) for name in filters}
+    for name, (fo, fc) in filters.items():
+        cf = cfgs[name]
+        f_metric = np.asarray(cf.metric_bins) * cf.sample_rate / cf.period_samples
+        lags_d = _lags(cf, f_dense, fo, cf.device, fc)
+        lags_m = _lags(cf, f_metric, fo, cf.device, fc)
         for law in LAWS[1:]:
-            final[(fo, law)] = design_gain(law, hand, totals_id, cfg.sample_rate, lags_d,
-                                           f_dense, f_metric, lags_m)
-            summary['design'][f'filter{fo}_{law}'] = final[(fo, law)]
-            log(f'design filter order {fo} {law}: {final[(fo, law)]}')
-    final[(2, 'open_loop')] = final[(0, 'open_loop')] = {}
+            final[(name, law)] = design_gain(law, hand, totals_id, cf.sample_rate, lags_d,
+                                             f_dense, f_metric, lags_m)
+            summary['design'][f'{name}_{law}'] = final[(name, law)]
+            log(f'design {name} {law}: {final[(name, law)]}')
+        final[(name, 'open_loop')] = {}
     runs = []
     pose_sets = {'ident': list(cfg.poses), 'all': list(cfg.poses) + list(cfg.between)}
     for cond in conditions:
-        fo, dev, which = all_conditions[cond]
+        name, dev, which = all_conditions[cond]
+        fo, fc = FILTERS[name]
         for q in pose_sets[which]:
             kind = 'identified' if tuple(q) in [tuple(p) for p in cfg.poses] else 'between'
             for law in LAWS:
-                params = _params(law, final[(fo, law)], cfg.sample_rate, model_file)
-                r = metric_run(q, params, cfg, filter_order=fo, device=dev)
+                params = _params(law, final[(name, law)], cfg.sample_rate, model_file)
+                r = metric_run(q, params, cfgs[name], filter_order=fo, device=dev,
+                               cutoff_hz=fc)
                 r.update({'condition': cond, 'q': list(q), 'pose_kind': kind, 'law': law})
                 runs.append(r)
                 log(f'metric {cond:19s} q={list(q)} {law:16s} bw meas {_fmt_bw(r["bw_meas"])} '
                     f'true {_fmt_bw(r["bw_true"])} Hz, saturated {r["saturated_samples"]}, '
                     f'torque peak {np.round(r["torque_peak"], 2).tolist()}')
-    # Grip released: the force loops with no hand (centre pose, filter on, Coulomb on).
-    for law in ('force_feedback', 'siso_force', 'isotropic_force'):
-        params = _params(law, final[(2, law)], cfg.sample_rate, model_file)
-        r = metric_run(cfg.poses[1], params, cfg, 2, {'grip': False})
-        r.update({'condition': 'grip_released', 'q': list(cfg.poses[1]),
-                  'pose_kind': 'identified', 'law': law})
-        runs.append(r)
-        log(f'metric grip released {law}: force command peak {r["force_command_peak_n"]:.1f} N, '
-            f'excursion {r["excursion_m"] * 1000:.1f} mm, saturated {r["saturated_samples"]}')
-    summary['metric'] = [{k: v for k, v in r.items() if not k.startswith('sigma')
+    # Grip released: the force loops with no hand (centre pose, filter on, Coulomb on), without
+    # and with the grip switch.
+    centre = cfg.poses[min(1, len(cfg.poses) - 1)]
+    for switch in (False, True):
+        for law in ('force_feedback', 'siso_force', 'isotropic_force'):
+            params = _params(law, final[('filter20', law)], cfg.sample_rate, model_file)
+            r = metric_run(centre, params, cfg, 2, {'grip': False}, grip_switch=switch)
+            r.update({'condition': 'grip_released', 'q': list(centre),
+                      'pose_kind': 'identified', 'law': law, 'grip_switch': switch})
+            runs.append(r)
+            log(f'metric grip released, switch {"on" if switch else "off"}, {law}: force '
+                f'command peak {r["force_command_peak_n"]:.1f} N, excursion '
+                f'{r["excursion_m"] * 1000:.1f} mm, saturated {r["saturated_samples"]}')
+    summary['metric'] = [{k: v for k, v in r.items() if not k.startswith(('sigma', 'T_'))
                           and k != 'frequencies_hz'} for r in runs]
     np.savez(out / 'sigma.npz', **{f'{i}_{key}': r[key] for i, r in enumerate(runs)
                                    for key in ('frequencies_hz', 'sigma_meas', 'sigma_true')})
@@ -666,16 +754,17 @@ def _report(summary: dict, idents: dict, runs: list, figures: list, cfg: StudyCo
                              f'{_mat_str(getattr(t["hand"], name))} | {e_h[name]:.2f} |')
             lines += ['', f'Coulomb friction mapped to the tool (|J^-T| f_c): '
                       f'{np.round(t["coulomb_tool_n"], 3).tolist()} N', '']
-    s10 = summary['identification']['substeps10_pose1']
-    lines += ['### Hand damping and the half-sample acceleration', '',
-              f'B_H at q = {np.round(cfg.poses[1], 3).tolist()}, Coulomb off, 1 substep: '
-              f'{_mat_str(summary["identification"]["nocoulomb"][1]["hand"]["B"])}; '
-              f'10 substeps: {_mat_str(s10["hand"]["B"])} (true {DeviceConfig.b_h}).', '']
+    b_h = summary['identification']['nocoulomb'][min(1, len(cfg.poses) - 1)]['hand']['B']
+    lines += ['### Hand damping', '',
+              f'B_H, Coulomb off: {_mat_str(b_h)} (true {DeviceConfig.b_h}). The device reports '
+              'the force of the sample instant; what is left is aliasing of the sampled force '
+              '(docs/isotropic_force.md).', '']
     lines += ['## Designs (from the identified models)', '', '| law | force filter | gain | '
               'lag zero [Hz] | predicted bandwidth per pose [Hz] |', '|---|---|---|---|---|']
     for key, d in summary['design'].items():
         fo, law = key.split('_', 1)
-        lines.append(f'| {law} | {"20 Hz" if fo == "filter2" else "off"} | '
+        fc = FILTERS[fo][1]
+        lines.append(f'| {law} | {f"{fc:g} Hz" if FILTERS[fo][0] else "off"} | '
                      f'{np.round(d["gain"], 3).tolist()} | {d["lag_zero_hz"]} | '
                      f'{[round(v, 2) for v in d["predicted_bandwidth_hz"]]} |')
     lines += ['', '## Isotropic bandwidth [Hz] (measured force / true force)', '',
@@ -694,11 +783,12 @@ def _report(summary: dict, idents: dict, runs: list, figures: list, cfg: StudyCo
                          f'| {" | ".join(cells)} | {ratio} | '
                          f'{by["isotropic_force"]["saturated_samples"]} |')
     lines += ['', '## Grip released (centre pose, filter on, Coulomb on)', '',
-              '| law | force command peak [N] | tool excursion [mm] | torque peak [Nm] | '
-              'saturated samples |', '|---|---|---|---|---|']
+              '| law | grip switch | force command peak [N] | tool excursion [mm] | '
+              'torque peak [Nm] | saturated samples |', '|---|---|---|---|---|---|']
     for r in runs:
         if r['condition'] == 'grip_released':
-            lines.append(f'| {r["law"]} | {r["force_command_peak_n"]:.1f} | '
+            lines.append(f'| {r["law"]} | {"on" if r.get("grip_switch") else "off"} | '
+                         f'{r["force_command_peak_n"]:.1f} | '
                          f'{r["excursion_m"] * 1000:.1f} | '
                          f'{np.round(r["torque_peak"], 2).tolist()} | {r["saturated_samples"]} |')
     lines += ['', '## Plots', ''] + [f'- {Path(f).name}' for f in figures]
@@ -706,8 +796,15 @@ def _report(summary: dict, idents: dict, runs: list, figures: list, cfg: StudyCo
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``haptic_experiment isotropic`` (module docstring)."""
-    parser = argparse.ArgumentParser(prog='haptic_experiment isotropic')
+    """``haptic_experiment isotropic`` (module docstring); ``isotropic graph``: the graph route."""
+    argv = list(argv) if argv is not None else []
+    if argv[:1] == ['graph']:
+        from hil_bridge.workbench.isotropic_graph import main as graph_main
+
+        return graph_main(argv[1:])
+    parser = argparse.ArgumentParser(prog='haptic_experiment isotropic',
+                                     epilog='haptic_experiment isotropic graph --help: the same '
+                                     'identification and metric through the ROS graph')
     parser.add_argument('--short', action='store_true', help='the short form (test suite)')
     parser.add_argument('--out', default='results/isotropic')
     parser.add_argument('--no-plots', action='store_true')
