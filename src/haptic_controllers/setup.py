@@ -13,6 +13,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         (os.path.join('share', PACKAGE), ['package.xml']),
         (os.path.join('share', PACKAGE, 'config'), sorted(glob('config/*'))),
+        (os.path.join('share', PACKAGE, 'models'), sorted(glob('models/*'))),  # isotropic_force
     ],
     install_requires=['setuptools'],
     zip_safe=True,

@@ -170,16 +170,16 @@ def save_models(path: str | Path, schedule: ModelSchedule, sample_rate: float,
 
 
 def shipped_models_dir() -> Path:
-    """Folder of the shipped models files: ``share/haptic_controllers/config`` (or sources')."""
+    """Folder of the shipped models files: ``share/haptic_controllers/models`` (or sources')."""
     try:
         from ament_index_python.packages import get_package_share_directory
 
-        path = Path(get_package_share_directory('haptic_controllers')) / 'config'
+        path = Path(get_package_share_directory('haptic_controllers')) / 'models'
         if path.is_dir():
             return path
     except (ImportError, LookupError, ValueError):
         pass
-    return Path(__file__).resolve().parents[1] / 'config'
+    return Path(__file__).resolve().parents[1] / 'models'
 
 
 def load_models(path: str | Path) -> ModelSchedule:

@@ -71,3 +71,12 @@ def test_bad_multisine_parameters(changes, match):
     values = {'model': 'multisine', 'multisine_period_samples': 200, **changes}
     with pytest.raises(VirtualEnvParameterError, match=match):
         VirtualEnvParams.from_values(values)
+
+
+def test_multisine_size_is_bounded():
+    """A period or a line count that would take long to compute is refused, with the bound."""
+    with pytest.raises(VirtualEnvParameterError, match='<= 100000'):
+        VirtualEnvParams(model='multisine', multisine_period_samples=10**7)
+    with pytest.raises(VirtualEnvParameterError, match='1 to 1000'):
+        VirtualEnvParams(model='multisine', multisine_period_samples=100000,
+                         multisine_bins=list(range(1, 1002)))

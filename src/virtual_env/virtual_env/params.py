@@ -46,6 +46,11 @@ N_AXES = 2
 # Open-closed range of the two-spring angle [deg]: at 0 deg both springs lie on the x axis.
 SPRING_ANGLE_RANGE_DEG = (0.0, 90.0)
 
+# Largest multisine period [samples] and number of lines: the period is computed once, as
+# lines x samples sines (at most 1e8: about a second), and kept.
+MAX_MULTISINE_PERIOD = 100000
+MAX_MULTISINE_LINES = 1000
+
 # Smallest accepted norm of the wall normal (it is normalised) [-].
 MIN_NORMAL_NORM = 1e-9
 
@@ -215,15 +220,17 @@ class VirtualEnvParams:
     def _check_multisine(self) -> None:
         set_ = object.__setattr__
         n = self.multisine_period_samples
-        if not (_is_number(n) and float(n) == int(n) and int(n) >= 4):
-            raise VirtualEnvParameterError('multisine_period_samples', n, 'an integer >= 4')
+        if not (_is_number(n) and float(n) == int(n) and 4 <= int(n) <= MAX_MULTISINE_PERIOD):
+            raise VirtualEnvParameterError('multisine_period_samples', n,
+                                           f'an integer >= 4 and <= {MAX_MULTISINE_PERIOD}')
         n = int(n)
         set_(self, 'multisine_period_samples', n)
         bins = self.multisine_bins
-        allowed = (f'a non-empty list of distinct integers in [1, {n // 2 + n % 2 - 1}] (DFT '
-                   'bins of one period: below half the period)')
+        allowed = (f'a list of 1 to {MAX_MULTISINE_LINES} distinct integers in '
+                   f'[1, {n // 2 + n % 2 - 1}] (DFT bins of one period: below half the period)')
         if (not isinstance(bins, Sequence | np.ndarray) or isinstance(bins, str | bytes)
-                or len(bins) == 0 or not all(_is_number(b) and float(b) == int(b) for b in bins)):
+                or not 0 < len(bins) <= MAX_MULTISINE_LINES
+                or not all(_is_number(b) and float(b) == int(b) for b in bins)):
             raise VirtualEnvParameterError('multisine_bins', bins, allowed)
         ints = tuple(int(b) for b in bins)
         if len(set(ints)) != len(ints) or min(ints) < 1 or max(ints) >= n / 2:
@@ -314,11 +321,13 @@ VIRTUAL_ENV = NodeParams('virtual_env', (
               constraint='non-zero length (it is normalised)',
               description='outward wall normal (wall -> free space), base_link [x, y]'),
     ParamSpec('multisine_bins', INTEGER_ARRAY, list(range(1, 60, 2)), minimum=1, dynamic=True,
-              constraint='distinct, below multisine_period_samples / 2',
+              constraint=f'1 to {MAX_MULTISINE_LINES} distinct values below '
+                         'multisine_period_samples / 2',
               description='multisine model: excited DFT bins of one period (f = bin '
                           'sample_rate / N; Lee et al. 2004 eq 9)'),
     ParamSpec('multisine_period_samples', INTEGER, 2000, unit='samples', minimum=4,
-              dynamic=True, description='multisine model: samples per period N'),
+              maximum=MAX_MULTISINE_PERIOD, dynamic=True,
+              description='multisine model: samples per period N'),
     ParamSpec('multisine_amplitude', DOUBLE, 0.4, unit='N', minimum=0.0, min_exclusive=True,
               dynamic=True, description='multisine model: amplitude per line at low frequency'),
     ParamSpec('multisine_corner_hz', DOUBLE, 0.0, unit='Hz', minimum=0.0, dynamic=True,
