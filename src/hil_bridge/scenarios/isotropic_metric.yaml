@@ -40,7 +40,7 @@ sweep:
   - {label: 'SISO d=[1, 1]', pose: [0.0, 1.5707963267948966], experiment: 0, law: siso_force,
      params: {virtual_env: {multisine_direction: [1.0, 1.0]},
               impedance_controller: &siso {variant: siso_force, siso_gains: [10.25, 43.65],
-                                           force_loop_lag_zero_hz: 20.0,
+                                           force_loop_lag_zero_hz: 14.0,
                                            force_loop_lag_pole_hz: 2.0}}}
   - {label: 'SISO d=[1, -1]', pose: [0.0, 1.5707963267948966], experiment: 1, law: siso_force,
      params: {virtual_env: {multisine_direction: [1.0, -1.0]}, impedance_controller: *siso}}

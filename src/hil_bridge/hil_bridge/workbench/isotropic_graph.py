@@ -173,17 +173,23 @@ def bag_record(bag: Path, params: dict[str, dict[str, Any]], arm: ArmModel | Non
     }
 
 
-def run_records(scenario: Scenario, out: Path, form: str = 'full') -> list[tuple]:
-    """Run every point of ``scenario`` in lockstep, recorded: (point, bag record, node params)."""
-    from hil_bridge.workbench.experiment import graph_params, run_scenario
+def run_records(scenario: Scenario, out: Path, form: str = 'full', run: bool = True
+                ) -> list[tuple]:
+    """Run every point of ``scenario`` in lockstep, recorded: (point, bag record, node params).
 
-    summary = run_scenario(scenario, out, form=form, progress=False, plots=False)
+    ``run=False`` reads the bags an earlier run left in ``out`` (the analysis only).
+    """
+    from hil_bridge.workbench.experiment import _slug, graph_params, run_scenario
+
+    if run:
+        run_scenario(scenario, out, form=form, progress=False, plots=False)
     points = run_points(scenario, form=form)
     arm = ArmModel()
     rows = []
-    for point, metrics in zip(points, summary['points'], strict=True):
+    for i, point in enumerate(points):
         params = graph_params(point)
-        rows.append((point, bag_record(out / metrics['bag'], params, arm), params))
+        bag = Path(out) / 'bags' / _slug(f'{i:02d}_{point.label}')
+        rows.append((point, bag_record(bag, params, arm), params))
     return rows
 
 
@@ -220,10 +226,13 @@ def _core_check(point: RunPoint, corner_hz: float) -> None:
 
 
 def identify_graph(out: Path, form: str = 'full', scenario: Scenario | str | Path = IDENTIFY,
-                   core: bool = True, log=print) -> dict[str, Any]:
-    """Identification through the graph (module docstring, step 1); writes ``models.yaml``."""
+                   core: bool = True, log=print, run: bool = True) -> dict[str, Any]:
+    """Identification through the graph (module docstring, step 1); writes ``models.yaml``.
+
+    ``run=False``: from the bags of an earlier run in ``out``.
+    """
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-    rows = run_records(sc, Path(out) / 'identify', form)
+    rows = run_records(sc, Path(out) / 'identify', form, run)
     results = []
     for pose, pair in _pairs(rows, 'pose').items():
         point, _, params = pair[0]
@@ -280,8 +289,8 @@ def _impedance_params(values: dict[str, Any]) -> ImpedanceParams:
 
 
 def metric_graph(out: Path, models_file: str | Path | None, form: str = 'full',
-                 scenario: Scenario | str | Path = METRIC, core: bool = True, log=print
-                 ) -> dict[str, Any]:
+                 scenario: Scenario | str | Path = METRIC, core: bool = True, log=print,
+                 run: bool = True) -> dict[str, Any]:
     """The isotropic bandwidth through the graph (module docstring, step 2).
 
     ``models_file``: the models the MIMO loop loads (None: the scenario's own).
@@ -290,7 +299,7 @@ def metric_graph(out: Path, models_file: str | Path | None, form: str = 'full',
     if models_file is not None:
         sc.params.setdefault('impedance_controller', {})['isotropic_model_file'] = str(
             Path(models_file).resolve())
-    rows = run_records(sc, Path(out) / 'metric', form)
+    rows = run_records(sc, Path(out) / 'metric', form, run)
     results = []
     for (law, pose), pair in _pairs(rows, 'law').items():
         point, _, params = pair[0]
@@ -376,6 +385,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--out', default='results/isotropic_graph')
     parser.add_argument('--no-core', action='store_true',
                         help='leave out the comparison with the ROS-free route')
+    parser.add_argument('--analyse', choices=('identify', 'all'), default=None,
+                        help="read the bags an earlier run left in --out instead of running: "
+                        "'identify' reruns the metric only, 'all' runs nothing")
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -385,8 +397,10 @@ def main(argv: list[str] | None = None) -> int:
         ident_sc, metric_sc = shorten(IDENTIFY, poses=centre), shorten(METRIC, poses=centre)
     else:
         ident_sc, metric_sc = load_scenario(IDENTIFY), load_scenario(METRIC)
-    ident = identify_graph(out, 'full', ident_sc, core=not args.no_core)
-    metric = metric_graph(out, ident['models_file'], 'full', metric_sc, core=not args.no_core)
+    ident = identify_graph(out, 'full', ident_sc, core=not args.no_core,
+                           run=args.analyse is None)
+    metric = metric_graph(out, ident['models_file'], 'full', metric_sc, core=not args.no_core,
+                          run=args.analyse != 'all')
     wall = time.monotonic() - t0
     (out / 'report.md').write_text(_report(ident, metric, wall))
     (out / 'metrics.json').write_text(json.dumps(_summary(ident, metric), indent=2))
