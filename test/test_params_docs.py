@@ -5,6 +5,10 @@
 - every shipped params file (config/*.yaml, config/lab/*.yaml, the scenarios' and maps' node
   parameters) names only declared parameters, with values the declaration allows, and a shipped
   value that differs from the default says why on its line;
+- a shipped params file sets no value equal to the one it would have without it (a node's own
+  file: its declared default; a lab or workstation file, loaded over the nodes' own files: the
+  shipped value), unless its line says ``default, shown`` (a value the lab must see), and names
+  its nodes ``/**/<node>`` (so that it applies in any namespace);
 - the declarations' defaults are those of the cores they feed.
 """
 
@@ -62,6 +66,11 @@ def _problems(node: str, values: dict[str, Any], where: str) -> list[str]:
     return out
 
 
+def _node_of(section: str) -> str:
+    """The node a section names: ``/**/virtual_env`` -> ``virtual_env``."""
+    return section.rsplit('/', 1)[-1]
+
+
 def _params_files() -> list[Path]:
     return sorted(ROOT.glob('src/*/config/*.yaml')) + sorted(ROOT.glob('src/*/config/lab/*.yaml'))
 
@@ -81,8 +90,8 @@ def test_shipped_params_files_name_only_declared_parameters_with_valid_values():
                     if name not in COMMON and not owners:
                         problems.append(f'{where}: no node declares {name!r}')
                     problems += [p for n in owners for p in _problems(n, {name: value}, where)]
-            elif section.lstrip('/') in DECLS:
-                problems += _problems(section.lstrip('/'), values, where)
+            elif _node_of(section) in DECLS:
+                problems += _problems(_node_of(section), values, where)
             else:
                 problems.append(f'{where}: no node {section!r}')
     assert problems == []
@@ -139,25 +148,103 @@ def _same(a: Any, b: Any) -> bool:
     return a == b
 
 
+def _lines(text: str) -> dict[tuple[str, str], str]:
+    """(section, flattened parameter name) -> the text of the line that sets it."""
+    lines = text.splitlines()
+    out: dict[tuple[str, str], str] = {}
+
+    def walk(section: str, prefix: str, node: yaml.Node) -> None:
+        for key, value in node.value:
+            name = f'{prefix}.{key.value}' if prefix else key.value
+            if isinstance(value, yaml.MappingNode):
+                walk(section, name, value)
+            else:
+                out[(section, name)] = lines[key.start_mark.line]
+
+    root = yaml.compose(text)
+    for key, body in (root.value if root is not None else []):
+        for k, v in body.value:
+            if k.value == 'ros__parameters' and isinstance(v, yaml.MappingNode):
+                walk(key.value, '', v)
+    return out
+
+
+def _settings(path: Path) -> list[tuple[str, str, Any, str]]:
+    """(section, name, value, line) of every value a params file sets."""
+    text = path.read_text()
+    data = yaml.safe_load(text) or {}
+    lines = _lines(text)
+    return [(section, name, value, lines[(section, name)])
+            for section, body in data.items()
+            for name, value in _flatten('', (body or {}).get('ros__parameters') or {}, {}).items()]
+
+
+def _comment(line: str) -> str:
+    return line.split('#', 1)[1] if '#' in line else ''
+
+
 @pytest.mark.parametrize('node', sorted(SHIPPED))
 def test_a_shipped_value_other_than_the_default_says_why(node):
     path = ROOT / SHIPPED[node]
-    text = path.read_text()
-    data = yaml.safe_load(text)
-    values = {}
-    for section in ('/**', node):
-        values.update(_flatten('', (data.get(section) or {}).get('ros__parameters') or {}, {}))
     decl = DECLS[node]
-    lines = text.splitlines()
     silent = []
-    for name, value in values.items():
+    for section, name, value, line in _settings(path):
         if name in COMMON or _same(value, decl[name].default):
             continue
-        leaf = name.rsplit('.', 1)[-1]
-        line = next((ln for ln in lines if ln.strip().startswith(f'{leaf}:')), '')
-        if '#' not in line:
-            silent.append(f'{name} = {value!r} (default {decl[name].default!r})')
+        if not _comment(line).strip():
+            silent.append(f'{section} {name} = {value!r} (default {decl[name].default!r})')
     assert silent == [], f'{path.relative_to(ROOT)}: say why on the line of {silent}'
+
+
+# Files loaded over the nodes' own (lab setups) or merged over them (the workstation's).
+OVERLAYS = sorted(ROOT.glob('src/*/config/lab/*.yaml')) + sorted(
+    ROOT.glob('src/hil_bridge/config/workstation_*.yaml'))
+SHOWN = 'default, shown'
+
+
+def _baseline(node: str, name: str, own: bool) -> Any:
+    """The value ``name`` of ``node`` has without the file: the declaration's, or the shipped."""
+    from hil_bridge.loop_nodes import shipped_params
+
+    if name == 'use_sim_time':
+        return False  # rclpy's default; no shipped file of a node sets it
+    if own or node == 'workstation':
+        return DECLS[node][name].default
+    return shipped_params(node).get(name, DECLS[node][name].default)
+
+
+@pytest.mark.parametrize('path', [ROOT / f for f in sorted(SHIPPED.values())] + OVERLAYS,
+                         ids=lambda p: str(p.relative_to(ROOT)))
+def test_a_shipped_file_sets_no_value_equal_to_its_default(path):
+    own = path.relative_to(ROOT).as_posix() in SHIPPED.values()
+    settings = _settings(path)
+    # What the file's /** section sets comes before a node's own section (the files' order).
+    setup = {name: value for section, name, value, _ in settings if section in ('/**', '**')}
+    restated = []
+    for section, name, value, line in settings:
+        if section in ('/**', '**'):
+            nodes = [n for n, d in DECLS.items() if name in d] or ['*']
+            equal = [n for n in nodes if n != '*' and _same(value, _baseline(n, name, own))]
+        else:
+            nodes = [_node_of(section)]
+            base = setup[name] if name in setup else _baseline(nodes[0], name, own)
+            equal = nodes if _same(value, base) else []
+        if name == 'use_sim_time' and section in ('/**', '**'):
+            equal = nodes = ['every node'] if _same(value, False) else []
+        # A value under /** is the setup's: it restates a default only if it does so for every
+        # node that declares it.
+        if equal and len(equal) == len(nodes) and SHOWN not in _comment(line):
+            restated.append(f'{section} {name} = {value!r} ({", ".join(equal)})')
+    assert restated == [], (f'{path.relative_to(ROOT)}: values equal to their defaults, remove '
+                            f'them (or write "{SHOWN}: <why>" on the line): {restated}')
+
+
+@pytest.mark.parametrize('path', _params_files(), ids=lambda p: str(p.relative_to(ROOT)))
+def test_shipped_files_name_their_nodes_in_any_namespace(path):
+    """``/**/node``, not a bare ``node`` (which ROS applies only to a node in no namespace)."""
+    data = yaml.safe_load(path.read_text()) or {}
+    bare = [s for s in data if s not in ('/**', '**') and not s.startswith('/**/')]
+    assert bare == [], f'{path.relative_to(ROOT)}: write /**/<node> for {bare}'
 
 
 def test_defaults_are_those_of_the_cores():

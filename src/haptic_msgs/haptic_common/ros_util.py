@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import fnmatch
 import signal
 import sys
 from collections.abc import Callable, Sequence
@@ -45,6 +46,7 @@ __all__ = [
     'joint_state_by_name',
     'joint_effort_msg',
     'load_params_file',
+    'params_section_matches',
     'stamp_to_ns',
     'ns_to_stamp',
     'set_stamp',
@@ -224,15 +226,45 @@ def _flatten(prefix: str, tree: dict[str, Any], out: dict[str, Any]) -> None:
             out[name] = value
 
 
-def load_params_file(path: str | Path, node_name: str) -> list[Parameter]:
-    """Parameters a ROS 2 params file gives ``node_name`` (sections ``/**`` then the node's own).
+def _tokens(name: str) -> list[str]:
+    return [t for t in name.split('/') if t]
 
-    The same file works with ``ros2 run ... --ros-args --params-file``; in one process the list
-    is passed as ``parameter_overrides`` to the node's constructor.
+
+def _match(pattern: list[str], name: list[str]) -> bool:
+    if not pattern:
+        return not name
+    if pattern[0] == '**':
+        return any(_match(pattern[1:], name[i:]) for i in range(len(name) + 1))
+    return bool(name) and fnmatch.fnmatchcase(name[0], pattern[0]) and _match(pattern[1:],
+                                                                               name[1:])
+
+
+def params_section_matches(section: str, node_name: str, namespace: str = '/') -> bool:
+    """True when a params file's ``section`` applies to the node ``namespace/node_name``.
+
+    As ROS 2 reads a params file: a section is a fully qualified node name, in which ``*``
+    stands for one token and ``**`` for any number of them (none too); a name without a leading
+    ``/`` is taken from the root (``haptic_device`` is ``/haptic_device``, a node in no
+    namespace). So ``/**`` applies to every node, ``/**/haptic_device`` to ``haptic_device`` in
+    any namespace, ``/arm1/haptic_device`` to it in ``/arm1`` only.
+    """
+    return _match(_tokens(section), _tokens(namespace) + [node_name])
+
+
+def load_params_file(path: str | Path, node_name: str, namespace: str = '/') -> list[Parameter]:
+    """Parameters a ROS 2 params file gives the node ``namespace/node_name``.
+
+    Every section that applies to the node (:func:`params_section_matches`: ``/**``,
+    ``/**/node_name``, ``/<namespace>/node_name``, a bare ``node_name`` in no namespace, ...)
+    in the order of the file, a later one winning, as ``ros2 run ... --ros-args --params-file``
+    reads it; in one process the list is passed as ``parameter_overrides`` to the node's
+    constructor.
     """
     data = yaml.safe_load(Path(path).read_text()) or {}
+    if not isinstance(data, dict):
+        raise ValueError(f'{path}: a params file maps node names to {{ros__parameters: ...}}')
     merged: dict[str, Any] = {}
-    for section in ('/**', '**', node_name, '/' + node_name):
-        params = (data.get(section) or {}).get('ros__parameters') or {}
-        _flatten('', params, merged)
+    for section, body in data.items():
+        if params_section_matches(str(section), node_name, namespace):
+            _flatten('', (body or {}).get('ros__parameters') or {}, merged)
     return [Parameter(name, value=value) for name, value in merged.items()]

@@ -3,18 +3,22 @@
 One table for every tool that starts the loop's nodes: the workstation, the experiments, the fault
 suites and the maps. ``LOOP_NODES`` gives name -> (package, executable, params file in the
 package's ``config/``); :func:`node_classes` the classes (imported on first use, so that reading
-the table loads no controller or simulator); :func:`shipped_params` the values the shipped params
-file gives a node.
+the table loads no controller or simulator); :func:`shipped_params` the parameters a node starts
+with from its shipped params file: the file laid over the node's declared defaults
+(:func:`declaration`, from ``<package>/params.py``), the single source of defaults. The shipped
+files set only what differs from those.
 """
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 from typing import Any
 
 from hil_bridge.errors import SignalLayerError
 
-__all__ = ['LOOP_NODES', 'LoopNodeError', 'node_classes', 'shipped_params']
+__all__ = ['LOOP_NODES', 'START_ONLY', 'LoopNodeError', 'declaration', 'node_classes',
+           'shipped_params', 'shipped_params_file', 'start_defaults']
 
 LOOP_NODES: dict[str, tuple[str, str, str]] = {
     'haptic_device': ('haptic_device_sim', 'device_node', 'device.yaml'),
@@ -26,6 +30,11 @@ LOOP_NODES: dict[str, tuple[str, str, str]] = {
     'torque_guard': ('hil_bridge', 'torque_guard_node', 'torque_guard.yaml'),
     'recorder': ('hil_bridge', 'recorder_node', 'recorder.yaml'),
 }
+
+
+# Defaults a node gives at start that cannot be known before (the recorder's output folder is
+# named after the start time): left out of :func:`shipped_params` unless the file sets them.
+START_ONLY: dict[str, tuple[str, ...]] = {'recorder': ('output',)}
 
 
 class LoopNodeError(SignalLayerError):
@@ -69,15 +78,55 @@ def _share(package: str) -> Path | None:
         return None
 
 
-def shipped_params(node: str) -> dict[str, Any]:
-    """The parameters the shipped ``config/<file>`` gives ``node`` (flattened names).
+def declaration(node: str):
+    """The parameter declaration (:class:`haptic_common.params.NodeParams`) of ``node``."""
+    from haptic_common.params_doc import declarations
 
-    Looked up in the package's installed share folder, else in the source tree.
+    _known(node)
+    return declarations()[node]
+
+
+@functools.cache
+def _start_defaults(node: str) -> tuple[tuple[str, Any], ...]:
+    if node == 'haptic_device':
+        from haptic_device_sim.arm import ArmModel
+
+        arm = ArmModel(None)  # as DeviceNode: the shipped URDF's
+        return (('motor.torque_limits', tuple(float(v) for v in arm.torque_limits)),
+                ('arm.link_lengths', tuple(arm.link_lengths)),
+                ('arm.link_masses', tuple(arm.link_masses)))
+    if node == 'udp_rig':
+        from haptic_device_sim.arm import urdf_torque_limits
+
+        return (('motor.torque_limits', tuple(float(x) for x in urdf_torque_limits())),)
+    if node == 'torque_guard':
+        from hil_bridge.torque_guard import default_torque_limits
+
+        return (('torque_limits', tuple(float(x) for x in default_torque_limits())),)
+    return ()
+
+
+def start_defaults(node: str) -> dict[str, Any]:
+    """Defaults ``node`` computes at start in place of its declaration's, computed as it does.
+
+    The URDF's values: ``haptic_device`` its ``motor.torque_limits``, ``arm.link_lengths`` and
+    ``arm.link_masses`` (``ArmModel(None)``, the shipped URDF), ``udp_rig`` its
+    ``motor.torque_limits`` (``haptic_device_sim.arm.urdf_torque_limits()``), ``torque_guard`` its
+    ``torque_limits`` (``hil_bridge.torque_guard.default_torque_limits()``). Not here: the
+    recorder's ``output``, named after the start time (:data:`START_ONLY`).
     """
-    from haptic_common.ros_util import load_params_file
+    _known(node)
+    return {name: list(value) for name, value in _start_defaults(node)}
 
+
+def _known(node: str) -> None:
     if node not in LOOP_NODES:
         raise LoopNodeError(f'unknown node {node!r}; known: {sorted(LOOP_NODES)}')
+
+
+def shipped_params_file(node: str) -> Path:
+    """The shipped params file of ``node`` (its package's installed share folder, else source)."""
+    _known(node)
     package, _, filename = LOOP_NODES[node]
     share = _share(package)
     candidates = ([share / 'config' / filename] if share else []) + [
@@ -85,5 +134,28 @@ def shipped_params(node: str) -> dict[str, Any]:
     ]
     for path in candidates:
         if path.is_file():
-            return {p.name: p.value for p in load_params_file(path, node)}
+            return path
     raise LoopNodeError(f'cannot find config/{filename} of {package}')
+
+
+def shipped_params(node: str, namespace: str = '/') -> dict[str, Any]:
+    """Every parameter ``node`` starts with from its shipped params file (flattened names).
+
+    The declaration's defaults, with the start-time ones made explicit (:func:`start_defaults`:
+    the URDF's torque limits, link lengths and masses, computed as the node computes them), and
+    over them every value the file's sections for ``namespace/node`` set
+    (:func:`haptic_common.ros_util.load_params_file`). Left out: parameters declared without a
+    value (unset optional arrays such as ``operator.waypoints``) and the :data:`START_ONLY` ones
+    (the recorder's ``output``, a folder named after the start time) unless the file sets them.
+    ``use_sim_time`` is not included (rclpy's, not the declaration's).
+
+    A caller gets a new dict each time; what it changes is its own.
+    """
+    from haptic_common.ros_util import load_params_file
+
+    path = shipped_params_file(node)
+    values = {name: value for name, value in declaration(node).defaults().items()
+              if value is not None and name not in START_ONLY.get(node, ())}
+    values.update(start_defaults(node))
+    values.update({p.name: p.value for p in load_params_file(path, node, namespace)})
+    return {name: list(v) if isinstance(v, list | tuple) else v for name, v in values.items()}

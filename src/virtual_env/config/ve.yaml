@@ -1,22 +1,13 @@
 # virtual_env (executable ve_node): M-B-K environment, two-spring mass and virtual wall.
-# Values of Wen's thesis: M-B-K of section 5.4.3 (K = 200 N/m, M = 2 kg, B = 40 N s/m critically
-# damped: B = 2 sqrt(K M)), two springs of section 5.3.1 (458 N/m, 0.10 m, 60 deg).
-# Per-axis values: a number or [x, y] (base_link). See the package README.
-/**:
+#   ros2 run virtual_env ve_node --ros-args --params-file ve.yaml
+# The defaults are the declaration's (virtual_env/params.py; table in the package README): a unit
+# mass, no damping or stiffness, the two springs of Wen's thesis section 5.3.1 (458 N/m, 0.10 m,
+# 60 deg) and a 2000 N/m wall. This file sets only what differs from them, each value saying why.
+# /**/virtual_env: applies in any namespace (-r __ns:=/arm1).
+/**/virtual_env:
   ros__parameters:
-    sample_rate: 1000.0          # [Hz], 50..10000
-virtual_env:
-  ros__parameters:
-    model: mbk                   # mbk | two_spring | wall (switchable at runtime)
-    M: 2.0                       # [kg] virtual object mass, > 0
-    B: 40.0                      # [N s/m] mbk damping (and damping of the two-spring block)
-    K: 200.0                     # [N/m] mbk stiffness
-    # x0 [m] [x, y] is left at its default [], the tool position at the first sample
-    spring_K: 458.0              # [N/m] each spring
-    spring_rest_length: 0.10     # [m]
-    spring_angle_deg: 60.0       # [deg] each spring to the x axis, +- this angle
-    wall_position: [0.30, 0.0]   # [m] a point of the wall surface
-    wall_normal: [-1.0, 0.0]     # outward normal (wall -> free space)
-    wall_K: 2000.0               # [N/m]
-    wall_B: 0.0                  # [N s/m] Colgate's discrete damper
-    wall_velocity_cutoff_hz: 0.0 # [Hz] low-pass of the damper's velocity, 0 = backward difference
+    # The M-B-K environment of Wen's thesis section 5.4.3: K = 200 N/m, M = 2 kg, critically
+    # damped B = 2 sqrt(K M) = 40 N s/m.
+    M: 2.0                       # [kg] the thesis' virtual object mass (section 5.4.3)
+    B: 40.0                      # [N s/m] critical damping 2 sqrt(K M) (section 5.4.3)
+    K: 200.0                     # [N/m] the thesis' stiffness (section 5.4.3)
