@@ -318,13 +318,13 @@ def bench_workstation(case: str, sample_rate: float, seconds: float) -> dict:
     data = yaml.safe_load((ROOT / 'src' / 'hil_bridge' / 'config' /
                            'workstation_realtime.yaml').read_text())
     data['/**']['ros__parameters']['sample_rate'] = float(sample_rate)
-    dev = data['haptic_device']['ros__parameters']
+    dev = data['/**/haptic_device']['ros__parameters']
     dev['autostart'] = False
     dev['command_timeout'] = 10.0 / sample_rate
     if case == 'model_based_mbk':
-        data['virtual_env']['ros__parameters'] = {'model': 'mbk', 'K': 200.0, 'B': 40.0,
-                                                  'M': 2.0}
-        data['impedance_controller']['ros__parameters'] = {'variant': 'model_based'}
+        data['/**/virtual_env']['ros__parameters'] = {'model': 'mbk', 'K': 200.0, 'B': 40.0,
+                                                      'M': 2.0}
+        data['/**/impedance_controller'] = {'ros__parameters': {'variant': 'model_based'}}
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / 'workstation.yaml'
         path.write_text(yaml.safe_dump(data))

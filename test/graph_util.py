@@ -15,32 +15,28 @@ from types import ModuleType
 from rclpy.parameter import Parameter
 
 from haptic_common.lockstep import LockstepGraph
-from haptic_common.ros_util import load_params_file
 from haptic_controllers.impedance_node import ImpedanceNode
 from haptic_device_sim.device_node import DeviceNode
 from hil_bridge.force_sensor_node import ForceSensorNode
+from hil_bridge.loop_nodes import shipped_params
 from hil_bridge.torque_guard_node import TorqueGuardNode
 from hil_bridge.workbench.experiment import IN_PROCESS_COMMAND_TIMEOUT_S
 from virtual_env.ve_node import VirtualEnvNode
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = Path(__file__).resolve().parent / 'data'
-CONFIG = {
-    'haptic_device': ROOT / 'src/haptic_device_sim/config/device.yaml',
-    'force_sensor': ROOT / 'src/hil_bridge/config/force_sensor.yaml',
-    'torque_guard': ROOT / 'src/hil_bridge/config/torque_guard.yaml',
-    'virtual_env': ROOT / 'src/virtual_env/config/ve.yaml',
-    'impedance_controller': ROOT / 'src/haptic_controllers/config/impedance.yaml',
-}
 
 
 def params(node, extra=None, sim_time=True):
     """The node's shipped parameters, ``use_sim_time`` (not for the device), then ``extra``.
 
+    The shipped parameters are :func:`hil_bridge.loop_nodes.shipped_params` (the shipped file
+    over the declared defaults: every value the node starts with), as the experiments pass them.
     The device waits for a lockstep command as long as the experiments' in-process runs do
     (a loaded machine must not turn a slow answer into a missed command); ``extra`` may set it.
     """
-    out = load_params_file(CONFIG[node], node)
+    out = [Parameter(k, value=v) for k, v in shipped_params(node).items()
+           if not (isinstance(v, list) and not v)]  # an empty array: the declared default
     if node == 'haptic_device':
         out.append(Parameter('command_timeout', value=IN_PROCESS_COMMAND_TIMEOUT_S))
     if sim_time:

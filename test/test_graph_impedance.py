@@ -128,7 +128,7 @@ def error_budget(arm, q, noise_std_n, n_avg, truth):
     """
     dev = {p.name: p.value for p in params('haptic_device', sim_time=False)}
     tau_c = np.array(dev['friction.coulomb'])
-    dac_lsb = 2 * np.array(dev.get('motor.torque_limits', arm.torque_limits)) / 2 ** dev[
+    dac_lsb = 2 * np.array(dev['motor.torque_limits']) / 2 ** dev[
         'motor.dac_bits']
     jinv_t = np.abs(np.linalg.inv(arm.jacobian(q)).T)
     gain_v_per_n = np.array(dev['force_sensor.gain_v_per_lb']) / 4.4482216152605

@@ -131,7 +131,7 @@ def test_realtime_workstation_answers_every_published_sample_and_counts_add_up()
 def test_executable_runs_and_ends_with_zero_torque_acknowledged(tmp_path, sig):
     (exe,) = installed('hil_bridge', 'workstation', on_missing=pytest.skip)
     data = yaml.safe_load((CONFIG / 'workstation_realtime.yaml').read_text())
-    data['haptic_device']['ros__parameters'].update(clock_mode='lockstep', autostart=False)
+    data['/**/haptic_device']['ros__parameters'].update(clock_mode='lockstep', autostart=False)
     data['/**']['ros__parameters']['use_sim_time'] = True
     params = tmp_path / 'workstation.yaml'
     params.write_text(yaml.safe_dump(data))

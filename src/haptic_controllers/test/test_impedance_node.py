@@ -9,9 +9,11 @@ from haptic_msgs.msg import ControllerState, VirtualEnvState
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
-from haptic_common.ros_util import load_params_file, ns_to_stamp, stamp_to_ns
+from haptic_common.params import plain
+from haptic_common.ros_util import load_params_file, ns_to_stamp, params_file_values, stamp_to_ns
 from haptic_common.testing import NodeHarness
 from haptic_controllers.impedance_node import ImpedanceNode
+from haptic_controllers.params import IMPEDANCE
 from haptic_device_sim.arm import ArmModel
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'impedance.yaml'
@@ -135,7 +137,7 @@ def test_model_based_uses_ve_state_and_sensor(h, arm):
     cmd, st = h.sample(1, xdd=xdd, sensor=f_m)
     q, dq = np.array(Q), np.array(DQ)
     ddq = np.linalg.solve(arm.jacobian(q), xdd - arm.jacobian_dot_times_qdot(q, dq))
-    cfg = {p.name: p.value for p in load_params_file(CONFIG, 'impedance_controller')}
+    cfg = params_file_values(CONFIG, IMPEDANCE)  # the shipped file over the declared defaults
     friction = np.array(cfg['viscous_friction']) * dq + np.array(cfg['coulomb_friction']) * (
         np.tanh(dq / cfg['coulomb_velocity']))
     ref = (arm.mass_matrix(q) @ ddq + arm.nonlinear_effects(q, dq) + arm.jacobian(q).T @ f_m
@@ -196,8 +198,9 @@ def test_variant_change_resets_the_acceleration_estimate(h, arm):
 
 
 def test_shipped_config_loads_and_declares_every_parameter():
-    names = {p.name for p in load_params_file(CONFIG, 'impedance_controller')}
+    values = params_file_values(CONFIG, IMPEDANCE)
     with Harness() as harness:
         declared = set(harness.node._parameters)
-        assert names <= declared, names - declared
+        assert set(values) <= declared, set(values) - declared
+        assert {n: plain(harness.node.get_parameter(n).value) for n in values} == values
         assert harness.node.get_parameter('variant').value == 'open_loop'

@@ -47,6 +47,7 @@ __all__ = [
     'joint_effort_msg',
     'load_params_file',
     'params_section_matches',
+    'params_file_values',
     'stamp_to_ns',
     'ns_to_stamp',
     'set_stamp',
@@ -268,3 +269,33 @@ def load_params_file(path: str | Path, node_name: str, namespace: str = '/') -> 
         if params_section_matches(str(section), node_name, namespace):
             _flatten('', (body or {}).get('ros__parameters') or {}, merged)
     return [Parameter(name, value=value) for name, value in merged.items()]
+
+
+def params_file_values(
+    path: str | Path,
+    declaration: Any,
+    namespace: str = '/',
+    *,
+    node_name: str | None = None,
+    defaults: dict[str, Any] | None = None,
+    leave_out: Sequence[str] = (),
+) -> dict[str, Any]:
+    """Every parameter a node starts with from the params file ``path`` (flattened names).
+
+    The overlay of the file on the node's declared defaults, the single source of them:
+    ``declaration`` (a :class:`haptic_common.params.NodeParams`) gives every default, ``defaults``
+    replaces those the node computes at start (as ``NodeParameters(defaults=...)`` does), and
+    every value of the file's sections for ``namespace/node_name`` (:func:`load_params_file`;
+    ``node_name`` defaults to the declaration's node) is laid over them. Left out: parameters
+    declared without a value (unset) and ``leave_out`` unless the file sets them. Lists are new
+    lists: the caller may change them.
+    """
+    name = node_name or declaration.node
+    unknown = sorted(set(defaults or {}) - set(declaration.names()))
+    if unknown:
+        raise KeyError(f'{declaration.node}: defaults for undeclared parameters {unknown}')
+    values = {n: v for n, v in declaration.defaults().items()
+              if v is not None and n not in leave_out}
+    values.update(defaults or {})
+    values.update({p.name: p.value for p in load_params_file(path, name, namespace)})
+    return {n: list(v) if isinstance(v, list | tuple) else v for n, v in values.items()}

@@ -144,18 +144,14 @@ def shipped_params(node: str, namespace: str = '/') -> dict[str, Any]:
     The declaration's defaults, with the start-time ones made explicit (:func:`start_defaults`:
     the URDF's torque limits, link lengths and masses, computed as the node computes them), and
     over them every value the file's sections for ``namespace/node`` set
-    (:func:`haptic_common.ros_util.load_params_file`). Left out: parameters declared without a
+    (:func:`haptic_common.ros_util.params_file_values`). Left out: parameters declared without a
     value (unset optional arrays such as ``operator.waypoints``) and the :data:`START_ONLY` ones
     (the recorder's ``output``, a folder named after the start time) unless the file sets them.
     ``use_sim_time`` is not included (rclpy's, not the declaration's).
 
     A caller gets a new dict each time; what it changes is its own.
     """
-    from haptic_common.ros_util import load_params_file
+    from haptic_common.ros_util import params_file_values
 
-    path = shipped_params_file(node)
-    values = {name: value for name, value in declaration(node).defaults().items()
-              if value is not None and name not in START_ONLY.get(node, ())}
-    values.update(start_defaults(node))
-    values.update({p.name: p.value for p in load_params_file(path, node, namespace)})
-    return {name: list(v) if isinstance(v, list | tuple) else v for name, v in values.items()}
+    return params_file_values(shipped_params_file(node), declaration(node), namespace,
+                              defaults=start_defaults(node), leave_out=START_ONLY.get(node, ()))

@@ -319,22 +319,22 @@ class SimTarget:
 
 
 def device_config_from_params_file(path: str | None, node_name: str = 'haptic_device'):
-    """DeviceConfig of a device params file (the parameters device_node would be given)."""
-    from haptic_common.ros_util import load_params_file
-    from haptic_device_sim.device import DeviceConfig
-    from haptic_device_sim.params import FIELDS  # parameter name -> DeviceConfig field
+    """DeviceConfig and sample rate of a device params file (what device_node would be given).
 
-    config = DeviceConfig()
+    The file over the device's declared defaults (:data:`haptic_device_sim.params.DEVICE`, the
+    torque limits the shipped URDF's, as the node's); no file: the defaults alone.
+    """
+    from haptic_common.ros_util import params_file_values
+    from haptic_device_sim.device import DeviceConfig
+    from haptic_device_sim.params import DEVICE, FIELDS  # parameter name -> DeviceConfig field
+
     if not path:
-        return config, 1000.0
-    fields, sample_rate = {}, 1000.0
-    for p in load_params_file(path, node_name):
-        if p.name == 'sample_rate':
-            sample_rate = float(p.value)
-        elif p.name in FIELDS:
-            value = p.value
-            fields[FIELDS[p.name]] = tuple(value) if isinstance(value, list) else value
-    return DeviceConfig(**{**config.__dict__, **fields}), sample_rate
+        values = {n: v for n, v in DEVICE.defaults().items() if v is not None}
+    else:
+        values = params_file_values(path, DEVICE, node_name=node_name)
+    fields = {FIELDS[name]: tuple(value) if isinstance(value, list) else value
+              for name, value in values.items() if name in FIELDS}
+    return DeviceConfig(**{**DeviceConfig().__dict__, **fields}), float(values['sample_rate'])
 
 
 def _parse(argv: Sequence[str]) -> argparse.Namespace:

@@ -43,8 +43,6 @@ __all__ = [
     'three_errors',
 ]
 
-# Thesis cut-off of the acceleration estimate [Hz] (Wen, thesis, section 4.6).
-DEFAULT_ACC_CUTOFF_HZ = 20.0
 # Largest fraction of the sample rate a Butterworth cut-off may take here.
 MAX_CUTOFF_FRACTION = 0.45
 
@@ -142,12 +140,19 @@ def chapter5_metrics(point, rec, common: np.ndarray, series: dict, params: dict
     if np.sum(moving) < 10:
         return out, extra
     ve = params['virtual_env']
-    M = _scalar(ve.get('M'), 0.0)
-    ctrl = params.get(f'{point.controller}_controller', {})
-    cutoff = float(ctrl.get('acceleration_cutoff_hz', DEFAULT_ACC_CUTOFF_HZ) or
-                   DEFAULT_ACC_CUTOFF_HZ)
+    M = _scalar(ve['M'])
+    ctrl = params[f'{point.controller}_controller']
+    # The rig's acceleration estimate: filtered as the impedance controller filters its own; the
+    # admittance controller estimates none, so the thesis' filter then (the impedance defaults).
+    if point.controller == 'impedance':
+        cutoff = float(ctrl['acceleration_cutoff_hz'])
+        order = int(ctrl['acceleration_filter_order'])
+    else:
+        from haptic_controllers.params import IMPEDANCE  # loads the arm: imported when needed
+
+        cutoff = float(IMPEDANCE['acceleration_cutoff_hz'].default)  # thesis 4.6: 20 Hz
+        order = int(IMPEDANCE['acceleration_filter_order'].default)
     cutoff = min(cutoff, MAX_CUTOFF_FRACTION * point.sample_rate)
-    order = int(ctrl.get('acceleration_filter_order', 2) or 2)
     arm = ArmModel()
     ij = np.clip(np.searchsorted(joints['stamp'], common), 0, len(joints['stamp']) - 1)
     jt = joints['t']
@@ -164,8 +169,7 @@ def chapter5_metrics(point, rec, common: np.ndarray, series: dict, params: dict
     except AnalysisError:
         return out, extra
     out['acc_estimate_cutoff_hz'] = cutoff
-    variant = ctrl.get('variant')
-    if point.controller != 'impedance' or variant != 'model_based' or M <= 0.0:
+    if point.controller != 'impedance' or ctrl['variant'] != 'model_based' or M <= 0.0:
         return out, extra
     # --- the linear model of the model-based law ---
     truth = rec['/device/ground_truth']
@@ -186,17 +190,17 @@ def chapter5_metrics(point, rec, common: np.ndarray, series: dict, params: dict
     residual = tau_f + comp
     d = np.array([np.linalg.solve(arm.jacobian(qk).T, rk) for qk, rk in zip(q, residual,
                                                                          strict=True)])
-    fs = params.get('force_sensor', {})
-    f_cut = float(fs.get('cutoff_hz', 20.0))
-    f_order = int(fs.get('filter_order', 2))
+    fs = params['force_sensor']
+    f_cut = float(fs['cutoff_hz'])
+    f_order = int(fs['filter_order'])
     if f_order > 0 and f_cut >= 0.5 * point.sample_rate:
         return out, extra
-    B = _scalar(ve.get('B'), 0.0)
-    K = _scalar(ve.get('K'), 0.0)
-    x0 = ve.get('x0') or None
+    B = _scalar(ve['B'])
+    K = _scalar(ve['K'])
+    x0 = ve['x0'] or None
     x0 = np.asarray(x0, dtype=float) if x0 is not None and len(x0) == 2 else None
     # the VE's spring rest x0: its parameter, else the tool's first position
-    g_cut = float(ctrl.get('desired_acceleration_cutoff_hz', 0.0) or 0.0)
+    g_cut = float(ctrl['desired_acceleration_cutoff_hz'])
     kwargs = dict(M=M, B=B, K=K, cutoff_hz=f_cut if f_order else 0.0,
                   sample_rate=point.sample_rate, order=f_order, x0=x0, desired_cutoff_hz=g_cut,
                   desired_order=order)

@@ -111,9 +111,12 @@ PROCESS_STABLE_S = 3.0
 # --- parameters ----------------------------------------------------------------------------------
 
 def _ve_force(ve: dict[str, Any], x: np.ndarray) -> np.ndarray:
-    """Static force of the VE at ``x`` (two-spring or M-B-K), for the hand's aim point [N]."""
-    model = ve.get('model', 'mbk')
-    x0 = np.asarray(ve.get('x0') or [], dtype=float)
+    """Static force of the VE at ``x`` (two-spring or M-B-K), for the hand's aim point [N].
+
+    ``ve``: every parameter of the VE (:func:`graph_params`: its shipped ones, the scenario's).
+    """
+    model = ve['model']
+    x0 = np.asarray(ve['x0'], dtype=float)
     if model == 'two_spring':
         from virtual_env.models import TwoSpring
 
@@ -130,7 +133,11 @@ IN_PROCESS_COMMAND_TIMEOUT_S = 60.0
 
 
 def graph_params(point: RunPoint, realtime: bool = False) -> dict[str, dict[str, Any]]:
-    """Parameters of every node of a run point: shipped config, scenario, operator, sample rate."""
+    """Parameters of every node of a run point: shipped config, scenario, operator, sample rate.
+
+    Every node's full set: :func:`hil_bridge.loop_nodes.shipped_params` (the shipped file over
+    the declared defaults), then the point's values; the analysis reads them from here.
+    """
     from haptic_device_sim.arm import ArmModel
 
     nodes = ['haptic_device', 'force_sensor', 'virtual_env',
@@ -148,7 +155,7 @@ def graph_params(point: RunPoint, realtime: bool = False) -> dict[str, dict[str,
     device['clock_mode'] = 'realtime' if realtime else 'lockstep'
     op = point.operator
     arm = ArmModel()
-    k_h = float(device.get('operator.k_h', 300.0))
+    k_h = float(device['operator.k_h'])
     if op['profile'] == 'hold':
         points = np.asarray(op['points'], dtype=float)
         aims = []
@@ -480,7 +487,7 @@ def analyse_point(point: RunPoint, bag: Path, params: dict[str, dict[str, Any]]
     ve_params = params['virtual_env']
     f_theory = f_ve.copy()
     if point.theory == 'mbk':
-        f_theory = f_ve - np.asarray(ve_params.get('M', 0.0), dtype=float) * a
+        f_theory = f_ve - np.asarray(ve_params['M'], dtype=float) * a
     series = {'t': t, 'x': x, 'v': v, 'a': a, 'f_meas': f_meas, 'f_theory': f_theory,
               'f_true': f_int}
     metrics: dict[str, Any] = {'label': point.label, 'sample_rate': point.sample_rate,

@@ -190,7 +190,8 @@ def _lags(cfg: StudyConfig, freqs: np.ndarray, filter_order: int, device: dict) 
     bw = np.asarray(device.get('motor_bandwidth_hz', DeviceConfig.motor_bandwidth_hz), float)
     return known_lags(freqs, cfg.sample_rate, motor_bandwidth_hz=float(np.mean(bw)), hold=True,
                       filter_order=filter_order, filter_cutoff_hz=20.0,
-                      delay_samples=int(device.get('command_delay_steps', 0)))
+                      delay_samples=int(device.get('command_delay_steps',
+                                                        DeviceConfig.command_delay_steps)))
 
 
 def true_models(q, device: dict) -> dict[str, ImpedanceModel]:

@@ -304,7 +304,7 @@ def point_task(sc: MapScenario, setup: dict[str, Any], x: float, y: float) -> di
     params = copy.deepcopy(setup['params'])
     device = params['haptic_device']
     arm = ArmModel()
-    q0 = np.asarray(device.get('initial_position', [0.0, math.pi / 2]), dtype=float)
+    q0 = np.asarray(device['initial_position'], dtype=float)
     x0 = arm.forward_kinematics(q0)
     jinv = np.linalg.inv(arm.jacobian(q0))
     exc = sc.excitation
@@ -552,6 +552,7 @@ def run_tasks(tasks: list[dict[str, Any]], workers: int | None = None,
 
 
 def _device_params(params: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """The device's every parameter (:func:`condition_setup`: shipped, then the map's)."""
     return params['haptic_device']
 
 
@@ -561,17 +562,17 @@ def analytic_wall(sc: MapScenario, setup: dict[str, Any]):
     from hil_bridge.workbench.boundaries import LinearWallLoop, device_along_normal
 
     dev_p = _device_params(setup['params'])
-    q0 = dev_p.get('initial_position', [0.0, math.pi / 2])
-    grip = bool(dev_p.get('operator.grip', True))
+    q0 = dev_p['initial_position']
+    grip = bool(dev_p['operator.grip'])
     dev = device_along_normal(
-        ArmModel(), q0, sc.excitation['normal'], dev_p.get('friction.viscous', [0.05, 0.005]),
-        float(dev_p.get('operator.m_h', 1.0)), float(dev_p.get('operator.b_h', 10.0)),
-        float(dev_p.get('operator.k_h', 300.0)), grip)
-    bw = np.asarray(dev_p.get('motor.bandwidth_hz', [200.0, 200.0]), dtype=float)
+        ArmModel(), q0, sc.excitation['normal'], dev_p['friction.viscous'],
+        float(dev_p['operator.m_h']), float(dev_p['operator.b_h']),
+        float(dev_p['operator.k_h']), grip)
+    bw = np.asarray(dev_p['motor.bandwidth_hz'], dtype=float)
     ve = setup['params']['virtual_env']
     loop = LinearWallLoop.from_device(
-        dev, 1.0 / setup['sample_rate'], int(dev_p.get('command_delay_steps', 0)),
-        float(np.min(bw)), float(ve.get('wall_velocity_cutoff_hz', 0.0) or 0.0))
+        dev, 1.0 / setup['sample_rate'], int(dev_p['command_delay_steps']),
+        float(np.min(bw)), float(ve['wall_velocity_cutoff_hz']))
     return dev, loop
 
 
@@ -584,19 +585,17 @@ def analytic_admittance(sc: MapScenario, setup: dict[str, Any]):
 
     dev_p = _device_params(setup['params'])
     ctrl = setup['params']['admittance_controller']
-    dev = device_along_normal(ArmModel(), dev_p.get('initial_position', [0.0, math.pi / 2]),
-                              sc.excitation['direction'],
-                              dev_p.get('friction.viscous', [0.05, 0.005]))
+    dev = device_along_normal(ArmModel(), dev_p['initial_position'],
+                              sc.excitation['direction'], dev_p['friction.viscous'])
     axis = int(np.argmax(np.abs(np.asarray(sc.excitation['direction'], dtype=float))))
     fields = ('m_v', 'b_v', 'k_v', 'k_p', 'k_i', 'k_d', 'tau_d', 'G_f', 'mu_ff', 'beta_ff',
               'filter_order', 'cutoff_hz', 'mu_c', 'tau_c', 'k_a')
     values = {}
     for f in fields:
-        if f in ctrl:
-            v = ctrl[f]
-            values[f] = v[axis] if isinstance(v, (list, tuple)) else v
+        v = ctrl[f]
+        values[f] = v[axis] if isinstance(v, (list, tuple)) else v
     params = AdmittanceParams(**values)
-    m_ps = ctrl.get('model.m_ps', [0.0, 0.0])
+    m_ps = ctrl['model.m_ps']
     m_ps = float(m_ps[axis] if isinstance(m_ps, (list, tuple)) else m_ps)
     plant = SingleDofPlant(dev.m_projected, m_ps, dev.b_projected)
     T = 1.0 / setup['sample_rate']
@@ -685,7 +684,7 @@ def analyse_condition(sc: MapScenario, setup: dict[str, Any], xs: np.ndarray, ys
         out['_exact_rows'] = (ys, k_exact)
     else:
         dev, plant, y_a, T = analytic_admittance(sc, setup)
-        m_h = float(_device_params(setup['params']).get('operator.m_h', 1.0))
+        m_h = float(_device_params(setup['params'])['operator.m_h'])
         pm = np.array([[ez_phase_margin(y_a, T, m_h, y, x) for x in xs] for y in ys])
         exact = pm > 0.0
         for r in results:
