@@ -22,7 +22,7 @@
     initial_position: [0.024188903425862218, 0.6075270660048505]   # [rad]; tool at (0.35, 0.10) m
     operator:
       k_h: 2000.0                    # [N/m] a firm grip, as in the static holds
-      b_h: 150.0                     # [N s/m]
+      b_h: 150.0                     # [N s/m] the damping of that grip, as in the static holds
       profile: sinusoid              # the hand moves about the working point
 /**/virtual_env:
   ros__parameters:

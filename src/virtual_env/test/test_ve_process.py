@@ -2,7 +2,8 @@
 
 Runs ``<prefix>/lib/virtual_env/ve_node --ros-args --params-file share/virtual_env/config/ve.yaml``
 in its own process, checks one impedance output against the file's M-B-K values, and that SIGINT
-ends it cleanly.
+ends it cleanly; also under a namespace (``-r __ns:=/arm1``), where the file's ``/**/virtual_env``
+section must still apply (a bare ``virtual_env:`` one would not: the node would run with K = 0).
 """
 
 import signal
@@ -28,12 +29,15 @@ def _joint_state(k, x):
     return js
 
 
-def test_installed_executable_with_its_params_file():
+@pytest.mark.parametrize('namespace', [None, '/arm1'])
+def test_installed_executable_with_its_params_file(namespace):
     exe, config = installed('virtual_env', 've_node', 'config/ve.yaml', on_missing=pytest.skip)
-    with RosProcess(exe, params_file=config) as proc:
-        with NodeHarness(io_name='ve_process_probe') as h:
-            pub = h.publisher(JointState, '/joint_states')
-            received = h.record(WrenchStamped, '/virtual_env/wrench')
+    ros_args = ['-r', f'__ns:={namespace}'] if namespace else []
+    ns = {'namespace': namespace} if namespace else {}
+    with RosProcess(exe, params_file=config, ros_args=ros_args) as proc:
+        with NodeHarness(io_name='ve_process_probe', **ns) as h:
+            pub = h.publisher(JointState, 'joint_states')  # relative: in the namespace
+            received = h.record(WrenchStamped, 'virtual_env/wrench')
             h.spin_until(lambda: h.matched(pub, received), timeout=START_TIMEOUT_S,
                          message='ve_node did not come up', process=proc)
             pub.publish(_joint_state(1, (0.31, 0.08)))   # x0 = the first tool position

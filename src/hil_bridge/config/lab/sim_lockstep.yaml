@@ -12,4 +12,4 @@
     use_sim_time: true           # the device's /clock
 /**/haptic_device:
   ros__parameters:
-    use_sim_time: false          # the device owns the clock (node-specific: not overridden by -p)
+    use_sim_time: false          # the device owns the clock (after /** in this file: it wins)

@@ -12,6 +12,6 @@
     use_sim_time: true           # the target's time, on /clock
 /**/udp_rig:
   ros__parameters:
-    use_sim_time: false          # udp_rig owns the clock (node-specific)
+    use_sim_time: false          # udp_rig owns the clock (after /** in this file: it wins)
     target_address: 127.0.0.1    # default, shown: the I/O target, change it for a rig
     target_port: 47800           # default, shown: the I/O target's port

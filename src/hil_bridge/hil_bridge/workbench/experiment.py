@@ -64,6 +64,7 @@ from hil_bridge.workbench.scenario import (
 __all__ = [
     'DEMO_SCENARIOS',
     'analyse_point',
+    'check_namespace',
     'graph_params',
     'main',
     'run_point',
@@ -229,10 +230,12 @@ def _recorder_params(bag: Path, realtime: bool) -> dict[str, Any]:
 
 
 def run_in_process(point: RunPoint, bag: Path, realtime: bool = False,
-                   progress: Progress | None = None, record: bool = True) -> dict[str, Any]:
+                   progress: Progress | None = None, record: bool = True,
+                   namespace: str | None = None) -> dict[str, Any]:
     """Run one point with every node in this process (lockstep unless ``realtime``).
 
     ``record=False`` leaves the recorder out (benchmarks only: nothing to analyse then).
+    ``namespace``: every node in it (``/arm1/joint_states``; the bag's topics too).
     """
     from haptic_common.isolation import isolated_context
     from haptic_common.lockstep import LockstepGraph
@@ -248,17 +251,19 @@ def run_in_process(point: RunPoint, bag: Path, realtime: bool = False,
     nodes = []
     wall0 = time.monotonic()
     info: dict[str, Any] = {}
+    ns = {} if namespace is None else {'namespace': namespace}
     # Discovery off: the graph hears no other graph on this machine (a concurrent experiment,
     # a test run, a lab graph), whatever their domain.
     with isolated_context() as ctx:
         try:
             for name, values in params.items():
-                nodes.append(classes[name](context=ctx, parameter_overrides=_overrides(values)))
+                nodes.append(classes[name](context=ctx, parameter_overrides=_overrides(values),
+                                           **ns))
             recorder = nodes[-1] if record else None
             device = nodes[0]
             with LockstepGraph(nodes, context=ctx) as graph:
                 graph.wait_for_matched(timeout=30.0)
-                names = ['/' + n for n in params]
+                names = [n.get_fully_qualified_name() for n in nodes]
                 deadline = time.monotonic() + 10.0
                 while (recorder is not None and not recorder.snapshot_complete(names)
                        and time.monotonic() < deadline):
@@ -449,12 +454,43 @@ def _wait_graph(node, executor, procs, workdir: Path) -> None:
 
 
 def run_point(point: RunPoint, bag: Path, processes: bool = False, realtime: bool = False,
-              progress: Progress | None = None) -> dict[str, Any]:
-    """Run one point, in process or as processes; returns run information (wall time, counts)."""
+              progress: Progress | None = None, namespace: str | None = None) -> dict[str, Any]:
+    """Run one point, in process or as processes; returns run information (wall time, counts).
+
+    ``namespace``: in-process runs only (:func:`run_in_process`).
+    """
     bag.parent.mkdir(parents=True, exist_ok=True)
     if processes:
+        if namespace is not None:
+            raise ScenarioError('a namespace is for in-process runs; --processes runs lease a '
+                                'ROS domain of their own instead')
         return run_processes(point, bag, realtime, progress)
-    return run_in_process(point, bag, realtime, progress)
+    return run_in_process(point, bag, realtime, progress, namespace=namespace)
+
+
+def check_namespace(namespace: str | None) -> str | None:
+    """``namespace`` as a node takes it (``arm1`` -> ``/arm1``), or a ScenarioError saying why."""
+    if namespace is None:
+        return None
+    from rclpy.exceptions import InvalidNamespaceException
+    from rclpy.validate_namespace import validate_namespace
+
+    full = '/' + namespace.strip().lstrip('/')
+    try:
+        validate_namespace(full)
+    except InvalidNamespaceException as exc:
+        raise ScenarioError(f'namespace {namespace!r} refused: {exc}') from None
+    return full
+
+
+def _without_namespace(rec, namespace: str | None):
+    """The recording's topics as in no namespace: ``/arm1/joint_states`` -> ``/joint_states``."""
+    prefix = (namespace or '').rstrip('/')
+    if prefix:
+        for attr in ('topics', 'types', 'counts', 'messages'):
+            setattr(rec, attr, {k[len(prefix):] if k.startswith(prefix + '/') else k: v
+                                for k, v in getattr(rec, attr).items()})
+    return rec
 
 
 # --- analysis ------------------------------------------------------------------------------------
@@ -463,10 +499,14 @@ def _xy(a: np.ndarray) -> np.ndarray:
     return np.asarray(a, dtype=float)[:, :2]
 
 
-def analyse_point(point: RunPoint, bag: Path, params: dict[str, dict[str, Any]]
-                  ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """Metrics of one run from its bag, and the aligned series used by the plots."""
-    rec = load_bag(bag, ANALYSIS_TOPICS)
+def analyse_point(point: RunPoint, bag: Path, params: dict[str, dict[str, Any]],
+                  namespace: str | None = None) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """Metrics of one run from its bag, and the aligned series used by the plots.
+
+    ``namespace``: the run's (its topics are read under it).
+    """
+    prefix = (namespace or '').rstrip('/')
+    rec = _without_namespace(load_bag(bag, [prefix + t for t in ANALYSIS_TOPICS]), namespace)
     truth = rec['/device/ground_truth']
     sensor = rec['/force_sensor/wrench']
     ve = rec['/virtual_env/wrench']
@@ -634,14 +674,17 @@ def run_scenario(
     progress: bool = True,
     plots: bool = True,
     form: str | None = None,
+    namespace: str | None = None,
 ) -> dict[str, Any]:
     """Run every point of a scenario, analyse, write ``metrics.json``, ``report.md``, plots.
 
     ``form`` (``'full'``, ``'short'``, ``'demo'``) overrides ``short``
-    (:func:`hil_bridge.workbench.scenario.run_points`).
+    (:func:`hil_bridge.workbench.scenario.run_points`). ``namespace``: every node of an
+    in-process run in it (results identical to a run in none).
     """
     from hil_bridge.workbench import report
 
+    namespace = check_namespace(namespace)
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
     out = Path(out)
@@ -659,8 +702,9 @@ def run_scenario(
             import shutil
 
             shutil.rmtree(bag)
-        info = run_point(point, bag, processes=processes, realtime=realtime, progress=bar)
-        metrics, data = analyse_point(point, bag, graph_params(point, realtime))
+        info = run_point(point, bag, processes=processes, realtime=realtime, progress=bar,
+                         namespace=namespace)
+        metrics, data = analyse_point(point, bag, graph_params(point, realtime), namespace)
         metrics['run'] = {k: v for k, v in info.items() if k != 'recorder'}
         metrics['run']['sim_per_wall'] = point.duration / max(info['run_wall_s'], 1e-9)
         rstats = info.get('recorder') or {}
@@ -736,6 +780,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument('--short', action='store_true', help="the scenario's short form")
     run.add_argument('--out', default=None, help='output folder (default results/<scenario>)')
     run.add_argument('--no-plots', action='store_true', help='metrics and report only')
+    run.add_argument('--namespace', default=None,
+                     help='in-process runs: every node in this namespace (e.g. /arm1)')
     faults = sub.add_parser('faults', help='inject the faults one at a time; table and plots')
     faults.add_argument('--out', default='results/faults')
     faults.add_argument('--short', action='store_true', help='shorter runs, one fault per kind')
@@ -788,7 +834,8 @@ def main(argv: list[str] | None = None) -> int:
             sc = load_scenario(args.scenario)
             out = Path(args.out) if args.out else Path('results') / sc.name
             summary = run_scenario(sc, out, processes=args.processes, realtime=args.realtime,
-                                   short=args.short, plots=not args.no_plots)
+                                   short=args.short, plots=not args.no_plots,
+                                   namespace=args.namespace)
             print(report.scenario_table(summary))
             print(f'\n{summary["headline"]}\nwall {summary["wall_s"]:.1f} s. '
                   f'Report: {out / "report.md"}')
