@@ -38,7 +38,7 @@ def _bag_topics(out):
     return {t['topic_metadata']['name'] for t in meta['topics_with_message_count']}
 
 
-def test_a_run_in_a_namespace_gets_the_run_without_one(tmp_path, capsys):
+def test_a_run_in_a_namespace_gets_the_run_without_one(tmp_path):
     alone = _run(tmp_path / 'alone')
     spaced = _run(tmp_path / 'arm1', '--namespace', 'arm1')
     assert alone[0]['run']['missed_commands'] == 0
