@@ -216,7 +216,10 @@ def fit_calibration(
 
 
 def save_calibration(cal: Calibration, path: str | Path, node_name: str = '') -> Path:
-    """Write ``cal`` as a ROS 2 params file for the force-sensor node; returns the path."""
+    """Write ``cal`` as a ROS 2 params file for the force-sensor node; returns the path.
+
+    The section is ``/**/<node_name>``, so that the file applies to the node in any namespace.
+    """
     path = Path(path).expanduser()
     params = {
         'calibration': {
@@ -230,7 +233,8 @@ def save_calibration(cal: Calibration, path: str | Path, node_name: str = '') ->
     if cal.r_squared:
         lines.append('# R^2: ' + ', '.join(f'{r:.6f}' for r in cal.r_squared))
     body = yaml.safe_dump(
-        {node_name or CALIBRATION_NODE_NAME: {'ros__parameters': params}}, sort_keys=False
+        {'/**/' + (node_name or CALIBRATION_NODE_NAME): {'ros__parameters': params}},
+        sort_keys=False,
     )
     try:
         path.parent.mkdir(parents=True, exist_ok=True)

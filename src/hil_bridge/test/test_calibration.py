@@ -99,6 +99,12 @@ def test_save_and_load_round_trip(tmp_path):
     path = save_calibration(cal, tmp_path / 'sub' / 'cal.yaml')
     text = path.read_text()
     assert 'force_sensor:' in text and 'ros__parameters' in text and 'R^2' in text
+    # a params file for the node in any namespace, read as ROS reads it
+    from haptic_common.ros_util import load_params_file
+
+    for namespace in ('/', '/arm1'):
+        got = {q.name: q.value for q in load_params_file(path, 'force_sensor', namespace)}
+        assert got['calibration.gain_v_per_n'] == list(cal.gain_v_per_n)
     back = load_calibration(path)
     assert back.gain_v_per_n == pytest.approx(cal.gain_v_per_n, rel=1e-15)
     assert back.offset_v == pytest.approx(cal.offset_v, rel=1e-15)
