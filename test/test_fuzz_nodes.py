@@ -248,6 +248,13 @@ def driven(request, context, tmp_path_factory):
     d.initial = {name: p.value for name, p in node._parameters.items()}
     d.defaults = {name: p.value for name, p in node._parameters.items()
                   if not node.describe_parameter(name).read_only and p.value is not None}
+    # Strategies built once per target: Hypothesis validates every new strategy it meets, which
+    # cost 20-40 ms a case (most of a case) when they were built inside the test.
+    d.name_strategy = st.one_of(st.sampled_from(d.names), st.sampled_from(d.names),
+                                st.text(max_size=16))
+    d.value_strategies = {}
+    d.event_strategy = (st.lists(st.sampled_from(inputs), min_size=1, max_size=6)
+                        if inputs else None)
     yield d
     for stop in ('stop', 'close_bag'):
         if hasattr(node, stop):
@@ -300,12 +307,19 @@ def _same(a, b):
     return a == b
 
 
+def _value_strategy(d, name):
+    """Values for parameter ``name`` of the driven node (built once per declared name)."""
+    key = name if name in d.initial else None  # every undeclared name: the same strategy
+    if key not in d.value_strategies:
+        d.value_strategies[key] = st.one_of(_near(d.initial.get(key)), scalars, lists)
+    return d.value_strategies[key]
+
+
 @given(data=st.data())
 def test_parameter_callbacks(driven, data):
     d, node = driven, driven.node
-    name = data.draw(st.one_of(st.sampled_from(d.names), st.sampled_from(d.names),
-                               st.text(max_size=16)), label='name')
-    value = data.draw(st.one_of(_near(d.initial.get(name)), scalars, lists), label='value')
+    name = data.draw(d.name_strategy, label='name')
+    value = data.draw(_value_strategy(d, name), label='value')
     try:
         param = Parameter(name, value=value)
     except (TypeError, ValueError):
@@ -342,6 +356,23 @@ def test_parameter_callbacks(driven, data):
 NAMES = st.one_of(st.sampled_from(['joint1', 'joint2', 'fx', 'fy', '', 'base_link', 'tool']),
                   st.text(max_size=6))
 HUGE = st.sampled_from([math.nan, math.inf, -math.inf, 1e308, -1e308, 1e-308, 0.0])
+
+
+class _Now:
+    """The sample the stamps of the case's messages are drawn around (set by the case).
+
+    The message strategies are built once (module level, cached per type) and read it when a
+    stamp is drawn.
+    """
+
+    k = 0
+    now_ns = 0
+
+
+# stamps around the current sample (old, duplicated, ahead), anywhere, and the node's own time
+STAMPS = st.one_of(st.integers(-3, 3).map(lambda i: (_Now.k + i) * MS),
+                   st.integers(0, 2**62), st.just(0).map(lambda _: _Now.now_ns))
+_MESSAGES: dict[type, st.SearchStrategy] = {}
 
 
 def _value(kind, stamps):
@@ -407,17 +438,16 @@ def test_loop_messages(driven, data):
     d, node = driven, driven.node
     if node.get_name() not in LOOP_NODES:
         return
-    k = d.k
-    # stamps around the current sample (old, duplicated, ahead) and anywhere
-    now = getattr(node, 'stamp_ns', k * MS)
-    stamps = st.one_of(st.integers(-3, 3).map(lambda i: (k + i) * MS),
-                       st.integers(0, 2**62), st.just(0).map(lambda _: now))
+    _Now.k = d.k
+    _Now.now_ns = getattr(node, 'stamp_ns', d.k * MS)
     subs = {s.topic_name: s.msg_type for s in node.subscriptions}
-    events = data.draw(st.lists(st.sampled_from(d.inputs), min_size=1, max_size=6),
-                       label='topics')
+    events = data.draw(d.event_strategy, label='topics')
     newest = 0
     for topic in events:
-        msg = data.draw(_message(subs[topic], stamps), label=topic)
+        cls = subs[topic]
+        if cls not in _MESSAGES:
+            _MESSAGES[cls] = _message(cls, STAMPS)
+        msg = data.draw(_MESSAGES[cls], label=topic)
         if hasattr(msg, 'header'):
             newest = max(newest, msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
         d.clear()
