@@ -130,12 +130,13 @@ def test_processes_mode_runs_every_node_as_its_own_process(tmp_path):
     assert set(point['run']['returncodes']) == {
         'recorder', 'torque_guard', 'impedance_controller', 'virtual_env', 'force_sensor',
         'haptic_device'}
-    # Separate processes discover each other pair by pair: a node whose reader has not yet
-    # matched the device when it starts misses the first sample (the device then counts one
-    # missed command). At most that one start-up sample may be lost; none after it.
+    # Separate processes match each other pair by pair and each side on its own: the device is
+    # started only once every node answered ~/ready (its readers and writers matched), so no
+    # sample is lost at the start, and each node delivers what it published before it stops.
     n = round(point['duration'] * point['sample_rate'])
-    assert n - 1 <= point['samples'] <= n, point['run']
-    assert point['run']['missed_commands'] <= 1, point['run']
+    assert point['samples'] == n, point['run']
+    assert point['run']['missed_commands'] == 0, point['run']
+    assert point['run']['ready_rounds'] >= 2, point['run']  # endpoints asked, then the graph
     assert len(point['holds']) == 2
     # The recorder, in its own process, found every node and stored its parameters.
     rec = load_bag(tmp_path / point['bag'], ['/recorder/parameters'])

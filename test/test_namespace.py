@@ -68,6 +68,9 @@ TOPICS = frozenset({
 SERVICES = frozenset({
     '/haptic_device/start', '/force_sensor/tare', '/force_sensor/calibrate',
     '/virtual_env/reset', '/torque_guard/enable',
+    # every node's ~/ready (haptic_common.readiness)
+    '/haptic_device/ready', '/force_sensor/ready', '/virtual_env/ready',
+    '/impedance_controller/ready', '/torque_guard/ready', '/recorder/ready',
 })
 PARAMETER_SERVICES = ('/describe_parameters', '/get_parameter_types', '/get_parameters',
                       '/list_parameters', '/set_parameters', '/set_parameters_atomically',

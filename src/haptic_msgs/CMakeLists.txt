@@ -16,6 +16,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/DeviceGroundTruth.msg"
   "msg/LoopTiming.msg"
   "srv/Calibrate.srv"
+  "srv/Ready.srv"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs
 )
 

@@ -27,6 +27,7 @@ from sensor_msgs.msg import JointState
 
 from haptic_common import intra
 from haptic_common.joints import joint_state_by_name
+from haptic_common.readiness import add_ready_service
 from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
@@ -75,6 +76,7 @@ class AdmittanceNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
         refuse_unnamed_parameters(self)
+        add_ready_service(self)  # ~/ready: haptic_common.readiness
         self.arm = ArmModel()
         self.passivity = NodePassivity(self)  # observer/controller at the device port
         self._q: np.ndarray | None = None

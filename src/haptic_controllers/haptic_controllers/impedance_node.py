@@ -23,6 +23,7 @@ from sensor_msgs.msg import JointState
 
 from haptic_common import intra
 from haptic_common.joints import JointOrderError, joint_state_by_name
+from haptic_common.readiness import add_ready_service
 from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
@@ -71,6 +72,7 @@ class ImpedanceNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
         refuse_unnamed_parameters(self)
+        add_ready_service(self)  # ~/ready: haptic_common.readiness
         self.arm = ArmModel()
         self.passivity = NodePassivity(self)  # observer/controller at the device port
         try:

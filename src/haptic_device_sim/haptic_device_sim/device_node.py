@@ -40,6 +40,7 @@ from haptic_common import intra
 from haptic_common.joints import JointOrderError, joint_state_by_name
 from haptic_common.lockstep import LockstepHold
 from haptic_common.params import ParameterError
+from haptic_common.readiness import add_ready_service
 from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
@@ -77,6 +78,7 @@ class DeviceNode(LockstepHold, Node):
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
         refuse_unnamed_parameters(self)
+        add_ready_service(self)  # ~/ready: haptic_common.readiness
         arm = ArmModel(None)
         try:
             self.params = NodeParameters(

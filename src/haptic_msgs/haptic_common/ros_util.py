@@ -5,6 +5,7 @@ from __future__ import annotations
 import fnmatch
 import signal
 import sys
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -34,6 +35,8 @@ from haptic_common.joints import JointOrderError, joint_state_by_name
 
 # Longest time the spin loop waits before it looks at signals again [s].
 SPIN_PERIOD_S = 0.1
+# At shutdown, wall time a node waits for its readers to acknowledge what it published [s].
+SHUTDOWN_DELIVERY_S = 2.0
 # History depth of the loop's publishers [messages]. Their QoS is reliable keep-last: a writer
 # drops its oldest sample once that many are unacknowledged, so a reader in a slower process (the
 # recorder of a `--processes` run on a loaded machine) would lose samples at a depth of 10. The
@@ -54,6 +57,7 @@ __all__ = [
     'TorqueCommand',
     'descriptor',
     'refuse_unnamed_parameters',
+    'deliver_published',
     'run_node',
     'start_error_line',
     'START_ERRORS',
@@ -146,6 +150,26 @@ def refuse_unnamed_parameters(node: Node) -> None:
     node.add_on_set_parameters_callback(check)
 
 
+def deliver_published(node: Node, timeout_s: float = SHUTDOWN_DELIVERY_S) -> bool:
+    """Wait (at most ``timeout_s`` in all) until every reader acknowledged what ``node`` published.
+
+    A reliable writer destroyed before its readers acknowledged its last samples takes them with
+    it: a device stopped right after its last sample would leave that sample out of a recording
+    still running. ``run_node`` calls this before it destroys the node. True when all were acked.
+    """
+    from rclpy.duration import Duration
+
+    deadline = time.monotonic() + timeout_s
+    acked = True
+    for pub in list(node.publishers):
+        left = max(0.0, deadline - time.monotonic())
+        try:
+            acked = pub.wait_for_all_acked(Duration(seconds=left)) and acked
+        except (RCLError, RuntimeError):  # context already shut down: nothing to deliver to
+            return False
+    return acked
+
+
 def _raise_interrupt(signum, frame):  # noqa: ARG001
     raise KeyboardInterrupt
 
@@ -211,6 +235,7 @@ def run_node(
         if node is not None:
             if on_shutdown is not None:
                 on_shutdown(node)
+            deliver_published(node)
             node.destroy_node()
         rclpy.try_shutdown()
         if failed is not None:

@@ -4,7 +4,9 @@
 
     haptic_ctl run PKG EXECUTABLE [ARGS...]   # what `ros2 run` does: the installed executable
     haptic_ctl nodes                          # the nodes of the graph
-    haptic_ctl start [NODE]                   # ~/start of haptic_device (or udp_rig)
+    haptic_ctl ready                          # does every node answer ~/ready (matched)?
+    haptic_ctl start [NODE] [--no-wait-ready] # ~/start of haptic_device (or udp_rig), once
+                                              # every node with ~/ready answers ready
     haptic_ctl estop                          # torque_guard ~/enable false: zero torque
     haptic_ctl enable                         # torque_guard ~/enable true
     haptic_ctl param list NODE
@@ -73,8 +75,12 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument('executable')
     run.add_argument('args', nargs=argparse.REMAINDER)
     add('nodes', help='list the nodes of the graph')
-    start = add('start', help='start the loop: ~/start of haptic_device or udp_rig')
+    add('ready', help="every node's ~/ready: are its subscriptions and publishers matched?")
+    start = add('start', help='start the loop: ~/start of haptic_device or udp_rig, once every '
+                'node with ~/ready answers ready')
     start.add_argument('node', nargs='?', default=None)
+    start.add_argument('--no-wait-ready', action='store_true',
+                       help='call ~/start without asking the nodes ~/ready first')
     for name, text in (('estop', 'emergency stop: torque_guard ~/enable false (zero torque)'),
                        ('enable', 'torque_guard ~/enable true')):
         cmd = add(name, help=text)
@@ -118,7 +124,21 @@ def _talk(args) -> int:
             for name in client.stable_nodes(timeout):
                 print(name)
             return 0
+        if args.command == 'ready':
+            try:
+                result = client.wait_ready(timeout=timeout)
+            except GraphClientError as exc:
+                print(f'not ready: {exc}')
+                return 1
+            print(f"ready: {', '.join(result['nodes'])} ({result['wall_s']:.1f} s)")
+            return 0
         if args.command == 'start':
+            if not args.no_wait_ready:
+                try:
+                    client.wait_ready(timeout=timeout)
+                except GraphClientError as exc:
+                    print(f'start refused, graph not ready: {exc}')
+                    return 1
             ok, message = client.start(args.node, timeout=timeout)
             print(f'start: {message}' if ok else f'start refused: {message}')
             return 0 if ok else 1

@@ -40,6 +40,7 @@ from haptic_common.filters import (
     validate_filter_params,
 )
 from haptic_common.joints import JointOrderError, joint_state_by_name
+from haptic_common.readiness import add_ready_service
 from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
@@ -71,6 +72,7 @@ class ForceSensorNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
         refuse_unnamed_parameters(self)
+        add_ready_service(self)  # ~/ready: haptic_common.readiness
         try:
             self.params = NodeParameters(self, FORCE_SENSOR, check=self._check)
             path = self.params['calibration_file']

@@ -30,6 +30,8 @@ __all__ = ['DEVICE_NODES', 'GraphClient', 'GraphClientError', 'coerce_value', 'f
 
 # Nodes that own the loop's clock and answer ~/start, in the order they are looked for.
 DEVICE_NODES = ('haptic_device', 'udp_rig')
+# Type of every loop node's ~/ready service (haptic_common.readiness).
+READY_TYPE = 'haptic_msgs/srv/Ready'
 # Default wall time to wait for a node's services [s].
 SERVICE_TIMEOUT_S = 5.0
 
@@ -242,6 +244,57 @@ class GraphClient:
                     f'no {" or ".join(DEVICE_NODES)} node within {timeout:g} s (nodes seen: '
                     f'{", ".join(sorted(names)) or "none"})')
             rclpy.spin_once(self.node, timeout_sec=0.05)
+
+    def ready_nodes(self, timeout: float = SERVICE_TIMEOUT_S, settle: float = 1.5) -> list[str]:
+        """Nodes of the client's namespace with a ``~/ready`` service.
+
+        Waits until at least one is found and no new one appeared for ``settle`` seconds, or
+        ``timeout`` seconds in all.
+        """
+        namespace = self.node.get_namespace().rstrip('/')
+
+        def owners() -> list[str]:
+            found = []
+            for name, types in self.node.get_service_names_and_types():
+                owner, _, leaf = name.rpartition('/')
+                if (leaf == 'ready' and READY_TYPE in types
+                        and owner.rpartition('/')[0] == namespace):
+                    found.append(owner)
+            return sorted(found)
+
+        deadline = time.monotonic() + timeout
+        seen, quiet_since = owners(), time.monotonic()
+        while time.monotonic() < deadline and not (
+                seen and time.monotonic() - quiet_since >= settle):
+            rclpy.spin_once(self.node, timeout_sec=0.05)
+            now = owners()
+            if now != seen:
+                seen, quiet_since = now, time.monotonic()
+        return seen
+
+    def wait_ready(self, nodes: Sequence[str] | None = None, timeout: float = SERVICE_TIMEOUT_S
+                   ) -> dict[str, Any]:
+        """Wait until every node (default: every node with ``~/ready``) answers ready.
+
+        Returns the readiness wait's figures (``nodes``, ``rounds``, ``wall_s``, ``graph``).
+
+        Raises:
+            GraphClientError: no node has ``~/ready``, or not all are ready within ``timeout``
+                (the message names each node that is not and what it waits for).
+        """
+        from haptic_common.readiness import ReadinessError, wait_until_ready
+
+        t0 = time.monotonic()
+        names = [self._name(n) for n in nodes] if nodes else self.ready_nodes(timeout)
+        if not names:
+            raise GraphClientError('no node with a ~/ready service found (is the graph up?)')
+        left = max(0.5, timeout - (time.monotonic() - t0))
+        try:
+            result = wait_until_ready(self.node, names,
+                                      lambda t: rclpy.spin_once(self.node, timeout_sec=t), left)
+        except ReadinessError as exc:
+            raise GraphClientError(str(exc)) from None
+        return {'nodes': names, **result}
 
     def start(self, node: str | None = None, timeout: float = SERVICE_TIMEOUT_S
               ) -> tuple[bool, str]:

@@ -38,6 +38,7 @@ from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
+from haptic_common.readiness import add_ready_service
 from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import refuse_unnamed_parameters, run_node
 from hil_bridge.params import RECORDER
@@ -75,6 +76,7 @@ class RecorderNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__('recorder', **kwargs)
         refuse_unnamed_parameters(self)
+        add_ready_service(self, extra=self._ready_extra)  # ~/ready: haptic_common.readiness
         stamp = datetime.datetime.now().strftime('%Y%m%d_%H%M%S')
         self.params = NodeParameters(
             self, RECORDER, defaults={'output': f'recording_{stamp}'},
@@ -110,6 +112,12 @@ class RecorderNode(Node):
         self.get_logger().info(
             f'recording {len(self.topic_names)} topics to {Path(self.output).resolve()}'
         )
+
+    def _ready_extra(self, expected: dict) -> list[str]:
+        """~/ready: every configured topic that has publishers in the graph is subscribed."""
+        return [f'topic {t}: not subscribed yet ({expected[t][0]} publishers)'
+                for t in self.resolved_topics
+                if expected.get(t, (0, 0))[0] and t not in self._recording]
 
     def _on_discovery_period(self, changes: dict) -> None:
         self.discovery_period = float(changes['discovery_period'])

@@ -21,6 +21,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 
 from haptic_common import intra
+from haptic_common.readiness import add_ready_service
 from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
@@ -48,6 +49,7 @@ class TorqueGuardNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
         refuse_unnamed_parameters(self)
+        add_ready_service(self)  # ~/ready: haptic_common.readiness
         self.params = NodeParameters(self, TORQUE_GUARD, defaults={
             'torque_limits': [float(x) for x in default_torque_limits()]})
         self.guard = TorqueGuard(

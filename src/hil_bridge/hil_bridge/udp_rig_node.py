@@ -49,6 +49,7 @@ from std_srvs.srv import Trigger
 from haptic_common import intra
 from haptic_common.joints import JointOrderError, joint_state_by_name
 from haptic_common.lockstep import LockstepHold
+from haptic_common.readiness import add_ready_service
 from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
@@ -93,6 +94,7 @@ class UdpRigNode(LockstepHold, Node):
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
         refuse_unnamed_parameters(self)
+        add_ready_service(self)  # ~/ready: haptic_common.readiness
         self.params = NodeParameters(self, UDP_RIG, defaults={
             'motor.torque_limits': [float(x) for x in urdf_torque_limits()]})
         p = self.get_parameter

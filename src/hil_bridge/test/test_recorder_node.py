@@ -47,3 +47,19 @@ def test_shipped_config_and_validation(context, tmp_path):
     stored = yaml.safe_load(info['custom_data']['parameters'])
     assert stored['/recorder']['ros__parameters']['output'] == str(tmp_path / 'bag')
     assert stored['/recorder']['ros__parameters']['queue_size'] == 100000
+
+
+def test_ready_only_once_every_configured_topic_with_publishers_is_subscribed(context, tmp_path):
+    """~/ready's own condition of the recorder: a topic it would record is subscribed."""
+    node = RecorderNode(context=context, parameter_overrides=[
+        Parameter('output', value=str(tmp_path / 'bag')),
+        Parameter('topics', value=['joint_states', 'lab/extra'])])
+    try:
+        # /joint_states has a known type: subscribed at start; /lab/extra only once discovered
+        assert node._ready_extra({'/joint_states': (1, 0)}) == []
+        assert node._ready_extra({'/lab/extra': (0, 0)}) == []  # no publisher: nothing to wait
+        assert node._ready_extra({'/lab/extra': (1, 0)}) == [
+            'topic /lab/extra: not subscribed yet (1 publishers)']
+    finally:
+        node.close_bag()
+        node.destroy_node()

@@ -34,6 +34,7 @@ from std_srvs.srv import Trigger
 
 from haptic_common import intra
 from haptic_common.joints import JointOrderError, joint_state_by_name
+from haptic_common.readiness import add_ready_service
 from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
@@ -72,6 +73,7 @@ class VirtualEnvNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
         refuse_unnamed_parameters(self)
+        add_ready_service(self)  # ~/ready: haptic_common.readiness
         self.params = NodeParameters(self, VIRTUAL_ENV, check=_check)
         self.arm = ArmModel()
         params = self.params.checked

@@ -15,8 +15,10 @@ recorder) lives in one process and is spun by one EventsExecutor in lockstep
 (:class:`haptic_common.lockstep.LockstepGraph`): results do not depend on the machine.
 ``--processes`` starts each node as its own process from its installed executable
 (``<prefix>/lib/<pkg>/<exe>`` found through the ament index, which is what ``ros2 run`` does) with
-a generated params file, then starts the device with its ``~/start`` service. ``--realtime`` runs
-the device on the wall clock (``clock_mode: realtime``) instead of in lockstep.
+a generated params file, waits until every node answers ``~/ready`` (its subscriptions and
+publishers matched: :mod:`haptic_common.readiness`), then starts the device with its ``~/start``
+service. ``--realtime`` runs the device on the wall clock (``clock_mode: realtime``) instead of
+in lockstep.
 
 The output folder of a scenario holds one bag per run point (``bags/<label>``), ``metrics.json``,
 ``report.md`` and the PNG plots (:mod:`hil_bridge.workbench.report`).
@@ -102,11 +104,8 @@ ANALYSIS_TOPICS = (
     '/torque_guard/status',
     '/device/timing',
 )
-# Wall time a processes run waits for the graph to come up and match [s].
+# Wall time a processes run waits for every node to answer ~/ready (its endpoints matched) [s].
 PROCESS_STARTUP_TIMEOUT_S = 60.0
-# Counts of endpoints must stay unchanged this long before the device is started [s]: one FastDDS
-# heartbeat period (3 s), within which a reader that matched on one side only completes matching.
-PROCESS_STABLE_S = 3.0
 
 
 # --- parameters ----------------------------------------------------------------------------------
@@ -374,7 +373,8 @@ def run_processes(point: RunPoint, bag: Path, realtime: bool = False,
                 [str(executable(package, exe)), '--ros-args', '--params-file', str(path)],
                 stdout=logs[name], stderr=subprocess.STDOUT, env=env,
             )
-        _wait_graph(node, executor, procs, workdir)
+        ready = _wait_graph(node, executor, procs, workdir)
+        info['ready_wall_s'], info['ready_rounds'] = ready['wall_s'], ready['rounds']
         client = node.create_client(Trigger, 'haptic_device/start')
         if not client.wait_for_service(timeout_sec=10.0):
             raise ScenarioError('the device has no ~/start service')
@@ -426,31 +426,28 @@ def stop_processes(procs: dict[str, subprocess.Popen], order: list[str]) -> None
                 proc.wait()
 
 
-def _wait_graph(node, executor, procs, workdir: Path) -> None:
-    """Wait until every node is up and the endpoint counts of the loop are stable."""
-    expected = {'/' + n for n in procs}
-    deadline = time.monotonic() + PROCESS_STARTUP_TIMEOUT_S
-    last, stable_since = None, time.monotonic()
-    while True:
-        executor.spin_once(timeout_sec=0.05)
+def _wait_graph(node, executor, procs, workdir: Path) -> dict[str, Any]:
+    """Wait until every node of ``procs`` answers ``~/ready`` (haptic_common.readiness).
+
+    Each node reports whether its own subscriptions and publishers have matched the graph the
+    nodes' answers make (``node``'s, the harness's, included), so the device is started only when
+    no reader can miss its first samples.
+
+    Returns:
+        The readiness wait's figures (rounds, wall_s, graph).
+    """
+    from haptic_common.readiness import ReadinessError, wait_until_ready
+
+    def check() -> None:
         dead = [n for n, p in procs.items() if p.poll() is not None]
         if dead:
             raise ScenarioError(f'{dead} exited at start; logs in {workdir}')
-        names = {('/' + n) if ns == '/' else f'{ns}/{n}'
-                 for n, ns in node.get_node_names_and_namespaces()}
-        counts = tuple(
-            (t, node.count_publishers(t), node.count_subscribers(t))
-            for t, _ in sorted(node.get_topic_names_and_types())
-        )
-        if counts != last:
-            last, stable_since = counts, time.monotonic()
-        if expected <= names and time.monotonic() - stable_since > PROCESS_STABLE_S:
-            return
-        if time.monotonic() > deadline:
-            raise ScenarioError(
-                f'graph not up after {PROCESS_STARTUP_TIMEOUT_S} s: missing '
-                f'{sorted(expected - names)}; logs in {workdir}'
-            )
+
+    try:
+        return wait_until_ready(node, list(procs), lambda t: executor.spin_once(timeout_sec=t),
+                                PROCESS_STARTUP_TIMEOUT_S, check=check)
+    except ReadinessError as exc:
+        raise ScenarioError(f'{exc}; logs in {workdir}') from None
 
 
 def run_point(point: RunPoint, bag: Path, processes: bool = False, realtime: bool = False,
