@@ -10,7 +10,10 @@ lab's target. It sends its state frames to the address of the newest command fra
   state is sent at once. A hello (state sequence 0xFFFFFFFF) is answered with the current state.
   When no command comes within ``command_timeout`` seconds the step is taken with zero torque
   and counted as missed, as ``device_node`` does.
-- ``realtime``: steps on the wall clock at ``sample_rate``, applying the newest command.
+- ``realtime``: steps on the wall clock at ``sample_rate``, applying the newest command; when
+  that command is older than ``command_timeout`` seconds (the rig, the link or the graph fell
+  silent) it steps with zero torque and counts the sample (``stale_commands``), as a real
+  amplifier's watchdog does.
 
 It speaks protocol version 1, or version 2 (HMAC-SHA256 under a shared key) when given a key
 (``--auth-key-file``): then command frames without a valid tag are refused and counted
@@ -119,7 +122,8 @@ class SimTarget:
         port: UDP port to listen on (0 = any free port, see ``port`` after construction).
         mode: 'lockstep' or 'realtime'.
         sample_rate: realtime step rate [Hz].
-        command_timeout: lockstep: wait for a command before stepping without one [s].
+        command_timeout: lockstep: wait for a command before stepping without one [s];
+            realtime: age of the newest command beyond which the step is taken at zero torque.
         counter_bits: width of the encoder counters sent [bits].
         faults: injected drops and duplicates.
         address: local address to bind.
@@ -174,6 +178,8 @@ class SimTarget:
         self._held: bytes | None = None
         self.enabled = False
         self._latest: tuple[int, tuple[int, int], bool] | None = None
+        self._latest_at = 0.0  # realtime: wall time the newest command came [s, monotonic]
+        self.stale_commands = 0
 
     # --- link --------------------------------------------------------------------------------
     def _send_state(self) -> None:
@@ -273,13 +279,17 @@ class SimTarget:
                 ahead = (self.sequence - frame.state_sequence) % 2**32
                 if self._latest is None or ahead < 2**31:
                     self._latest = (frame.state_sequence, frame.dac_counts, self.enabled)
+                    self._latest_at = time.monotonic()
             now = time.monotonic()
             if now < deadline:
                 continue
             deadline += self.period_s
             if self._latest is not None and self._latest[0] == self.applied:
                 self.missed_commands += 1
-            if self._latest is None or not self.enabled:
+            stale = self._latest is not None and now - self._latest_at > self.command_timeout
+            if stale:
+                self.stale_commands += 1
+            if self._latest is None or not self.enabled or stale:
                 self._step(None, NO_SEQUENCE if self._latest is None else self._latest[0])
             else:
                 self._step(self._latest[1], self._latest[0])
@@ -315,6 +325,7 @@ class SimTarget:
             'frames_sent': self.frames_sent, 'frames_dropped': self.frames_dropped,
             'frames_duplicated': self.frames_duplicated, 'corrupt_frames': self.corrupt_frames,
             'frames_corrupted': self.frames_corrupted, 'frames_reordered': self.frames_reordered,
+            'stale_commands': self.stale_commands,
         }
 
 
@@ -344,7 +355,9 @@ def _parse(argv: Sequence[str]) -> argparse.Namespace:
     ap.add_argument('--port', type=int, default=DEFAULT_PORT, help='UDP port to listen on')
     ap.add_argument('--mode', choices=MODES, default='lockstep')
     ap.add_argument('--sample-rate', type=float, default=None, help='[Hz] (default: params file)')
-    ap.add_argument('--command-timeout', type=float, default=1.0, help='lockstep wait [s]')
+    ap.add_argument('--command-timeout', type=float, default=1.0,
+                    help='lockstep: wait for a command [s]; realtime: zero torque when the '
+                         'newest command is older [s]')
     ap.add_argument('--counter-bits', type=int, default=24, help='encoder counter width [bits]')
     ap.add_argument('--drop-rate', type=float, default=0.0, help='probability per frame')
     ap.add_argument('--duplicate-rate', type=float, default=0.0, help='probability per frame')

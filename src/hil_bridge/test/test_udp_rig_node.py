@@ -269,6 +269,37 @@ def test_realtime_target_streams_and_applies_newest_command():
         target.stop()
 
 
+def test_realtime_target_zeroes_when_the_newest_command_is_older_than_its_timeout():
+    """A realtime target must not hold the last torque when the commands stop (the rig, the
+    link or the graph silent): it steps with zero D/A codes and counts each such step."""
+
+    class Recording(CountingModel):
+        def step(self, codes):
+            self.applied.append(codes)
+            return super().step(codes)
+
+    model = Recording()
+    model.applied = []
+    target = SimTarget(model, port=0, mode='realtime', sample_rate=200.0, counter_bits=BITS,
+                       command_timeout=0.05).start()
+    host = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        host.sendto(encode_command(CommandFrame(1, 0, 0, (5000, -5000), FLAG_ENABLE)),
+                    ('127.0.0.1', target.port))
+        time.sleep(0.5)  # one command, then silence: 100 steps at 200 Hz
+    finally:
+        target.stop()
+        host.close()
+    applied = list(model.applied)
+    first = next(i for i, c in enumerate(applied) if c is not None)
+    held = [c for c in applied[first:] if c is not None]
+    assert held and all(c == (5000, -5000) for c in held)
+    # the command is applied for at most command_timeout (10 steps, 1 of margin), then zero
+    assert len(held) <= 11, len(held)
+    assert applied[-1] is None and target.stale_commands >= len(applied) - first - 11
+    assert target.counts()['stale_commands'] == target.stale_commands > 0
+
+
 def test_lockstep_target_waiting_for_the_graph_is_not_silence():
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(('127.0.0.1', 0))
