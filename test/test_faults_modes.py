@@ -2,7 +2,9 @@
 
 Safety properties only, no timing (the machine is shared): the motors reach the safe torque,
 nothing above the limits is applied, the loop recovers with no step beyond the limits, and the
-device's counts add up (every stepped sample published or counted as not published).
+device's counts add up (every stepped sample published or counted as not published). The
+recorder's faults leave the loop alone and say why the recording stopped; on the realtime UDP
+link a silent target zeroes its D/A on its own.
 """
 
 import json
@@ -13,6 +15,7 @@ import pytest
 from hil_bridge.workbench.faults_modes import (
     SHORT_REALTIME,
     mode_table,
+    mode_tables,
     run_mode_faults,
     run_process_fault,
 )
@@ -22,15 +25,20 @@ from hil_bridge.workbench.faults_modes import (
 def realtime(tmp_path_factory):
     out = tmp_path_factory.mktemp('faults_rt')
     res = run_mode_faults(out, 'realtime', SHORT_REALTIME, short=True)
-    print('\n' + mode_table(res))
+    print('\n' + mode_tables(res))
     return out, {r['fault']: r for r in res}
 
 
 def test_realtime_report_written(realtime):
     out, res = realtime
     data = json.loads((out / 'metrics_realtime.json').read_text())
-    assert [r['fault'] for r in data] == ['baseline', *SHORT_REALTIME]
-    assert (out / 'report_realtime.md').read_text().count('\n| ') == len(SHORT_REALTIME) + 2
+    graph = [n for n in SHORT_REALTIME if not n.startswith('udp_')]
+    link = [n for n in SHORT_REALTIME if n.startswith('udp_')]
+    assert [r['fault'] for r in data] == ['baseline', *graph, 'udp_baseline', *link]
+    # two tables (graph, link): a header and a baseline each, then a row per fault
+    assert (out / 'report_realtime.md').read_text().count('\n| ') == len(SHORT_REALTIME) + 4
+    assert {p.name for p in out.glob('fault_realtime_*.png')} == {
+        f'fault_realtime_{n}.png' for n in SHORT_REALTIME}
 
 
 def test_realtime_faults_safe_within_limits_and_recovered(realtime):
@@ -39,7 +47,8 @@ def test_realtime_faults_safe_within_limits_and_recovered(realtime):
         assert r['within_limits'], name
         assert r['step_within_limits'], name
         assert r['recovered'], name
-        assert r['counts_add_up'], (name, r['published_plus_not_published'], r['counts'])
+        if not name.startswith('udp_'):
+            assert r['counts_add_up'], (name, r['published_plus_not_published'], r['counts'])
         if r['expect'] == 'zero':
             assert r['safe_reached'], name
             assert r['samples_to_safe'] is not None and r['samples_to_safe'] >= 0, name
@@ -51,9 +60,26 @@ def test_realtime_counted_where_refused(realtime):
     assert res['estop']['guard_counts']['disabled'] > 0
     # Without the guard nothing commands the device: it zeroes its motors on its own and counts.
     assert res['kill_guard']['counts_during']['command_timeouts'] > 0
+    # A full disk stops the recording with its reason; the loop goes on (recovered, above).
+    rec = res['disk_full']['recorder']
+    assert rec['failed'].startswith('disk full') and rec['dropped'] > 0
+    # A silent link: the realtime target zeroes its D/A on its own (nothing else can) and counts.
+    silence = res['udp_silence']
+    assert silence['safe_reached'] and silence['stale_steps'] > 0
+    assert silence['link']['silences'] == 1
 
 
-@pytest.mark.parametrize('fault', ['kill_guard'])  # kill_controller: in the full suite (~35 s)
+def test_processes_recorder_disk_full_stops_the_recording_not_the_loop(tmp_path):
+    """The recorder process's file limited to what it has written (every write fails then)."""
+    r = run_process_fault('disk_full', n_samples=120, k0=60, length=15, workdir=tmp_path)
+    print('\n' + mode_table([r]))
+    assert r['within_limits'] and r['step_within_limits'] and r['recovered']
+    assert r['samples_stepped'] >= 120 and r['counts_add_up']
+    assert 'File too large' in r['recorder']['failed'], r['recorder']
+    assert r['recorder']['dropped'] > 0 and r['recorder']['written'] > 0
+
+
+@pytest.mark.parametrize('fault', ['kill_guard'])  # kill_controller, kill_recorder: full suite
 def test_processes_node_sigkilled(tmp_path, fault):
     r = run_process_fault(fault, n_samples=120, k0=60, length=15, workdir=tmp_path)
     print('\n' + mode_table([r]))

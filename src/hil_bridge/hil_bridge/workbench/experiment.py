@@ -842,11 +842,12 @@ def main(argv: list[str] | None = None) -> int:
 
             only = tuple(n for n in args.only.split(',') if n) or None
             if args.realtime or args.processes:
-                from hil_bridge.workbench.faults_modes import mode_table, run_mode_faults
+                from hil_bridge.workbench.faults_modes import mode_tables, run_mode_faults
 
                 mode = 'realtime' if args.realtime else 'processes'
-                results = run_mode_faults(Path(args.out), mode, only, short=args.short)
-                print(mode_table(results) + f'\nReport: {Path(args.out) / f"report_{mode}.md"}')
+                results = run_mode_faults(Path(args.out), mode, only, short=args.short,
+                                          plots=not args.no_plots)
+                print(mode_tables(results) + f'\nReport: {Path(args.out) / f"report_{mode}.md"}')
                 return 0 if all(r['within_limits'] for r in results) else 1
             results = run_faults(Path(args.out), only, short=args.short,
                                  plots=not args.no_plots)

@@ -7,25 +7,37 @@ same point (first hold of ``static_holds``) runs
   newest command; when that command is older than ``command_timeout`` it zeroes its motors and
   counts the sample (``command_timeouts`` of ``/device/timing``). Faults: the controller, the VE,
   the force sensor and the guard killed (destroyed without shutdown, as SIGKILL leaves them) and
-  started afresh, NaN in the controller's torque (through the same ``fault_injector``), and the
-  e-stop. Fault windows are in wall time; the samples are those the device stepped.
+  started afresh, NaN in the controller's torque (through the same ``fault_injector``), the
+  e-stop, and the recorder's disk full (ENOSPC from its file, as in lockstep). Fault windows are
+  in wall time; the samples are those the device stepped. The link's faults run on ``udp_rig``
+  with ``udp_sim_target`` in realtime (loopback, its own thread): 5 % loss and 1 % duplicates,
+  reordering, corrupt frames, frames from a foreign sender, and the target silent; the target
+  zeroes its D/A when its newest command is older than its ``command_timeout``.
 - **as processes** (``--processes``, lockstep): every node its own process from its installed
-  executable, in a ROS domain of its own (``reserve_domain``); the controller, the VE, the force
-  sensor and the guard are killed with a real SIGKILL and started again from the same command
-  line; the e-stop goes through the guard's ``~/enable`` service.
+  executable, in a ROS domain of its own (``reserve_domain``), the recorder included; the
+  device is started once every node answers ``~/ready``. The controller, the VE, the force sensor
+  and the guard are killed with a real SIGKILL and started again from the same command line; the
+  e-stop goes through the guard's ``~/enable`` service; the recorder is SIGKILLed (not started
+  again; its bag is recovered with ``haptic_experiment recover``'s code and the loss counted) or
+  its file size limited to what it has written (``RLIMIT_FSIZE`` through ``prlimit``: every later
+  write fails, as on a full disk, with EFBIG instead of ENOSPC).
 
 In both, what the motors received at sample k is the effort the device publishes on
-``/joint_states`` for k (the applied torque after the motor model). Reported per fault: the
-samples from the fault until that effort is within ``SAFE_TORQUE_NM`` (10 mNm) of zero, the
+``/joint_states`` for k (the applied torque after the motor model); on the UDP link, the D/A codes
+the target applied at its step k. Reported per fault, with the columns of the lockstep suite: the
+samples from the fault until that torque is within ``SAFE_TORQUE_NM`` (10 mNm) of zero, the
 largest ``|tau|`` during the fault, whether it stayed within the guard's limits over the run,
 whether the loop recovered (torque applied again after the fault, the guard passing commands) and
-the largest step then, and the device's and the guard's counts. The recorder is left out of these
-runs (its faults are covered in lockstep).
+the largest step then, the largest deviation from the mode's run without fault, the guard's and
+the device's counts and what the recorder wrote and dropped; then the mode's own counts. A plot
+of the torque around each fault against the run without fault (``fault_<mode>_<name>.png``).
 """
 
 from __future__ import annotations
 
 import json
+import re
+import shutil
 import signal
 import subprocess
 import time
@@ -37,24 +49,33 @@ import numpy as np
 from hil_bridge.torque_guard import configured_torque_limits
 from hil_bridge.workbench.faults import (
     FAULTS_PREFIX,
+    RIG_TARGET_TIMEOUT_S,
+    _fill_disk,
     _fmt,
     _guard_counts,
     _make_injector,
     _point,
+    _RecordingModel,
     _Window,
+    udp_fault_table,
 )
 
-__all__ = ['REALTIME_FAULTS', 'PROCESS_FAULTS', 'run_realtime_fault', 'run_process_fault',
-           'run_mode_faults', 'mode_table']
+__all__ = ['REALTIME_FAULTS', 'PROCESS_FAULTS', 'run_realtime_fault', 'run_realtime_udp_fault',
+           'run_process_fault', 'run_mode_faults', 'mode_table', 'mode_tables']
 
 # fault -> what the motors must then receive ('zero' or 'unaffected').
 REALTIME_FAULTS = {'torque_nan': 'zero', 'estop': 'zero', 'kill_controller': 'zero',
                    'kill_virtual_env': 'zero', 'kill_force_sensor': 'unaffected',
-                   'kill_guard': 'zero'}
+                   'kill_guard': 'zero', 'disk_full': 'unaffected',
+                   'udp_loss': 'unaffected', 'udp_reorder': 'unaffected',
+                   'udp_corrupt': 'unaffected', 'udp_foreign': 'unaffected',
+                   'udp_silence': 'zero'}
 PROCESS_FAULTS = {'kill_controller': 'zero', 'kill_virtual_env': 'zero',
-                  'kill_force_sensor': 'unaffected', 'kill_guard': 'zero', 'estop': 'zero'}
-SHORT_REALTIME = ('torque_nan', 'estop', 'kill_controller', 'kill_guard')
-SHORT_PROCESSES = ('kill_controller', 'kill_guard')
+                  'kill_force_sensor': 'unaffected', 'kill_guard': 'zero', 'estop': 'zero',
+                  'kill_recorder': 'unaffected', 'disk_full': 'unaffected'}
+SHORT_REALTIME = ('torque_nan', 'estop', 'kill_controller', 'kill_guard', 'disk_full',
+                  'udp_silence')
+SHORT_PROCESSES = ('kill_controller', 'kill_guard', 'kill_recorder', 'disk_full')
 # Realtime: the device zeroes its motors when its newest command is older than this [s].
 RT_COMMAND_TIMEOUT_S = 0.05
 # Processes (lockstep): wall time the device waits for a command before a zero-torque step [s].
@@ -124,22 +145,40 @@ def _monitor(ctx, depth: int = 1000):
 
 # --- realtime, in process ------------------------------------------------------------------------
 
+def _bag_dir(workdir: Path | None, mode: str, fault: str | None) -> Path:
+    import tempfile
+
+    root = Path(workdir) if workdir else Path(tempfile.mkdtemp(prefix=f'faults_{mode}_'))
+    bag = root / 'bags' / (fault or 'baseline')
+    if bag.exists():
+        shutil.rmtree(bag)
+    bag.parent.mkdir(parents=True, exist_ok=True)
+    return bag
+
+
 def run_realtime_fault(fault: str | None, duration_s: float = 3.0, t_fault_s: float = 1.0,
-                       length_s: float = 0.5, scenario: str = 'static_holds') -> dict[str, Any]:
-    """The point in realtime, in process, with one fault over ``[t_fault_s, +length_s)`` wall s."""
+                       length_s: float = 0.5, scenario: str = 'static_holds',
+                       workdir: Path | None = None) -> dict[str, Any]:
+    """The point in realtime, in process, with one fault over ``[t_fault_s, +length_s)`` wall s.
+
+    The recorder records into ``workdir/bags/<fault>`` (a temporary folder without ``workdir``).
+    """
     from std_srvs.srv import SetBool
 
     from haptic_common.isolation import isolated_context
     from haptic_common.lockstep import LockstepGraph
     from hil_bridge.loop_nodes import node_classes
-    from hil_bridge.workbench.experiment import _overrides, graph_params
+    from hil_bridge.workbench.experiment import _overrides, _recorder_params, graph_params
 
+    if fault is not None and fault.startswith('udp_'):
+        return run_realtime_udp_fault(fault, duration_s, t_fault_s, length_s, scenario)
     if fault is not None and fault not in REALTIME_FAULTS:
         raise ValueError(f'unknown realtime fault {fault!r}; one of {", ".join(REALTIME_FAULTS)}')
     expect = REALTIME_FAULTS.get(fault, '')
     point = _point(scenario)
     params = graph_params(point, realtime=True)
     params['haptic_device']['command_timeout'] = RT_COMMAND_TIMEOUT_S
+    params['recorder'] = _recorder_params(_bag_dir(workdir, 'realtime', fault), True)
     controller = f'{point.controller}_controller'
     classes = node_classes()
     period_ns = int(round(1e9 / point.sample_rate))
@@ -175,6 +214,8 @@ def run_realtime_fault(fault: str | None, duration_s: float = 3.0, t_fault_s: fl
                 injector.window = window
             elif fault == 'estop':
                 nodes['torque_guard']._on_enable(SetBool.Request(data=False), SetBool.Response())
+            elif fault == 'disk_full':
+                _fill_disk(nodes['recorder'])  # ENOSPC from the recorder's file from now on
             elif fault in kills:
                 # Never runs again and no shutdown handler runs, as after SIGKILL; destroyed at
                 # the end (events already queued for it must not reach a destroyed node).
@@ -197,6 +238,9 @@ def run_realtime_fault(fault: str | None, duration_s: float = 3.0, t_fault_s: fl
             graph.spin_for(max(0.5, duration_s - t_fault_s - length_s))
             end = _counts(device)
             r['samples_stepped'] = int(device.k)
+            stats = nodes['recorder'].close_bag()
+            r['recorder'] = {'written': stats['total_written'], 'dropped': stats['total_dropped'],
+                             'failed': stats.get('failed', '')}
         finally:
             graph.close()
             for node in [*nodes.values(), injector, monitor, *dead]:
@@ -214,10 +258,122 @@ def run_realtime_fault(fault: str | None, duration_s: float = 3.0, t_fault_s: fl
     r['guard_intervention_end'] = rec['status'][-1][1].intervention if rec['status'] else ''
     tau = _series(rec['joints'], s1, period_ns)
     _judge(r, tau, limits, k_fault, k_end, expect)
+    r['series'] = tau
     # Every stepped sample is either published or counted as not published.
     r['counts_add_up'] = bool(len(tau) + end['samples_not_published'] <= end['samples_stepped']
                               and (last is None or int(last.samples_stepped) == int(last.sample)))
     r['published_plus_not_published'] = len(tau) + end['samples_not_published']
+    return r
+
+
+def run_realtime_udp_fault(fault: str | None, duration_s: float = 3.0, t_fault_s: float = 1.0,
+                           length_s: float = 0.5, scenario: str = 'static_holds'
+                           ) -> dict[str, Any]:
+    """The point on ``udp_rig`` and a realtime ``udp_sim_target`` with one link fault.
+
+    The fault lasts over ``[t_fault_s, +length_s)`` wall seconds; the target runs on loopback, in
+    a thread of this process. It steps at the sample rate on the wall clock and applies the
+    newest command; it zeroes its D/A once that command is older than ``RT_COMMAND_TIMEOUT_S``.
+    The torque of step k is the D/A codes the target applied (zero when it had none or the
+    amplifiers were disabled).
+    ``udp_silence`` (every frame lost, both ways) lasts until the rig has declared the target
+    silent (``target_timeout``); the rig is then started again (``~/start``).
+    """
+    import socket
+
+    from rclpy.parameter import Parameter
+
+    from haptic_common.isolation import isolated_context
+    from haptic_common.lockstep import LockstepGraph
+    from haptic_device_sim.device import DeviceSimulator
+    from hil_bridge.loop_nodes import node_classes
+    from hil_bridge.udp_protocol import StateFrame, encode_state
+    from hil_bridge.udp_rig_node import UdpRigNode
+    from hil_bridge.udp_sim_target import DeviceTargetModel, LinkFaults, SimTarget
+    from hil_bridge.workbench.experiment import _overrides, graph_params
+    from hil_bridge.workbench.faults import _device_config
+
+    if fault is not None and fault not in REALTIME_FAULTS:
+        raise ValueError(f'unknown realtime fault {fault!r}; one of {", ".join(REALTIME_FAULTS)}')
+    expect = REALTIME_FAULTS.get(fault, '')
+    point = _point(scenario)
+    params = graph_params(point, realtime=True)
+    device_values = params.pop('haptic_device')
+    model = _RecordingModel(DeviceTargetModel(DeviceSimulator(_device_config(device_values)),
+                                              point.sample_rate))
+    target = SimTarget(model, port=0, mode='realtime', sample_rate=point.sample_rate,
+                       command_timeout=RT_COMMAND_TIMEOUT_S)
+    lsb = np.asarray(model.model.dac_lsb, dtype=float)
+    limits = np.asarray(configured_torque_limits(params['torque_guard']), dtype=float)
+    classes = node_classes()
+    link_faults = {'udp_loss': LinkFaults(drop_rate=0.05, duplicate_rate=0.01, seed=1),
+                   'udp_reorder': LinkFaults(reorder_rate=0.1, seed=2),
+                   'udp_corrupt': LinkFaults(corrupt_rate=0.05, seed=3),
+                   'udp_silence': LinkFaults(drop_rate=1.0, seed=4)}
+    r: dict[str, Any] = {'fault': fault or 'udp_baseline', 'mode': 'realtime', 'expect': expect,
+                         'command_timeout_samples': int(round(RT_COMMAND_TIMEOUT_S
+                                                              * point.sample_rate))}
+    wall0 = time.monotonic()
+    foreign = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    foreign.bind(('127.0.0.1', 0))
+    target.start()
+    try:
+        with isolated_context() as ctx:
+            nodes = [classes[name](context=ctx, parameter_overrides=_overrides(values))
+                     for name, values in params.items()]
+            rig = UdpRigNode(context=ctx, parameter_overrides=[
+                Parameter('target_port', value=target.port), Parameter('local_port', value=0),
+                Parameter('target_timeout', value=RIG_TARGET_TIMEOUT_S)])
+            monitor, rec = _monitor(ctx, depth=5000)
+            graph = LockstepGraph([rig, *nodes, monitor], context=ctx)
+            try:
+                graph.wait_for_matched(timeout=30.0)
+                rig.start()
+                graph.spin_for(t_fault_s)
+                k_fault = len(model.applied)
+                if fault in link_faults:
+                    target.faults = link_faults[fault]
+                if fault == 'udp_silence':
+                    t_silent = time.monotonic()
+                    while not rig.silent and time.monotonic() < t_silent + 5.0:
+                        graph.spin_for(0.01)
+                    r['silence_detected_s'] = time.monotonic() - t_silent
+                else:
+                    end = time.monotonic() + length_s
+                    while time.monotonic() < end:
+                        if fault == 'udp_foreign':  # a valid state frame from elsewhere
+                            frame = StateFrame(target.sequence + 1, 10**12, (99999, 99999),
+                                               (0, 0))
+                            foreign.sendto(encode_state(frame), ('127.0.0.1', rig.local_port))
+                        graph.spin_for(0.001)
+                k_end = len(model.applied)
+                target.faults = LinkFaults()
+                if fault == 'udp_silence':
+                    rig.start()  # ~/start after the silence: the loop goes on
+                graph.spin_for(max(0.5, duration_s - t_fault_s - length_s))
+                n_run = len(model.applied)  # the steps after this are the rig's stop (disabled)
+                r['samples_reached'] = n_run
+                r['link'] = rig.link_counts()
+                r['target'] = target.counts()
+            finally:
+                graph.close()
+                rig.stop()
+                for node in [rig, *nodes, monitor]:
+                    node.destroy_node()
+    finally:
+        target.stop()
+        foreign.close()
+    r['wall_s'] = time.monotonic() - wall0
+    applied = list(model.applied)[:n_run]
+    tau = {k + 1: (np.zeros(2) if c is None else np.asarray(c, dtype=float) * lsb)
+           for k, c in enumerate(applied)}
+    r['guard_counts'] = _guard_counts(rec['status'], 0)
+    r['guard_intervention_end'] = rec['status'][-1][1].intervention if rec['status'] else ''
+    _judge(r, tau, limits, k_fault, k_end, expect)
+    r['series'] = tau
+    r['zero_steps'] = int(sum(c is None for c in applied))
+    r['stale_steps'] = int(r['target'].get('stale_commands', 0))
+    r['samples'] = len(applied)
     return r
 
 
@@ -247,9 +403,11 @@ def run_process_fault(fault: str | None, n_samples: int = 300, k0: int = 150, le
     """The point with every node its own process; one fault from sample ``k0`` for ``length``.
 
     A kill is a SIGKILL of the node's process; the node is started again from the same command
-    line after ``length`` samples. The loop runs until ``n_samples`` and until the restarted node
-    has been back for ``RECOVERY_SAMPLES`` samples.
+    line after ``length`` samples (the recorder is not: its bag is recovered at the end). The loop
+    runs until ``n_samples`` and until the restarted node has been back for ``RECOVERY_SAMPLES``
+    samples. ``disk_full`` limits the recorder's file size to what it has written at ``k0``.
     """
+    import resource
     import tempfile
 
     import rclpy
@@ -258,10 +416,12 @@ def run_process_fault(fault: str | None, n_samples: int = 300, k0: int = 150, le
     from std_srvs.srv import SetBool, Trigger
 
     from haptic_common.isolation import init_context, process_environ, reserve_domain
+    from hil_bridge.workbench.bag_recovery import RecoveryError, recover_bag
     from hil_bridge.workbench.experiment import (
         NODES,
         ScenarioError,
         _nest,
+        _recorder_params,
         _wait_graph,
         executable,
         graph_params,
@@ -278,7 +438,11 @@ def run_process_fault(fault: str | None, n_samples: int = 300, k0: int = 150, le
     period_ns = int(round(1e9 / point.sample_rate))
     limits = np.asarray(configured_torque_limits(params['torque_guard']), dtype=float)
     workdir = Path(workdir or tempfile.mkdtemp(prefix='faults_processes_')) / (fault or 'baseline')
-    workdir.mkdir(parents=True, exist_ok=True)
+    if workdir.exists():
+        shutil.rmtree(workdir)
+    workdir.mkdir(parents=True)
+    bag = workdir / 'bag'
+    params['recorder'] = _recorder_params(bag, False)
     r: dict[str, Any] = {'fault': fault or 'baseline', 'mode': 'processes', 'expect': expect}
     procs: dict[str, subprocess.Popen] = {}
     logs = {}
@@ -309,7 +473,8 @@ def run_process_fault(fault: str | None, n_samples: int = 300, k0: int = 150, le
     def spin_until(cond, what):
         while not cond():
             executor.spin_once(timeout_sec=0.02)
-            dead = [n for n, p in procs.items() if p.poll() is not None and n != victim]
+            dead = [n for n, p in procs.items() if p.poll() is not None and n != victim
+                    and n not in left_dead]
             if dead:
                 raise ScenarioError(f'{dead} exited; logs in {workdir}')
             if time.monotonic() > deadline:
@@ -317,8 +482,11 @@ def run_process_fault(fault: str | None, n_samples: int = 300, k0: int = 150, le
                                     f'logs in {workdir}')
 
     victim = None
+    left_dead: set[str] = set()
+    order = ['recorder', 'torque_guard', controller, 'virtual_env', 'force_sensor',
+             'haptic_device']
     try:
-        for name in ['torque_guard', controller, 'virtual_env', 'force_sensor', 'haptic_device']:
+        for name in order:
             package, exe, _ = NODES[name]
             path = workdir / f'{name}.yaml'
             path.write_text(yaml.safe_dump({name: {'ros__parameters': _nest(params[name])}}))
@@ -335,11 +503,19 @@ def run_process_fault(fault: str | None, n_samples: int = 300, k0: int = 150, le
         k_fault = sample()
         if fault == 'estop':
             call(enable, SetBool.Request(data=False))
-        elif fault in _KILL:
-            victim = controller if fault == 'kill_controller' else _KILL[fault]
+        elif fault == 'disk_full':  # every write beyond what is written fails (EFBIG)
+            size = sum(f.stat().st_size for f in bag.glob('*.mcap'))
+            resource.prlimit(procs['recorder'].pid, resource.RLIMIT_FSIZE, (size, size))
+            r['recorder_file_limit_bytes'] = size
+        elif fault in _KILL or fault == 'kill_recorder':
+            victim = {'kill_controller': controller, 'kill_recorder': 'recorder'}.get(
+                fault) or _KILL[fault]
             procs[victim].send_signal(signal.SIGKILL)
             procs[victim].wait()
             r['victim_returncode'] = procs[victim].returncode
+            if victim == 'recorder':  # not started again: the loop does not need it
+                left_dead.add(victim)
+                victim = None
         spin_until(lambda: sample() >= k_fault + length, 'during the fault')
         k_end = sample()
         if fault == 'estop':
@@ -362,7 +538,7 @@ def run_process_fault(fault: str | None, n_samples: int = 300, k0: int = 150, le
         executor.spin_once(timeout_sec=0.05)
     finally:
         stop_processes(procs, ['haptic_device', 'force_sensor', 'virtual_env', controller,
-                               'torque_guard'])
+                               'torque_guard', 'recorder'])
         for log in logs.values():
             log.close()
         executor.shutdown()
@@ -381,6 +557,9 @@ def run_process_fault(fault: str | None, n_samples: int = 300, k0: int = 150, le
     r['guard_intervention_end'] = rec['status'][-1][1].intervention if rec['status'] else ''
     tau = _series(rec['joints'], period_ns, period_ns)
     _judge(r, tau, limits, k_fault, k_end, expect)
+    r['series'] = tau
+    r['recorder'] = _recorder_outcome(workdir / 'recorder.log', bag, fault, k_fault,
+                                      recover_bag, RecoveryError)
     # Lockstep publishes every sample it steps; the monitor's own queue may drop some.
     r['counts_add_up'] = bool(int(last.samples_not_published) == 0
                               and int(last.samples_stepped) == int(last.sample))
@@ -388,41 +567,126 @@ def run_process_fault(fault: str | None, n_samples: int = 300, k0: int = 150, le
     return r
 
 
+_CLOSED = re.compile(r'closed: (\d+) messages written, (\d+) dropped')
+
+
+def _recorder_outcome(log: Path, bag: Path, fault: str | None, k_fault: int, recover_bag,
+                      recovery_error) -> dict[str, Any]:
+    """What the recorder process wrote and dropped (its closing line).
+
+    After SIGKILL: what its bag's complete chunks give back, and how many of the samples before
+    the kill are lost.
+    """
+    text = log.read_text(errors='replace') if log.is_file() else ''
+    closed = _CLOSED.findall(text)
+    failed = next((line.split('recording stopped, ', 1)[1].split(';')[0]
+                   for line in text.splitlines() if 'recording stopped, ' in line), '')
+    if fault != 'kill_recorder':
+        written, dropped = (int(closed[-1][0]), int(closed[-1][1])) if closed else (0, 0)
+        return {'written': written, 'dropped': dropped, 'failed': failed}
+    try:
+        report = recover_bag(bag)
+    except recovery_error as exc:
+        return {'written': 0, 'dropped': 0, 'failed': f'not recoverable: {exc}'}
+    samples = int(report.messages.get('/joint_states', 0))
+    lost = max(0, k_fault - samples)
+    return {'written': report.total_messages, 'dropped': lost, 'recovered_samples': samples,
+            'failed': (f'SIGKILL at sample {k_fault}: {samples} samples recovered from '
+                       f'{report.chunks} complete chunks, {lost} lost')}
+
+
 # --- suite ---------------------------------------------------------------------------------------
 
+def _max_dev(r: dict[str, Any], base: dict[str, Any]) -> list[float] | None:
+    """Largest |tau - tau of the run without fault| per joint from the fault on (common k)."""
+    a, b = r.get('series') or {}, base.get('series') or {}
+    ks = [k for k in sorted(set(a) & set(b)) if k >= r.get('k_fault', 0)]
+    if not ks:
+        return None
+    return np.max([np.abs(a[k] - b[k]) for k in ks], axis=0).tolist()
+
+
 def mode_table(results: list[dict[str, Any]]) -> str:
-    """Markdown table of the faults' figures in realtime or as processes."""
+    """Markdown table of the graph faults' figures in realtime or as processes.
+
+    The columns of the lockstep suite (``faults.fault_table``), then the mode's own counts.
+    """
     realtime = bool(results) and results[0].get('mode') == 'realtime'
     head = ['fault', 'expect', 'samples to safe', 'max abs tau during [Nm]', 'within limits',
-            'recovered', 'max step after [Nm]', 'guard counts']
+            'recovered', 'max step after [Nm]', 'max dev. from no fault [Nm]', 'guard counts',
+            'device missed/refused', 'recorder written/dropped']
     head += (['stepped', 'published + not published', 'command_timeouts (during)',
               'late_commands', 'deadline_misses'] if realtime else
-             ['samples', 'device missed/refused', 'victim exit'])
+             ['samples', 'victim exit'])
     rows = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
     for r in results:
         gc = ', '.join(f'{k} {v}' for k, v in (r.get('guard_counts') or {}).items()
                        if v and k != 'valid')
+        c = r.get('counts', {})
+        rec = r.get('recorder') or {}
+        recorder = f"{rec.get('written', 0)}/{rec.get('dropped', 0)}" + (
+            f" ({rec['failed']})" if rec.get('failed') else '')
+        # realtime: a sample without a fresh command is a command timeout (zero torque)
+        missed = c.get('command_timeouts') if realtime else c.get('missed_commands')
         cells = [r['fault'], r.get('expect') or '-', _fmt(r.get('samples_to_safe')),
                  _fmt(r.get('max_abs_tau_during')), 'yes' if r['within_limits'] else 'NO',
-                 'yes' if r['recovered'] else 'no', _fmt(r.get('max_step_after')), gc or '-']
-        c = r.get('counts', {})
+                 'yes' if r['recovered'] else 'no', _fmt(r.get('max_step_after')),
+                 _fmt(r.get('max_dev_from_baseline')), gc or '-',
+                 f"{missed}/{c.get('refused_commands')}", recorder]
         if realtime:
             cells += [str(c.get('samples_stepped')), str(r.get('published_plus_not_published')),
                       f"{c.get('command_timeouts')} ({r['counts_during']['command_timeouts']})",
                       str(c.get('late_commands')), str(c.get('deadline_misses'))]
         else:
-            cells += [str(r.get('samples_stepped')),
-                      f"{c.get('missed_commands')}/{c.get('refused_commands')}",
-                      _fmt(r.get('victim_returncode'))]
+            cells += [str(r.get('samples_stepped')), _fmt(r.get('victim_returncode'))]
         rows.append('| ' + ' | '.join(cells) + ' |')
     return '\n'.join(rows)
 
 
+def mode_tables(results: list[dict[str, Any]]) -> str:
+    """The graph faults' table and, when there are link faults, theirs (as ``run_mode_faults``)."""
+    graph = [r for r in results if not r['fault'].startswith('udp_')]
+    link = [r for r in results if r['fault'].startswith('udp_')]
+    parts = ([mode_table(graph)] if graph else []) + ([udp_fault_table(link)] if link else [])
+    return '\n\n'.join(parts)
+
+
+def _plot(r: dict[str, Any], base: dict[str, Any], out: Path, mode: str) -> Path | None:
+    """The torque the motors received around the fault, against the run without fault."""
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    tau, ref = r.get('series') or {}, base.get('series') or {}
+    if not tau or 'k_fault' not in r:
+        return None
+    lo, hi = r['k_fault'] - 50, r['k_end'] + 100
+    fig, axes = plt.subplots(2, 1, figsize=(7, 4.5), sharex=True)
+    for j, ax in enumerate(axes):
+        for series, style in ((ref, dict(color='0.6', lw=1.0, label='no fault')),
+                              (tau, dict(color='C3', lw=1.2, label='applied'))):
+            ks = [k for k in sorted(series) if lo <= k <= hi]
+            ax.plot(ks, [series[k][j] for k in ks], **style)
+        ax.axvspan(r['k_fault'], r['k_end'], color='C1', alpha=0.15, label='fault')
+        ax.set_ylabel(f'tau{j + 1} [Nm]')
+    axes[0].legend(loc='best', fontsize=8)
+    axes[-1].set_xlabel('sample k')
+    axes[0].set_title(f"{r['fault']} ({mode}): torque the motors received")
+    fig.tight_layout()
+    path = out / f"fault_{mode}_{r['fault']}.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
 def run_mode_faults(out: Path | str, mode: str, names: tuple[str, ...] | None = None,
-                    short: bool = False) -> list[dict[str, Any]]:
+                    short: bool = False, plots: bool = True) -> list[dict[str, Any]]:
     """Run the baseline and the faults of ``mode`` ('realtime' or 'processes').
 
-    Writes ``report_<mode>.md`` and ``metrics_<mode>.json`` into ``out``.
+    Writes ``report_<mode>.md``, ``metrics_<mode>.json`` and the plots
+    (``fault_<mode>_<name>.png``) into ``out``. In realtime the link's faults (``udp_*``) have a
+    baseline of their own (the graph on ``udp_rig``) and a table of their own, as in lockstep.
     """
     if mode not in ('realtime', 'processes'):
         raise ValueError(f"mode must be 'realtime' or 'processes', not {mode!r}")
@@ -435,20 +699,40 @@ def run_mode_faults(out: Path | str, mode: str, names: tuple[str, ...] | None = 
         raise ValueError(f'fault(s) {unknown} not in the {mode} suite; one of {", ".join(table)}')
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    graph_names = [n for n in names if not n.startswith('udp_')]
+    udp_names = [n for n in names if n.startswith('udp_')]
+    results, udp_results, figures = [], [], []
     if mode == 'realtime':
         size = dict(duration_s=2.0, t_fault_s=0.8, length_s=0.3) if short else {}
-        results = [run_realtime_fault(n, **size) for n in (None, *names)]
+        work = out / 'realtime'
+        results = [run_realtime_fault(n, workdir=work, **size) for n in (None, *graph_names)]
+        if udp_names:
+            udp_results = [run_realtime_udp_fault(n, **size) for n in (None, *udp_names)]
         note = (f'Realtime, in process; the device zeroes its motors when its newest command is '
                 f'older than command_timeout = {RT_COMMAND_TIMEOUT_S} s '
                 f'({results[0]["command_timeout_samples"]} samples).')
     else:
         size = dict(n_samples=200, k0=100, length=20) if short else {}
         results = [run_process_fault(n, workdir=out / 'processes', **size)
-                   for n in (None, *names)]
-        note = (f'Each node its own process (lockstep), kills by SIGKILL; command_timeout = '
-                f'{PROC_COMMAND_TIMEOUT_S} s.')
+                   for n in (None, *graph_names)]
+        note = (f'Each node its own process (lockstep), started once every node answered '
+                f'~/ready; kills by SIGKILL; command_timeout = {PROC_COMMAND_TIMEOUT_S} s.')
+    for group in (results, udp_results):
+        for r in group[1:]:
+            r['max_dev_from_baseline'] = _max_dev(r, group[0])
+        if plots:
+            figures += [f for f in (_plot(r, group[0], out, mode) for r in group[1:]) if f]
     text = ['# Faults, ' + mode, '', note, '', mode_table(results), '']
+    if udp_results:
+        text += ['udp_rig with udp_sim_target in realtime on loopback (the target zeroes its D/A '
+                 f'when its newest command is older than {RT_COMMAND_TIMEOUT_S} s); torque: the '
+                 'D/A codes the target applied.', '', udp_fault_table(udp_results), '']
+    text += [f'![{p.stem}]({p.name})' for p in figures]
     (out / f'report_{mode}.md').write_text('\n'.join(text) + '\n')
+
+    def jsonable(r):
+        return {k: v for k, v in r.items() if k != 'series'}
     (out / f'metrics_{mode}.json').write_text(json.dumps(
-        results, indent=2, default=lambda v: v.tolist() if hasattr(v, 'tolist') else str(v)))
-    return results
+        [jsonable(r) for r in results + udp_results], indent=2,
+        default=lambda v: v.tolist() if hasattr(v, 'tolist') else str(v)))
+    return results + udp_results
