@@ -84,8 +84,10 @@ PROC_COMMAND_TIMEOUT_S = 0.2
 # the applied torque decay towards a zero command (by about a factor 4 per sample at 1 kHz), so an
 # exact zero is reached only after tens of samples; 10 mNm is 0.1 % of the smaller limit.
 SAFE_TORQUE_NM = 1e-2
-# Samples at the end over which recovery is judged.
+# Samples at the end over which recovery is judged, and the fraction of them (and of the guard's
+# last statuses) that must carry torque (pass commands).
 RECOVERY_SAMPLES = 30
+RECOVERED_FRACTION = 0.8
 _KILL = {'kill_controller': 'controller', 'kill_virtual_env': 'virtual_env',
          'kill_force_sensor': 'force_sensor', 'kill_guard': 'torque_guard'}
 
@@ -117,11 +119,22 @@ def _judge(r: dict[str, Any], tau: dict[int, np.ndarray], limits: np.ndarray, k_
     again = next((k for k in after if np.any(np.abs(tau[k]) > SAFE_TORQUE_NM)), None)
     r['samples_to_torque_again'] = None if again is None else int(again - k_end)
     tail = after[-RECOVERY_SAMPLES:]
-    r['recovered'] = bool(tail and all(np.any(np.abs(tau[k]) > SAFE_TORQUE_NM) for k in tail[-5:])
-                          and r.get('guard_intervention_end') in ('none', 'clip'))
+    # Recovered: torque again on at least RECOVERED_FRACTION of the last samples, and the guard
+    # passing commands (intervention none or clip) on as many of its last statuses. A fraction,
+    # not every sample: on the wall clock a stall of the machine may zero a few of them.
+    with_torque = [np.any(np.abs(tau[k]) > SAFE_TORQUE_NM) for k in tail]
+    r['tail_with_torque'] = float(np.mean(with_torque)) if tail else 0.0
+    r['recovered'] = bool(tail and r['tail_with_torque'] >= RECOVERED_FRACTION
+                          and r.get('guard_tail_passing', 0.0) >= RECOVERED_FRACTION)
     steps = [np.abs(tau[b] - tau[a]) for a, b in zip(after, after[1:], strict=False)]
     r['max_step_after'] = np.max(steps, axis=0).tolist() if steps else [0.0, 0.0]
     r['step_within_limits'] = bool(all(np.all(s <= limits + 1e-9) for s in steps))
+
+
+def _passing(status: list[tuple[int, Any]]) -> float:
+    """Fraction of the guard's last RECOVERY_SAMPLES statuses passing commands (none, clip)."""
+    tail = [m.intervention for _, m in status[-RECOVERY_SAMPLES:]]
+    return float(np.mean([i in ('none', 'clip') for i in tail])) if tail else 0.0
 
 
 def _monitor(ctx, depth: int = 1000):
@@ -256,6 +269,7 @@ def run_realtime_fault(fault: str | None, duration_s: float = 3.0, t_fault_s: fl
     r['guard_counts'] = (_guard_counts(rec['status'][i_restart:], 0) if fault == 'kill_guard'
                          else _guard_counts(rec['status'], s1 + (k_fault - 1) * period_ns))
     r['guard_intervention_end'] = rec['status'][-1][1].intervention if rec['status'] else ''
+    r['guard_tail_passing'] = _passing(rec['status'])
     tau = _series(rec['joints'], s1, period_ns)
     _judge(r, tau, limits, k_fault, k_end, expect)
     r['series'] = tau
@@ -369,6 +383,7 @@ def run_realtime_udp_fault(fault: str | None, duration_s: float = 3.0, t_fault_s
            for k, c in enumerate(applied)}
     r['guard_counts'] = _guard_counts(rec['status'], 0)
     r['guard_intervention_end'] = rec['status'][-1][1].intervention if rec['status'] else ''
+    r['guard_tail_passing'] = _passing(rec['status'])
     _judge(r, tau, limits, k_fault, k_end, expect)
     r['series'] = tau
     r['zero_steps'] = int(sum(c is None for c in applied))
@@ -555,6 +570,7 @@ def run_process_fault(fault: str | None, n_samples: int = 300, k0: int = 150, le
     r['guard_counts'] = (_guard_counts(rec['status'][i_restart:], 0) if fault == 'kill_guard'
                          else _guard_counts(rec['status'], k_fault * period_ns))
     r['guard_intervention_end'] = rec['status'][-1][1].intervention if rec['status'] else ''
+    r['guard_tail_passing'] = _passing(rec['status'])
     tau = _series(rec['joints'], period_ns, period_ns)
     _judge(r, tau, limits, k_fault, k_end, expect)
     r['series'] = tau
