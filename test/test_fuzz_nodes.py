@@ -246,6 +246,7 @@ def driven(request, context, tmp_path_factory):
     d.sample, d.inputs = sample, inputs
     d.names = sorted(node._parameters)
     d.initial = {name: p.value for name, p in node._parameters.items()}
+    d.newest_fed = 0  # newest stamp fed to the node by any case [ns]
     d.defaults = {name: p.value for name, p in node._parameters.items()
                   if not node.describe_parameter(name).read_only and p.value is not None}
     # Strategies built once per target: Hypothesis validates every new strategy it meets, which
@@ -263,8 +264,9 @@ def driven(request, context, tmp_path_factory):
 
 
 def _run_sample(d):
-    """One valid sample; returns the output topic's new messages (None: a node without loop)."""
-    d.k += 1
+    """One valid sample, newer than anything fed; returns the output topic's new messages (None:
+    a node without loop)."""
+    d.k = max(d.k + 1, d.newest_fed // MS + 1)
     d.clear()
     topic = d.sample(d, d.k)
     _check_outputs(d)
@@ -307,6 +309,17 @@ def _same(a, b):
     return a == b
 
 
+def _restore_defaults(d):
+    """Start a case from the node's defaults (accepted, as at start): what an earlier case of
+    either target changed (a failing one included) is set back."""
+    node = d.node
+    back = [Parameter(n, value=v) for n, v in d.defaults.items()
+            if not _same(node.get_parameter(n).value, v)]
+    if back:
+        restored = node.set_parameters_atomically(back)
+        assert restored.successful, restored.reason
+
+
 def _value_strategy(d, name):
     """Values for parameter ``name`` of the driven node (built once per declared name)."""
     key = name if name in d.initial else None  # every undeclared name: the same strategy
@@ -324,13 +337,7 @@ def test_parameter_callbacks(driven, data):
         param = Parameter(name, value=value)
     except (TypeError, ValueError):
         assume(False)  # no ROS parameter type holds it: no client could send it
-    # start every case from the node's defaults (accepted, as at start): what the last case
-    # changed is set back
-    back = [Parameter(n, value=v) for n, v in d.defaults.items()
-            if not _same(node.get_parameter(n).value, v)]
-    if back:
-        restored = node.set_parameters_atomically(back)
-        assert restored.successful, restored.reason
+    _restore_defaults(d)
     _run_sample(d)
     current = node._parameters[name].value if name in node._parameters else None
     try:
@@ -442,19 +449,21 @@ def test_loop_messages(driven, data):
     _Now.now_ns = getattr(node, 'stamp_ns', d.k * MS)
     subs = {s.topic_name: s.msg_type for s in node.subscriptions}
     events = data.draw(d.event_strategy, label='topics')
-    newest = 0
+    _restore_defaults(d)
     for topic in events:
         cls = subs[topic]
         if cls not in _MESSAGES:
             _MESSAGES[cls] = _message(cls, STAMPS)
         msg = data.draw(_MESSAGES[cls], label=topic)
-        if hasattr(msg, 'header'):
-            newest = max(newest, msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
+        if hasattr(msg, 'header'):  # kept at once: a case may end (invalid) at its next draw
+            d.newest_fed = max(d.newest_fed,
+                               msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
         d.clear()
         d.feed(topic, msg)
         _check_outputs(d)
-    # a valid sample newer than anything fed is answered as usual (older stamps are dropped and
-    # counted by the exact-time synchronisation: see docs/faults.md on stamps far ahead)
-    d.k = max(d.k + 3, newest // MS + 1)
+    # a valid sample newer than anything fed (by this case or an earlier one) is answered as
+    # usual (older stamps are dropped and counted by the exact-time synchronisation: see
+    # docs/faults.md on stamps far ahead)
+    d.k = max(d.k + 2, d.newest_fed // MS)
     out = _run_sample(d)
     assert out, f'{node.get_name()}: no output at a valid sample after {events}'

@@ -175,6 +175,18 @@ def test_a_diverging_object_restarts_at_the_tool_instead_of_producing_nan():
     np.testing.assert_array_equal(s.velocity, [0.0, 0.0])
 
 
+def test_a_mass_whose_acceleration_overflows_restarts_the_object_and_publishes_finite():
+    """M = 2.2e-311 kg (a subnormal, accepted as > 0; found by the node fuzzing): F / M overflows
+    to infinity although the integration itself stays finite. The object restarts at the tool at
+    rest, as for a diverging integration, and the published acceleration is finite (zero)."""
+    ve = VirtualEnvironment(VirtualEnvParams(model='mbk', M=2.225073858507e-311, K=100.0,
+                                             x0=(0.30, 0.0)))
+    s = ve.update(np.array([0.31, 0.0]), np.zeros(2), np.array([3.0, 0.5]), DT)
+    assert np.all(np.isfinite(s.desired_acceleration)), s.desired_acceleration
+    assert np.all(np.isfinite(s.position)) and np.all(np.isfinite(s.velocity))
+    assert ve.object_restarts >= 1
+
+
 def test_going_back_to_automatic_x0_takes_the_next_tool_position():
     ve = VirtualEnvironment(VirtualEnvParams(model='mbk', K=100.0, x0=(0.30, 0.0)))
     ve.impedance(np.array([0.31, 0.0]), np.zeros(2), DT)

@@ -285,20 +285,24 @@ class VirtualEnvironment:
         m = np.array(self._params.M)
         # The multisine model's object is a free mass that the multisine force drives too.
         drive = f_hand + tool.force if self._params.model == 'multisine' else f_hand
-        with np.errstate(over='ignore', invalid='ignore'):
+        with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
             x, v = self._step_object(model, self._object_x, self._object_v, drive, m, dt)
-        if not (np.isfinite(x).all() and np.isfinite(v).all()):
+            acceleration = (f_hand + tool.force) / m
+        if not (np.isfinite(x).all() and np.isfinite(v).all()
+                and np.isfinite(acceleration).all()):
             # Only reachable with extreme parameters (e.g. a block far too light for its springs
-            # at this rate); restart at the tool rather than publish NaN.
+            # at this rate, or a mass of 1e-311 kg, whose F / M overflows); restart at rest at
+            # the tool rather than publish NaN or infinity.
             self.object_restarts += 1
             x, v = np.array(tool.position, dtype=float), np.zeros(2)
+            acceleration = np.zeros(2)
             self._object_d_prev = None
         self._object_x, self._object_v = x, v
         return VirtualEnvState(
             model=self._params.model,
             position=x.copy(),
             velocity=v.copy(),
-            desired_acceleration=(f_hand + tool.force) / m,
+            desired_acceleration=acceleration,
             force=np.array(tool.force),
             kinetic_energy=float(0.5 * np.sum(m * v * v)),
             potential_energy=model.potential_energy(x),
