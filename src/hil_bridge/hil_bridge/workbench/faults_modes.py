@@ -719,7 +719,7 @@ def run_mode_faults(out: Path | str, mode: str, names: tuple[str, ...] | None = 
     udp_names = [n for n in names if n.startswith('udp_')]
     results, udp_results, figures = [], [], []
     if mode == 'realtime':
-        size = dict(duration_s=2.0, t_fault_s=0.8, length_s=0.3) if short else {}
+        size = dict(duration_s=2.5, t_fault_s=0.8, length_s=0.3) if short else {}
         work = out / 'realtime'
         results = [run_realtime_fault(n, workdir=work, **size) for n in (None, *graph_names)]
         if udp_names:
