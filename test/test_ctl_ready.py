@@ -13,6 +13,7 @@ import pytest
 import yaml
 from sensor_msgs.msg import JointState
 
+from haptic_common.isolation import process_environ, reserve_domain
 from haptic_common.testing import NodeHarness, RosProcess, installed
 
 CONFIG = Path(__file__).resolve().parents[1] / 'src' / 'hil_bridge' / 'config'
@@ -20,13 +21,16 @@ LOOP = ['/force_sensor', '/haptic_device', '/impedance_controller', '/torque_gua
         '/virtual_env']
 
 
-def _ctl(*args: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
+def _ctl(*args: str, timeout: float = 60.0, env=None) -> subprocess.CompletedProcess:
     (exe,) = installed('hil_bridge', 'haptic_ctl', on_missing=pytest.skip)
-    return subprocess.run([str(exe), *args], capture_output=True, text=True, timeout=timeout)
+    return subprocess.run([str(exe), *args], capture_output=True, text=True, timeout=timeout,
+                          env=env)
 
 
 def test_ready_without_a_graph_refuses_and_names_why():
-    res = _ctl('--timeout', '3', 'start')
+    # a domain of its own: the session's may still list the nodes of an earlier test
+    with reserve_domain() as lease:
+        res = _ctl('--timeout', '3', 'start', env=process_environ(lease.domain_id))
     assert res.returncode == 1, res
     assert 'not ready' in res.stdout and 'no node with a ~/ready service' in res.stdout
 
