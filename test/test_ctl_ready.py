@@ -38,7 +38,7 @@ def test_ready_without_a_graph_refuses_and_names_why():
 def test_start_waits_for_every_node_ready_then_starts(tmp_path):
     (exe,) = installed('hil_bridge', 'workstation', on_missing=pytest.skip)
     data = yaml.safe_load((CONFIG / 'workstation_realtime.yaml').read_text())
-    data['haptic_device']['ros__parameters'].update(clock_mode='lockstep', autostart=False)
+    data['/**/haptic_device']['ros__parameters'].update(clock_mode='lockstep', autostart=False)
     data['/**']['ros__parameters']['use_sim_time'] = True
     params = tmp_path / 'workstation.yaml'
     params.write_text(yaml.safe_dump(data))
