@@ -442,25 +442,40 @@ def fault_table(results: list[dict[str, Any]]) -> str:
     return '\n'.join(rows)
 
 
-def _plot(result, baseline, out: Path) -> Path:
+def torque_plot(path: Path, title: str, window: tuple[int, int],
+                reference: tuple[Any, Any], applied: tuple[Any, Any]) -> Path:
+    """The torque the motors received around a fault window, against the run without fault.
+
+    ``reference`` and ``applied`` are ``(samples k, torques N x 2)``; ``window`` is ``(k0, k1)``.
+    """
+    import matplotlib
+
+    matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
-    s, b = result['series'], baseline['series']
-    lo, hi = max(0, result['k0'] - 40), min(len(s['k']), result['k1'] + 60)
     fig, axes = plt.subplots(2, 1, figsize=(7, 4.5), sharex=True)
     for j, ax in enumerate(axes):
-        ax.plot(b['k'][lo:hi], b['tau'][lo:hi, j], color='0.6', lw=1.0, label='no fault')
-        ax.plot(s['k'][lo:hi], s['tau'][lo:hi, j], color='C3', lw=1.2, label='applied')
-        ax.axvspan(result['k0'], result['k1'], color='C1', alpha=0.15, label='fault')
+        for (k, tau), style in ((reference, dict(color='0.6', lw=1.0, label='no fault')),
+                                (applied, dict(color='C3', lw=1.2, label='applied'))):
+            ax.plot(k, np.asarray(tau)[:, j], **style)
+        ax.axvspan(window[0], window[1], color='C1', alpha=0.15, label='fault')
         ax.set_ylabel(f'tau{j + 1} [Nm]')
     axes[0].legend(loc='best', fontsize=8)
     axes[-1].set_xlabel('sample k')
-    axes[0].set_title(f"{result['fault']}: torque the motors received")
+    axes[0].set_title(title)
     fig.tight_layout()
-    path = out / f"fault_{result['fault']}.png"
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
+
+
+def _plot(result, baseline, out: Path) -> Path:
+    s, b = result['series'], baseline['series']
+    lo, hi = max(0, result['k0'] - 40), min(len(s['k']), result['k1'] + 60)
+    return torque_plot(out / f"fault_{result['fault']}.png",
+                       f"{result['fault']}: torque the motors received",
+                       (result['k0'], result['k1']), (b['k'][lo:hi], b['tau'][lo:hi]),
+                       (s['k'][lo:hi], s['tau'][lo:hi]))
 
 
 def run_faults(out: Path | str, names: tuple[str, ...] | None = None, short: bool = False,

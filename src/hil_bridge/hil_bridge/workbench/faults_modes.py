@@ -57,6 +57,7 @@ from hil_bridge.workbench.faults import (
     _point,
     _RecordingModel,
     _Window,
+    torque_plot,
     udp_fault_table,
 )
 
@@ -669,31 +670,18 @@ def mode_tables(results: list[dict[str, Any]]) -> str:
 
 def _plot(r: dict[str, Any], base: dict[str, Any], out: Path, mode: str) -> Path | None:
     """The torque the motors received around the fault, against the run without fault."""
-    import matplotlib
-
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-
     tau, ref = r.get('series') or {}, base.get('series') or {}
     if not tau or 'k_fault' not in r:
         return None
     lo, hi = r['k_fault'] - 50, r['k_end'] + 100
-    fig, axes = plt.subplots(2, 1, figsize=(7, 4.5), sharex=True)
-    for j, ax in enumerate(axes):
-        for series, style in ((ref, dict(color='0.6', lw=1.0, label='no fault')),
-                              (tau, dict(color='C3', lw=1.2, label='applied'))):
-            ks = [k for k in sorted(series) if lo <= k <= hi]
-            ax.plot(ks, [series[k][j] for k in ks], **style)
-        ax.axvspan(r['k_fault'], r['k_end'], color='C1', alpha=0.15, label='fault')
-        ax.set_ylabel(f'tau{j + 1} [Nm]')
-    axes[0].legend(loc='best', fontsize=8)
-    axes[-1].set_xlabel('sample k')
-    axes[0].set_title(f"{r['fault']} ({mode}): torque the motors received")
-    fig.tight_layout()
-    path = out / f"fault_{mode}_{r['fault']}.png"
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+
+    def window(series):
+        ks = [k for k in sorted(series) if lo <= k <= hi]
+        return ks, np.array([series[k] for k in ks], dtype=float).reshape(-1, 2)
+
+    return torque_plot(out / f"fault_{mode}_{r['fault']}.png",
+                       f"{r['fault']} ({mode}): torque the motors received",
+                       (r['k_fault'], r['k_end']), window(ref), window(tau))
 
 
 def run_mode_faults(out: Path | str, mode: str, names: tuple[str, ...] | None = None,
