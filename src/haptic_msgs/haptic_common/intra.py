@@ -13,8 +13,9 @@ serialization, no DDS, no deserialization. Everything else is as with separate p
 * a publication from a node's callback is delivered after that callback returns, by a task of the
   subscribing node's executor, in publication order; a task delivers what waited when it began
   and what its callbacks publish for the same samples (stamps), at most
-  :data:`DELIVERIES_PER_TASK`; a message of a later sample waits for the next task, behind what
-  the executor got meanwhile (DDS messages, timers, services), as over DDS;
+  :data:`DELIVERIES_PER_TASK`; a message of a later sample waits for the next task, so what the
+  executor got meanwhile (DDS messages, timers, services) runs first on the events executor the
+  loop uses (first in, first out), as over DDS;
 * a subscription's history depth is kept: when more messages than its depth wait for it, the
   oldest is dropped, as a keep-last DDS reader would;
 * only stamped messages (a ``header``) travel this way; the others take DDS.

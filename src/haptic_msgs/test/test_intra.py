@@ -198,3 +198,41 @@ def test_cdr_stamp_of_a_serialized_header():
     assert cdr_stamp_ns(serialize_message(msg)) == 12_345_678_901
     with pytest.raises(ValueError, match='too short'):
         cdr_stamp_ns(b'\x00\x01\x00\x00\x01')
+
+
+@pytest.mark.parametrize('next_stamp, expected', [
+    (1, ['js 1', 'ws 1', 'other']),   # the same sample: delivered by the same task
+    (2, ['js 1', 'other', 'ws 2']),   # a later sample waits behind what the executor got
+])
+@pytest.mark.skipif(EventsExecutor is None, reason='rclpy without the events executor')
+def test_a_later_sample_waits_behind_other_ready_work(next_stamp, expected):
+    """On the events executor (the loop's), ready work runs in the order it became ready (the
+    single-threaded one picks among ready tasks in its own order)."""
+    g = Graph('events')
+    try:
+        _later_sample(g, next_stamp, expected)
+    finally:
+        g.close()
+
+
+def _later_sample(g, next_stamp, expected):
+    order = []
+    js = intra.create_publisher(g.a, JointState, 'js', 10)
+    ws = intra.create_publisher(g.b, WrenchStamped, 'ws', 10)
+
+    def on_js(msg):
+        order.append(f'js {msg.header.stamp.nanosec // 1_000_000}')
+        out = WrenchStamped()
+        out.header.stamp.nanosec = next_stamp * 1_000_000
+        ws.publish(out)
+
+    intra.create_subscription(g.b, JointState, 'js', on_js, 10)
+    intra.create_subscription(
+        g.a, WrenchStamped, 'ws',
+        lambda m: order.append(f'ws {m.header.stamp.nanosec // 1_000_000}'), 10)
+    g.executor.add_node(g.a)
+    g.executor.add_node(g.b)
+    js.publish(_js(1))  # schedules the delivery task
+    g.executor.create_task(lambda: order.append('other'))  # ready after it
+    g.spin(lambda: len(order) == 3)
+    assert order == expected
