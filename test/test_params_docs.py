@@ -23,6 +23,7 @@ import pytest
 import yaml
 
 from haptic_common.params_doc import COMMAND, declarations, doc_files, drifted, marked_nodes
+from haptic_common.ros_util import flatten_params
 
 ROOT = Path(__file__).resolve().parents[1]
 DECLS = declarations()
@@ -41,16 +42,6 @@ def test_every_declared_node_has_a_table():
     assert sorted(set(DECLS) - set(marked)) == [], f'add the markers; then run {COMMAND}'
     twice = sorted({n for n in marked if marked.count(n) > 1})
     assert twice == [], f'tables of {twice} in more than one place'
-
-
-def _flatten(prefix: str, tree: dict, out: dict) -> dict:
-    for key, value in tree.items():
-        name = f'{prefix}.{key}' if prefix else str(key)
-        if isinstance(value, dict):
-            _flatten(name, value, out)
-        else:
-            out[name] = value
-    return out
 
 
 def _problems(node: str, values: dict[str, Any], where: str) -> list[str]:
@@ -82,7 +73,7 @@ def test_shipped_params_files_name_only_declared_parameters_with_valid_values():
     for path in files:
         data = yaml.safe_load(path.read_text()) or {}
         for section, body in data.items():
-            values = _flatten('', (body or {}).get('ros__parameters') or {}, {})
+            values = flatten_params((body or {}).get('ros__parameters') or {})
             where = f'{path.relative_to(ROOT)} [{section}]'
             if section in ('/**', '**'):
                 for name, value in values.items():
@@ -102,7 +93,7 @@ def _node_params(tree: Any, out: list[tuple[str, dict]]) -> list[tuple[str, dict
     if isinstance(tree, dict):
         for key, value in tree.items():
             if key == 'params' and isinstance(value, dict):
-                out += [(node, _flatten('', v or {}, {})) for node, v in value.items()]
+                out += [(node, flatten_params(v or {})) for node, v in value.items()]
             else:
                 _node_params(value, out)
     elif isinstance(tree, list):
@@ -176,7 +167,7 @@ def _settings(path: Path) -> list[tuple[str, str, Any, str]]:
     lines = _lines(text)
     return [(section, name, value, lines[(section, name)])
             for section, body in data.items()
-            for name, value in _flatten('', (body or {}).get('ros__parameters') or {}, {}).items()]
+            for name, value in flatten_params((body or {}).get('ros__parameters') or {}).items()]
 
 
 def _comment(line: str) -> str:

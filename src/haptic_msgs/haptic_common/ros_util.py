@@ -51,6 +51,7 @@ __all__ = [
     'load_params_file',
     'params_section_matches',
     'params_file_values',
+    'flatten_params',
     'stamp_to_ns',
     'ns_to_stamp',
     'set_stamp',
@@ -243,13 +244,17 @@ def run_node(
             raise SystemExit(1)
 
 
-def _flatten(prefix: str, tree: dict[str, Any], out: dict[str, Any]) -> None:
+def flatten_params(tree: dict[str, Any], prefix: str = '',
+                   out: dict[str, Any] | None = None) -> dict[str, Any]:
+    """A params file's nested ``ros__parameters`` as dotted names: ``{'a': {'b': 1}}``: ``a.b``."""
+    out = {} if out is None else out
     for key, value in tree.items():
         name = f'{prefix}.{key}' if prefix else str(key)
         if isinstance(value, dict):
-            _flatten(name, value, out)
+            flatten_params(value, name, out)
         else:
             out[name] = value
+    return out
 
 
 def _tokens(name: str) -> list[str]:
@@ -292,7 +297,7 @@ def load_params_file(path: str | Path, node_name: str, namespace: str = '/') -> 
     merged: dict[str, Any] = {}
     for section, body in data.items():
         if params_section_matches(str(section), node_name, namespace):
-            _flatten('', (body or {}).get('ros__parameters') or {}, merged)
+            flatten_params((body or {}).get('ros__parameters') or {}, '', merged)
     return [Parameter(name, value=value) for name, value in merged.items()]
 
 

@@ -469,6 +469,27 @@ def torque_plot(path: Path, title: str, window: tuple[int, int],
     return path
 
 
+def link_faults() -> dict[str, Any]:
+    """The windowed UDP link faults by name (the lockstep and the realtime suites share them)."""
+    from hil_bridge.udp_sim_target import LinkFaults
+
+    return {'udp_loss': LinkFaults(drop_rate=0.05, duplicate_rate=0.01, seed=1),
+            'udp_reorder': LinkFaults(reorder_rate=0.1, seed=2),
+            'udp_corrupt': LinkFaults(corrupt_rate=0.05, seed=3),
+            'udp_silence': LinkFaults(drop_rate=1.0, seed=4)}
+
+
+def udp_rig(ctx, target_port: int):
+    """The udp_rig node of a UDP fault run, talking to the simulated target on ``target_port``."""
+    from rclpy.parameter import Parameter
+
+    from hil_bridge.udp_rig_node import UdpRigNode
+
+    return UdpRigNode(context=ctx, parameter_overrides=[
+        Parameter('target_port', value=target_port), Parameter('local_port', value=0),
+        Parameter('target_timeout', value=RIG_TARGET_TIMEOUT_S)])
+
+
 def _plot(result, baseline, out: Path) -> Path:
     s, b = result['series'], baseline['series']
     lo, hi = max(0, result['k0'] - 40), min(len(s['k']), result['k1'] + 60)
@@ -577,14 +598,11 @@ def run_udp_fault(fault: str | None, n_samples: int = 300, k0: int = 150, length
     """The scenario point on ``udp_rig`` + ``udp_sim_target`` (loopback) with one link fault."""
     import socket
 
-    from rclpy.parameter import Parameter
-
     from haptic_common.isolation import isolated_context
     from haptic_common.lockstep import LockstepGraph
     from haptic_device_sim.device import DeviceSimulator
     from hil_bridge.loop_nodes import node_classes
     from hil_bridge.udp_protocol import StateFrame, encode_state
-    from hil_bridge.udp_rig_node import UdpRigNode
     from hil_bridge.udp_sim_target import DeviceTargetModel, LinkFaults, SimTarget
     from hil_bridge.workbench.experiment import _overrides, graph_params
 
@@ -602,10 +620,7 @@ def run_udp_fault(fault: str | None, n_samples: int = 300, k0: int = 150, length
     k1 = k0 + length
     result: dict[str, Any] = {'fault': fault or 'udp_baseline', 'k0': k0, 'k1': k1,
                               'samples': n_samples}
-    faults = {'udp_loss': LinkFaults(drop_rate=0.05, duplicate_rate=0.01, seed=1),
-              'udp_reorder': LinkFaults(reorder_rate=0.1, seed=2),
-              'udp_corrupt': LinkFaults(corrupt_rate=0.05, seed=3),
-              'udp_silence': LinkFaults(drop_rate=1.0, seed=4)}
+    faults = link_faults()
     wall0 = time.monotonic()
     foreign = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     foreign.bind(('127.0.0.1', 0))
@@ -613,9 +628,7 @@ def run_udp_fault(fault: str | None, n_samples: int = 300, k0: int = 150, length
         with isolated_context() as ctx:
             nodes = [classes[name](context=ctx, parameter_overrides=_overrides(values))
                      for name, values in params.items()]
-            rig = UdpRigNode(context=ctx, parameter_overrides=[
-                Parameter('target_port', value=target.port), Parameter('local_port', value=0),
-                Parameter('target_timeout', value=RIG_TARGET_TIMEOUT_S)])
+            rig = udp_rig(ctx, target.port)
             graph = LockstepGraph([rig, *nodes], context=ctx)
             try:
                 graph.wait_for_matched(timeout=30.0)

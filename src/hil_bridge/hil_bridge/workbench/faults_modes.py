@@ -49,7 +49,6 @@ import numpy as np
 from hil_bridge.torque_guard import configured_torque_limits
 from hil_bridge.workbench.faults import (
     FAULTS_PREFIX,
-    RIG_TARGET_TIMEOUT_S,
     _fill_disk,
     _fmt,
     _guard_counts,
@@ -57,8 +56,10 @@ from hil_bridge.workbench.faults import (
     _point,
     _RecordingModel,
     _Window,
+    link_faults,
     torque_plot,
     udp_fault_table,
+    udp_rig,
 )
 
 __all__ = ['REALTIME_FAULTS', 'PROCESS_FAULTS', 'run_realtime_fault', 'run_realtime_udp_fault',
@@ -296,14 +297,11 @@ def run_realtime_udp_fault(fault: str | None, duration_s: float = 3.0, t_fault_s
     """
     import socket
 
-    from rclpy.parameter import Parameter
-
     from haptic_common.isolation import isolated_context
     from haptic_common.lockstep import LockstepGraph
     from haptic_device_sim.device import DeviceSimulator
     from hil_bridge.loop_nodes import node_classes
     from hil_bridge.udp_protocol import StateFrame, encode_state
-    from hil_bridge.udp_rig_node import UdpRigNode
     from hil_bridge.udp_sim_target import DeviceTargetModel, LinkFaults, SimTarget
     from hil_bridge.workbench.experiment import _overrides, graph_params
     from hil_bridge.workbench.faults import _device_config
@@ -321,10 +319,7 @@ def run_realtime_udp_fault(fault: str | None, duration_s: float = 3.0, t_fault_s
     lsb = np.asarray(model.model.dac_lsb, dtype=float)
     limits = np.asarray(configured_torque_limits(params['torque_guard']), dtype=float)
     classes = node_classes()
-    link_faults = {'udp_loss': LinkFaults(drop_rate=0.05, duplicate_rate=0.01, seed=1),
-                   'udp_reorder': LinkFaults(reorder_rate=0.1, seed=2),
-                   'udp_corrupt': LinkFaults(corrupt_rate=0.05, seed=3),
-                   'udp_silence': LinkFaults(drop_rate=1.0, seed=4)}
+    windows = link_faults()
     r: dict[str, Any] = {'fault': fault or 'udp_baseline', 'mode': 'realtime', 'expect': expect,
                          'command_timeout_samples': int(round(RT_COMMAND_TIMEOUT_S
                                                               * point.sample_rate))}
@@ -336,9 +331,7 @@ def run_realtime_udp_fault(fault: str | None, duration_s: float = 3.0, t_fault_s
         with isolated_context() as ctx:
             nodes = [classes[name](context=ctx, parameter_overrides=_overrides(values))
                      for name, values in params.items()]
-            rig = UdpRigNode(context=ctx, parameter_overrides=[
-                Parameter('target_port', value=target.port), Parameter('local_port', value=0),
-                Parameter('target_timeout', value=RIG_TARGET_TIMEOUT_S)])
+            rig = udp_rig(ctx, target.port)
             monitor, rec = _monitor(ctx, depth=5000)
             graph = LockstepGraph([rig, *nodes, monitor], context=ctx)
             try:
@@ -346,8 +339,8 @@ def run_realtime_udp_fault(fault: str | None, duration_s: float = 3.0, t_fault_s
                 rig.start()
                 graph.spin_for(t_fault_s)
                 k_fault = len(model.applied)
-                if fault in link_faults:
-                    target.faults = link_faults[fault]
+                if fault in windows:
+                    target.faults = windows[fault]
                 if fault == 'udp_silence':
                     t_silent = time.monotonic()
                     while not rig.silent and time.monotonic() < t_silent + 5.0:
