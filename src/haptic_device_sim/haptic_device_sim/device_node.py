@@ -101,7 +101,7 @@ class DeviceNode(LockstepHold, Node):
         self.command_timeout = float(self.params['command_timeout'])
         self._period_ns = period_ns(self.sample_rate)
 
-        self._pub_clock = self.create_publisher(ClockMsg, '/clock', PUBLISHER_DEPTH)
+        self._pub_clock = intra.create_publisher(self, ClockMsg, '/clock', PUBLISHER_DEPTH)
         self._pub_joints = intra.create_publisher(self, JointState, 'joint_states',
                                                   PUBLISHER_DEPTH)
         self._pub_raw = intra.create_publisher(self, AnalogReading, 'force_sensor/raw',
@@ -208,7 +208,6 @@ class DeviceNode(LockstepHold, Node):
         self._channel_names = list(CHANNEL_NAMES)
         self._full_scale_v = float(self.sim.gauge.full_scale_v)
         self._resolution_bits = int(self.sim.gauge.adc_bits)
-        self._msg_clock = ClockMsg()
 
     def _publish(self) -> None:
         # A topic without subscribers is not built (a later subscriber gets the next sample).
@@ -218,8 +217,9 @@ class DeviceNode(LockstepHold, Node):
             for listener in self.clock_listeners:
                 listener(ns)
             if self._pub_clock.get_subscription_count():
-                set_stamp(self._msg_clock.clock, ns)  # DDS only: serialized by publish
-                self._pub_clock.publish(self._msg_clock)
+                clock = ClockMsg()
+                set_stamp(clock.clock, ns)
+                self._pub_clock.publish(clock)
         if self._pub_joints.get_subscription_count():
             js = JointState()
             set_stamp(js.header.stamp, ns)

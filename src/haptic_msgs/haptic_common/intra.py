@@ -18,7 +18,8 @@ serialization, no DDS, no deserialization. Everything else is as with separate p
   loop uses (first in, first out), as over DDS;
 * a subscription's history depth is kept: when more messages than its depth wait for it, the
   oldest is dropped, as a keep-last DDS reader would;
-* only stamped messages (a ``header``) travel this way; the others take DDS.
+* only stamped messages travel this way (a ``header``, or ``rosgraph_msgs/Clock``, whose CDR
+  begins with its time as a header's does); the others take DDS.
 
 What a publisher hands over is shared: a node must not change a message after publishing it, and a
 subscriber must not change one it received (every node of the loop builds a new message per
@@ -44,7 +45,7 @@ from rclpy.subscription import Subscription
 from haptic_common.timing import cdr_stamp_ns
 
 __all__ = ['BusPublish', 'DELIVERIES_PER_TASK', 'ENV_VAR', 'create_publisher',
-           'create_subscription', 'enabled', 'served_in_process']
+           'create_subscription', 'enabled', 'served_in_process', 'stamp_getter']
 
 ENV_VAR = 'HAPTIC_INTRA_PROCESS'
 # Messages one executor task delivers at most before it gives the executor back.
@@ -58,15 +59,40 @@ def enabled() -> bool:
     return os.environ.get(ENV_VAR, '1').strip().lower() not in ('0', 'false', 'off', 'no')
 
 
-def _stamp_ns(msg: Any) -> int:
+def _header_stamp_ns(msg: Any) -> int:
     stamp = msg.header.stamp
     return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def _time_stamp_getter(field: str) -> Callable[[Any], int]:
+    def stamp_ns(msg: Any) -> int:
+        stamp = getattr(msg, field)
+        return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+    return stamp_ns
+
+
+def stamp_getter(msg_type: type) -> Callable[[Any], int] | None:
+    """The function giving a message's stamp [ns] when ``msg_type`` travels in process, else None.
+
+    A type travels in process when its first field is a ``std_msgs/Header`` (its stamp) or a
+    ``builtin_interfaces/Time`` (``rosgraph_msgs/Clock``): either way the stamp is the first
+    thing of the CDR, which :func:`haptic_common.timing.cdr_stamp_ns` reads from a DDS copy.
+    """
+    fields = getattr(msg_type, 'get_fields_and_field_types', dict)()
+    first = next(iter(fields.items()), (None, None))
+    if first[1] == 'std_msgs/Header':
+        return _header_stamp_ns if first[0] == 'header' else None
+    if first[1] == 'builtin_interfaces/Time':
+        return _time_stamp_getter(first[0])
+    return None
 
 
 class _Queue:
     """The messages waiting for the subscriptions of one executor, delivered by its tasks.
 
-    An entry is ``[subscription, message]``; a dropped one has ``None`` as its subscription.
+    An entry is ``[subscription, message, stamp]``; a dropped one has ``None`` as its
+    subscription.
     """
 
     __slots__ = ('executor', 'items', 'scheduled', 'lock')
@@ -78,7 +104,7 @@ class _Queue:
         # A publisher may run on another thread (udp_rig's receive thread).
         self.lock = threading.Lock()
 
-    def offer(self, sub: _BusSubscription, msg: Any) -> None:
+    def offer(self, sub: _BusSubscription, msg: Any, stamp: int) -> None:
         with self.lock:
             entries = sub.entries
             while entries and entries[0][0] is None:  # delivered or dropped since
@@ -86,7 +112,7 @@ class _Queue:
             if sub.waiting >= sub.depth and entries:  # keep-last: the oldest waiting one goes
                 entries.popleft()[0] = None
                 sub.waiting -= 1
-            entry = [sub, msg]
+            entry = [sub, msg, stamp]
             entries.append(entry)
             sub.waiting += 1
             self.items.append(entry)
@@ -129,7 +155,7 @@ class _Queue:
             for i in range(DELIVERIES_PER_TASK):
                 if not items:
                     break
-                stamp = _stamp_ns(items[0][1])
+                stamp = items[0][2]
                 if i >= first and stamp not in stamps:
                     break
                 stamps.add(stamp)
@@ -212,10 +238,6 @@ def _depth(qos: Any) -> int:
     return int(qos) if isinstance(qos, int) else int(getattr(qos, 'depth', 10) or 10)
 
 
-def _stamped(msg_type: type) -> bool:
-    return 'header' in getattr(msg_type, '__slots__', ()) or hasattr(msg_type(), 'header')
-
-
 class BusPublish:
     """``publish`` of a publisher whose messages are handed to the subscriptions of its process.
 
@@ -224,11 +246,13 @@ class BusPublish:
     unchanged (its type, QoS and ``destroy``).
     """
 
-    __slots__ = ('publisher', 'count', '_route')
+    __slots__ = ('publisher', 'count', '_route', '_stamp_ns')
 
-    def __init__(self, publisher: Publisher, route: _Route) -> None:
+    def __init__(self, publisher: Publisher, route: _Route,
+                 stamp_ns: Callable[[Any], int]) -> None:
         self.publisher = publisher
         self._route = route
+        self._stamp_ns = stamp_ns
         # DDS subscriptions matched (those served here included), kept by the matched events.
         self.count = Publisher.get_subscription_count(publisher)
 
@@ -251,16 +275,16 @@ class BusPublish:
         """
         served = []
         dds = False
+        stamp = self._stamp_ns(msg)
         for sub in self._route.subs:
             executor = sub.node.executor
             if executor is None or not sub.alive():
                 dds = True  # not spun here (yet): it takes the DDS copy
                 continue
             served.append(sub)
-            _queue(executor).offer(sub, msg)
+            _queue(executor).offer(sub, msg, stamp)
         if dds or self.count > len(served):
             if served:
-                stamp = _stamp_ns(msg)
                 for sub in served:
                     sub.remember(stamp)
             Publisher.publish(self.publisher, msg)
@@ -277,12 +301,13 @@ def create_publisher(node: Node, msg_type: type, topic: str, qos: Any) -> Publis
     The publisher's ``publish`` becomes a :class:`BusPublish`, unless the type has no header or
     ``HAPTIC_INTRA_PROCESS=0``.
     """
-    if not enabled() or not _stamped(msg_type):
+    stamp_ns = stamp_getter(msg_type)
+    if not enabled() or stamp_ns is None:
         return node.create_publisher(msg_type, topic, qos)
     holder: list[BusPublish] = []
     events = PublisherEventCallbacks(matched=lambda status: holder[0].matched(status))
     publisher = node.create_publisher(msg_type, topic, qos, event_callbacks=events)
-    bus = BusPublish(publisher, _route(node, publisher.topic_name, msg_type))
+    bus = BusPublish(publisher, _route(node, publisher.topic_name, msg_type), stamp_ns)
     holder.append(bus)
     publisher.publish = bus
     publisher.get_subscription_count = bus.subscription_count
@@ -295,6 +320,9 @@ def create_subscription(
     topic: str,
     callback: Callable[[Any], None],
     qos: Any,
+    *,
+    raw: bool = False,
+    handed: Callable[[Any], None] | None = None,
     **kwargs: Any,
 ) -> Subscription:
     """``node.create_subscription`` that is also served in process (module docstring).
@@ -302,19 +330,23 @@ def create_subscription(
     ``callback`` gets each message once, handed over in process or taken from DDS. The DDS side
     is taken raw: a copy of a message already handed over is recognised from its stamp and
     dropped without being deserialized; any other is deserialized for ``callback``.
+
+    With ``raw=True`` (a recorder's subscription) ``callback`` gets the CDR bytes of what comes
+    over DDS, not deserialized, and the messages handed over in process go to ``handed``.
     """
-    if not enabled() or not _stamped(msg_type):
-        return node.create_subscription(msg_type, topic, callback, qos, **kwargs)
-    bus = _BusSubscription(node, callback, _depth(qos))
+    if raw and handed is None:
+        raise ValueError('a raw subscription served in process needs handed= for the messages')
+    if not enabled() or stamp_getter(msg_type) is None:
+        return node.create_subscription(msg_type, topic, callback, qos, raw=raw, **kwargs)
+    bus = _BusSubscription(node, handed if raw else callback, _depth(qos))
 
     def from_dds(data: bytes) -> None:
         if bus.recent and cdr_stamp_ns(data) in bus.recent:
             return  # the DDS copy of a message handed over in process
-        callback(deserialize_message(data, msg_type))
+        callback(data if raw else deserialize_message(data, msg_type))
 
     subscription = node.create_subscription(msg_type, topic, from_dds, qos, raw=True, **kwargs)
     bus.subscription = subscription
     route = _route(node, subscription.topic_name, msg_type)
     route.subs = [s for s in route.subs if s.alive()] + [bus]
     return subscription
-

@@ -9,7 +9,9 @@ import time
 import pytest
 import rclpy
 from geometry_msgs.msg import WrenchStamped
+from rcl_interfaces.msg import ParameterEvent
 from rclpy.serialization import serialize_message
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -190,6 +192,55 @@ def test_unstamped_types_and_switch_off_take_plain_rclpy(g, monkeypatch):
     monkeypatch.setenv(intra.ENV_VAR, '0')
     assert not intra.enabled()
     assert not intra.served_in_process(intra.create_publisher(g.a, JointState, 'js', 10))
+
+
+def test_stamp_getters_read_what_the_cdr_begins_with():
+    # served in process: the types whose first CDR field is the stamp cdr_stamp_ns reads
+    for msg in (_js(0), Clock(), ParameterEvent()):
+        stamp = msg.clock if isinstance(msg, Clock) else (
+            msg.stamp if isinstance(msg, ParameterEvent) else msg.header.stamp)
+        stamp.sec, stamp.nanosec = 12, 345_678_901
+        getter = intra.stamp_getter(type(msg))
+        assert getter(msg) == cdr_stamp_ns(serialize_message(msg)) == 12_345_678_901
+    assert intra.stamp_getter(String) is None
+
+
+def test_clock_is_served_in_process(g):
+    got = []
+    pub = intra.create_publisher(g.a, Clock, '/clock', 10)
+    assert intra.served_in_process(pub)
+    intra.create_subscription(g.b, Clock, '/clock', got.append, 100)
+    g.executor.add_node(g.a)
+    g.executor.add_node(g.b)
+    g.spin(lambda: pub.get_subscription_count() == 1)
+    sent = []
+    for k in range(1, 11):
+        sent.append(Clock())
+        sent[-1].clock.sec = k
+        pub.publish(sent[-1])
+    g.spin(lambda: len(got) == 10)
+    g.spin(seconds=0.2)
+    assert len(got) == 10 and all(x is y for x, y in zip(got, sent, strict=True))
+
+
+def test_raw_subscription_gets_objects_handed_and_bytes_from_dds(g):
+    handed, raw = [], []
+    pub = intra.create_publisher(g.a, JointState, 'js', 10)
+    foreign = g.a.create_publisher(JointState, 'js', 10)  # a plain rclpy publisher: over DDS
+    intra.create_subscription(g.b, JointState, 'js', raw.append, 100, raw=True,
+                              handed=handed.append)
+    with pytest.raises(ValueError, match='handed'):
+        intra.create_subscription(g.b, JointState, 'js', raw.append, 100, raw=True)
+    g.executor.add_node(g.a)
+    g.executor.add_node(g.b)
+    g.spin(lambda: pub.get_subscription_count() == 1 and foreign.get_subscription_count() == 1)
+    mine = _js(1)
+    pub.publish(mine)
+    foreign.publish(_js(2))
+    g.spin(lambda: handed and raw)
+    g.spin(seconds=0.2)
+    assert handed == [mine] and handed[0] is mine
+    assert len(raw) == 1 and isinstance(raw[0], bytes) and cdr_stamp_ns(raw[0]) == 2_000_000
 
 
 def test_cdr_stamp_of_a_serialized_header():

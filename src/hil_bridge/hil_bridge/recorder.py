@@ -2,9 +2,14 @@
 
 The recorder writes a rosbag2 bag (``metadata.yaml`` version 9, MCAP storage) with the pure-Python
 ``rosbags`` library. Messages arrive already serialized (CDR bytes from a raw subscription) and are
-written as received: nothing is deserialized. Every connection carries its full message definition
-(the ``.msg`` text of the type and of every type it uses, as ``ros2 bag record`` stores it), so any
-rosbag2 reader decodes the project's ``haptic_msgs`` types without the workspace installed.
+written as received: nothing is deserialized. Or they arrive as message objects handed over in
+process (:meth:`BagRecorder.put_message`), which the writer thread serializes: with the
+middleware's serializer given to the recorder, cut to the exact CDR size that rosbags computes
+for the type (rclpy's ``serialize_message`` returns its size estimate, a few bytes longer for a
+message with empty sequences, which a bag reader refuses). Every connection carries its full
+message definition (the ``.msg`` text of the type and of every type it uses, as ``ros2 bag
+record`` stores it), so any rosbag2 reader decodes the project's ``haptic_msgs`` types without
+the workspace installed.
 
 The loop never waits for the disk: :meth:`BagRecorder.put` only appends to a bounded queue and a
 writer thread empties it. When the queue is full the message is dropped and counted per topic; the
@@ -24,6 +29,7 @@ Usage::
     rec = BagRecorder('run1', {'/joint_states': 'sensor_msgs/msg/JointState'}, typestore)
     rec.open()
     rec.put('/joint_states', stamp_ns, cdr_bytes)       # from the subscription callback
+    rec.put_message('/joint_states', stamp_ns, msg)      # (with serializer=serialize_message)
     rec.set_custom_data('parameters', yaml_text)
     rec.close()                                          # flushes the queue, writes metadata.yaml
 """
@@ -34,7 +40,7 @@ import errno
 import threading
 import time
 from collections import deque
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 
 import yaml
@@ -245,6 +251,9 @@ class BagRecorder:
         queue_size: messages held at most between :meth:`put` and the disk; more are dropped.
         storage: ``'mcap'`` (default) or ``'sqlite3'``.
         chunk_period_s: MCAP: longest time between two chunks closed and flushed to the file [s].
+        serializer: message object -> CDR bytes (with the 4-byte encapsulation header; rclpy's
+            ``serialize_message``), for :meth:`put_message`; may return more bytes than the
+            message's size (they are cut).
     """
 
     def __init__(
@@ -255,6 +264,7 @@ class BagRecorder:
         queue_size: int = 100_000,
         storage: str = 'mcap',
         chunk_period_s: float = CHUNK_PERIOD_S,
+        serializer: Callable[[object], bytes] | None = None,
     ) -> None:
         if not chunk_period_s > 0.0:
             raise RecordingError(f'chunk_period_s must be > 0 s, got {chunk_period_s}')
@@ -272,6 +282,8 @@ class BagRecorder:
         self._busy = False
         self._writer: Writer | None = None
         self._connections: dict = {}
+        self._serializer = serializer
+        self._sizes: dict = {}  # topic -> rosbags' exact CDR size function of its type
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._lock = threading.Lock()
@@ -327,6 +339,7 @@ class BagRecorder:
             self._connections[topic] = self._writer.add_connection(
                 topic, msgtype, typestore=self.typestore
             )
+        self._sizes[topic] = self.typestore.get_msgdef(msgtype).getsize_cdr
         self.topics[topic] = msgtype
         self.received[topic] = 0
         self.written[topic] = 0
@@ -349,6 +362,25 @@ class BagRecorder:
             return False
         self._queue.append((topic, timestamp_ns, data))
         return True
+
+    def put_message(self, topic: str, timestamp_ns: int, msg: object) -> bool:
+        """Queue one message object, serialized by the writer thread; never blocks.
+
+        As :meth:`put`; ``msg`` must not change afterwards (the writer serializes it later).
+        Needs the ``serializer`` of the constructor.
+        """
+        if self._serializer is None:
+            raise RecordingError('put_message needs the serializer argument of BagRecorder')
+        return self.put(topic, timestamp_ns, msg)
+
+    def serialize(self, topic: str, msg: object) -> bytes:
+        """The exact CDR bytes of ``msg`` of ``topic``'s type (:meth:`put_message`)."""
+        data = self._serializer(msg)
+        size = 4 + self._sizes[topic](0, msg, self.typestore)
+        if len(data) < size:
+            raise RecordingError(
+                f'serializer gave {len(data)} bytes for a {self.topics[topic]} of {size} bytes')
+        return data[:size]
 
     def set_custom_data(self, key: str, value: str) -> None:
         """Store ``key: value`` (text) in the bag's ``custom_data`` metadata at close."""
@@ -384,6 +416,8 @@ class BagRecorder:
             while self._queue and not self.failed:
                 topic, stamp, data = pop()
                 try:
+                    if not isinstance(data, (bytes, memoryview)):
+                        data = self.serialize(topic, data)
                     with self._lock:
                         self._writer.write(self._connections[topic], int(stamp), data)
                     self.written[topic] += 1

@@ -36,8 +36,9 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 
+from haptic_common import intra
 from haptic_common.readiness import add_ready_service
 from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import refuse_unnamed_parameters, run_node
@@ -93,7 +94,8 @@ class RecorderNode(Node):
         self.discovery_period = float(self.params['discovery_period'])
 
         self.typestore = haptic_typestore()
-        self.bag = BagRecorder(self.output, {}, self.typestore, queue_size, storage)
+        self.bag = BagRecorder(self.output, {}, self.typestore, queue_size, storage,
+                               serializer=serialize_message)
         self._failure_logged = False
         self.bag.open()
         self.bag.add_topic(self.parameters_topic, 'rcl_interfaces/msg/ParameterEvent')
@@ -145,9 +147,15 @@ class RecorderNode(Node):
         clock = self.get_clock()
 
         if stamped:
+            put_message = self.bag.put_message
+            stamp_ns = intra.stamp_getter(cls)  # None: the type is not served in process
 
             def callback(data: bytes, topic: str = topic) -> None:
                 put(topic, cdr_stamp_ns(data), data)
+
+            def handed(msg, topic: str = topic) -> None:
+                # handed over in process (haptic_common.intra): serialized by the bag's writer
+                put_message(topic, stamp_ns(msg), msg)
 
         else:
 
@@ -169,8 +177,12 @@ class RecorderNode(Node):
         events = SubscriptionEventCallbacks(
             incompatible_qos=lambda _status, topic=topic: self._on_incompatible(topic)
         )
-        self._recording[topic] = self.create_subscription(
-            cls, topic, callback, qos, raw=True, event_callbacks=events)
+        if stamped:
+            self._recording[topic] = intra.create_subscription(
+                self, cls, topic, callback, qos, raw=True, handed=handed, event_callbacks=events)
+        else:
+            self._recording[topic] = self.create_subscription(
+                cls, topic, callback, qos, raw=True, event_callbacks=events)
 
     def _on_incompatible(self, topic: str) -> None:
         self.incompatible_qos[topic] = self.incompatible_qos.get(topic, 0) + 1

@@ -116,7 +116,7 @@ class UdpRigNode(LockstepHold, Node):
         self.target_timeout = float(p('target_timeout').value)
         self.status_period = int(p('status_period_samples').value)
 
-        self._pub_clock = self.create_publisher(ClockMsg, '/clock', PUBLISHER_DEPTH)
+        self._pub_clock = intra.create_publisher(self, ClockMsg, '/clock', PUBLISHER_DEPTH)
         # Published from the receive thread; in process the subscribers get them on their
         # executor's thread (haptic_common.intra).
         self._pub_joints = intra.create_publisher(self, JointState, 'joint_states',

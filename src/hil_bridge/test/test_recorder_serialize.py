@@ -1,0 +1,99 @@
+"""BagRecorder.put_message: message objects serialized by the writer, to their exact CDR size."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from haptic_msgs.msg import GuardStatus
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from rclpy.serialization import deserialize_message, serialize_message
+from rosbags.rosbag2 import Reader
+from sensor_msgs.msg import JointState
+
+from hil_bridge.recorder import BagRecorder, RecordingError, haptic_typestore
+
+TYPESTORE = haptic_typestore()
+JS = 'sensor_msgs/msg/JointState'
+
+names = st.lists(st.text(st.characters(codec='utf-8', exclude_characters='\x00'), max_size=12),
+                 max_size=4)
+doubles = st.lists(st.floats(allow_nan=False), max_size=4)
+
+
+def joint_state(frame: str, name: list, position: list, velocity: list, effort: list,
+                sec: int, nanosec: int) -> JointState:
+    msg = JointState(name=name, position=position, velocity=velocity, effort=effort)
+    msg.header.frame_id = frame
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+    return msg
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(frame=st.text(st.characters(codec='utf-8', exclude_characters='\x00'), max_size=8),
+       name=names, position=doubles, velocity=doubles, effort=doubles,
+       sec=st.integers(0, 2**31 - 1), nanosec=st.integers(0, 999_999_999))
+def test_exact_size_is_what_rosbags_writes_and_reads(tmp_path_factory, frame, name, position,
+                                                     velocity, effort, sec, nanosec):
+    # rclpy's serialize_message returns its size estimate: longer than the CDR of a JointState
+    # with an empty sequence (the torque commands leave position and velocity empty)
+    msg = joint_state(frame, name, position, velocity, effort, sec, nanosec)
+    rec = BagRecorder(tmp_path_factory.mktemp('bag') / 'b', {'/js': JS}, TYPESTORE,
+                      serializer=serialize_message)
+    rec.open()
+    data = rec.serialize('/js', msg)
+    rec.close()
+    ours = TYPESTORE.deserialize_cdr(data, JS)  # rosbags refuses a size that does not match
+    assert len(data) == len(TYPESTORE.serialize_cdr(ours, JS))
+    back = deserialize_message(data, JointState)
+    assert back.header == msg.header and list(back.name) == list(msg.name)
+    for field in ('position', 'velocity', 'effort'):
+        assert list(getattr(back, field)) == list(getattr(msg, field))
+
+
+def test_put_message_written_and_read_back_as_put_bytes(tmp_path):
+    cmd = joint_state('', ['joint1', 'joint2'], [], [], [0.5, -math.inf], 3, 7)
+    status = GuardStatus()
+    status.header.stamp.sec = 3
+    status.torque_requested = [math.nan, 1.0]
+    bag = tmp_path / 'bag'
+    rec = BagRecorder(bag, {'/torque_cmd': JS, '/status': 'haptic_msgs/msg/GuardStatus'},
+                      TYPESTORE, serializer=serialize_message)
+    rec.open()
+    assert rec.put_message('/torque_cmd', 3_000_000_007, cmd)
+    assert rec.put('/torque_cmd', 3_000_000_008, rec.serialize('/torque_cmd', cmd))
+    assert rec.put_message('/status', 3_000_000_000, status)
+    stats = rec.close()
+    assert stats['total_written'] == 3 and stats['total_dropped'] == 0 and not stats['write_error']
+    with Reader(bag) as reader:
+        got = [(c.topic, t, TYPESTORE.deserialize_cdr(raw, c.msgtype))
+               for c, t, raw in reader.messages()]
+    by_topic = {}
+    for topic, stamp, msg in got:
+        by_topic.setdefault(topic, []).append((stamp, msg))
+    (t1, a), (t2, b) = by_topic['/torque_cmd']
+    assert (t1, t2) == (3_000_000_007, 3_000_000_008)
+    assert list(a.effort) == [0.5, -math.inf] and a.position.size == 0
+    assert list(a.effort) == list(b.effort) and list(a.name) == list(b.name)
+    (_, s), = by_topic['/status']
+    assert math.isnan(s.torque_requested[0]) and s.torque_requested[1] == 1.0
+
+
+def test_put_message_needs_a_serializer(tmp_path):
+    rec = BagRecorder(tmp_path / 'bag', {'/js': JS}, TYPESTORE)
+    rec.open()
+    try:
+        with pytest.raises(RecordingError, match='serializer'):
+            rec.put_message('/js', 0, JointState())
+    finally:
+        rec.close()
+
+
+def test_a_serializer_too_short_is_a_counted_write_error(tmp_path):
+    rec = BagRecorder(tmp_path / 'bag', {'/js': JS}, TYPESTORE, serializer=lambda m: b'\0' * 8)
+    rec.open()
+    rec.put_message('/js', 0, joint_state('', ['a'], [1.0], [], [], 0, 0))
+    stats = rec.close()
+    assert stats['total_written'] == 0 and stats['dropped'] == {'/js': 1}
+    assert 'serializer gave 8 bytes' in stats['write_error']
