@@ -568,7 +568,8 @@ class AdmittanceController:
         if external is not None:
             external = (np.asarray(external[0], float) - self.x_rest, external[1])
         ref = self.reference.update(f_hand, v, external)
-        jac_inv, guard = damped_pseudo_inverse(jac, self.sigma_min, self.damping)
+        sigma = smallest_singular_value(jac)
+        jac_inv, guard = damped_pseudo_inverse(jac, self.sigma_min, self.damping, sigma)
         dq_d = jac_inv @ ref.v_ref
         e = jac @ (dq_d - dq)
         f_p, f_i_inc, f_d, f_ff, f_gf = self.loop.update(e, ref)
@@ -586,7 +587,7 @@ class AdmittanceController:
         computed = self.tau_i + rest
         sent = np.clip(computed, -lim, lim)
         terms = np.vstack([tau_p, self.tau_i, tau_d, tau_ff, tau_gf])
-        jt_inv, _ = damped_pseudo_inverse(jt, self.sigma_min, self.damping)
+        jt_inv, _ = damped_pseudo_inverse(jt, self.sigma_min, self.damping, sigma)
         return ControllerOutput(
             torque=sent,
             torque_computed=computed,
@@ -598,6 +599,6 @@ class AdmittanceController:
             f_m=ref.f_m,
             force_command=jt_inv @ computed,
             dq_d=dq_d,
-            sigma_min=smallest_singular_value(jac),
+            sigma_min=sigma,
             guard_active=guard,
         )

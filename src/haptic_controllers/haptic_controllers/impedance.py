@@ -479,7 +479,7 @@ class ImpedanceController:
             if self._xdd_filter is not None:
                 xdd_d = np.asarray(self._xdd_filter.update(xdd_d), dtype=float)
             jinv, guard = damped_pseudo_inverse(
-                jac, p.singularity_sigma_min, p.singularity_damping
+                jac, p.singularity_sigma_min, p.singularity_damping, sigma_min
             )
             ddq_d = jinv @ (xdd_d - arm.jacobian_dot_times_qdot(q, dq))
             terms['inertia'] = arm.mass_matrix(q) @ ddq_d
@@ -502,10 +502,14 @@ class ImpedanceController:
                 terms['force_feedforward'] = jac.T @ (-p.K_f * f_meas)
                 force_command = (1.0 + scale) * f_env - p.K_f * f_meas
 
-        torque = np.sum(list(terms.values()), axis=0)
+        # the terms' sum, in their order (as np.sum over axis 0 adds them, without its overhead)
+        values = iter(terms.values())
+        torque = np.array(next(values), dtype=float)
+        for term in values:
+            torque += term
         if force_command is None:
             jinv, guard_f = damped_pseudo_inverse(
-                jac, p.singularity_sigma_min, p.singularity_damping
+                jac, p.singularity_sigma_min, p.singularity_damping, sigma_min
             )
             guard = guard or guard_f
             force_command = jinv.T @ torque

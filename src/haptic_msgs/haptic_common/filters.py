@@ -182,7 +182,7 @@ class ButterworthLowPass:
 
     def _channels(self, x) -> np.ndarray:
         xa = np.asarray(x, dtype=float)
-        if self.n_channels is None:
+        if self.n_channels is None or xa.shape == (self.n_channels,):
             return xa.reshape(-1)
         return np.broadcast_to(xa, (self.n_channels,)).reshape(-1)
 

@@ -116,8 +116,14 @@ def joint_state_by_name(
     Raises:
         JointOrderError: a joint missing or named twice, or a field not one value per name.
     """
+    names = msg.name
+    if len(names) == len(joint_names) and tuple(names) == tuple(joint_names):
+        # the arm's own order (every message of the loop): no reordering to compute
+        arrays = [getattr(msg, f) for f in fields]
+        if [len(a) for a in arrays] == [len(names)] * len(arrays):
+            return tuple([np.array(a, dtype=float) for a in arrays])
     return tuple(
-        values_by_name(msg.name, getattr(msg, f), joint_names, field=f, exact=exact,
+        values_by_name(names, getattr(msg, f), joint_names, field=f, exact=exact,
                        unnamed=unnamed, what=what)
         for f in fields
     )

@@ -26,7 +26,8 @@ def smallest_singular_value(jac: np.ndarray) -> float:
 
 
 def damped_pseudo_inverse(
-    jac: np.ndarray, sigma_min: float = 0.01, damping: float = 0.01
+    jac: np.ndarray, sigma_min: float = 0.01, damping: float = 0.01,
+    sigma: float | None = None,
 ) -> tuple[np.ndarray, bool]:
     """Inverse of a square Jacobian that stays bounded near a singularity.
 
@@ -38,13 +39,28 @@ def damped_pseudo_inverse(
         jac: square Jacobian [m/rad].
         sigma_min: smallest singular value below which damping is applied [m].
         damping: damping factor at the singularity [m].
+        sigma: :func:`smallest_singular_value` of ``jac`` when the caller has it already (it is
+            also that of ``jac.T``) [m].
 
     Returns:
         The (damped) inverse, and True when damping was active.
     """
-    s = smallest_singular_value(jac)
+    s = smallest_singular_value(jac) if sigma is None else sigma
     if s >= sigma_min:
-        return np.linalg.inv(jac), False
+        return _inverse(jac), False
     lam2 = (1.0 - (s / sigma_min) ** 2) * damping**2
     n = jac.shape[0]
-    return jac.T @ np.linalg.inv(jac @ jac.T + lam2 * np.eye(n)), True
+    return jac.T @ _inverse(jac @ jac.T + lam2 * np.eye(n)), True
+
+
+def _inverse(m: np.ndarray) -> np.ndarray:
+    """The inverse of an invertible matrix; the adjugate over the determinant for a 2 x 2.
+
+    Called only where the smallest singular value is bounded away from 0 (the plain inverse at
+    ``sigma >= sigma_min``, or ``J J^T + lambda^2 I`` with ``lambda > 0``).
+    """
+    if m.shape != (2, 2):
+        return np.linalg.inv(m)
+    (a, b), (c, d) = m.tolist()
+    det = a * d - b * c
+    return np.array([[d / det, -b / det], [-c / det, a / det]])

@@ -51,3 +51,23 @@ def test_smallest_singular_value_cases() -> None:
     jac = np.arange(9.0).reshape(3, 3) + np.eye(3)  # other shapes: the SVD
     assert smallest_singular_value(jac) == pytest.approx(
         np.linalg.svd(jac, compute_uv=False)[-1], rel=1e-12)
+
+
+@given(st.lists(st.floats(-1e3, 1e3, allow_nan=False), min_size=4, max_size=4),
+       st.floats(1e-3, 1e-1), st.floats(1e-3, 1e-1))
+def test_2x2_closed_form_inverse_equals_numpy(values, sigma_min, damping) -> None:
+    # the adjugate over the determinant, in both branches, against numpy.linalg.inv of the same
+    # formula: J^-1 (s >= sigma_min), J^T (J J^T + lambda^2 I)^-1 (below)
+    jac = np.array(values).reshape(2, 2)
+    s = smallest_singular_value(jac)
+    inv, damped = damped_pseudo_inverse(jac, sigma_min, damping)
+    assert damped == (s < sigma_min)
+    if damped:
+        lam2 = (1.0 - (s / sigma_min) ** 2) * damping**2
+        if lam2 < 1e-12:  # at the threshold the damped formula is ill-conditioned itself
+            return
+        expected = jac.T @ np.linalg.inv(jac @ jac.T + lam2 * np.eye(2))
+    else:
+        expected = np.linalg.inv(jac)
+    scale = np.abs(expected).max()
+    np.testing.assert_allclose(inv, expected, rtol=1e-9, atol=1e-9 * scale)

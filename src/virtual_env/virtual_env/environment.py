@@ -304,7 +304,7 @@ class VirtualEnvironment:
             velocity=v.copy(),
             desired_acceleration=acceleration,
             force=np.array(tool.force),
-            kinetic_energy=float(0.5 * np.sum(m * v * v)),
+            kinetic_energy=float(0.5 * (m * v * v).sum()),
             potential_energy=model.potential_energy(x),
             contact=tool.contact,
             penetration=tool.penetration,

@@ -101,7 +101,7 @@ class MBK:
     def potential_energy(self, x: np.ndarray) -> float:
         """Energy stored in the springs ``sum K (x - x0)^2 / 2`` [J]."""
         d = np.asarray(x, dtype=float) - self.x0
-        return float(0.5 * np.sum(self.K * d * d))
+        return float(0.5 * (self.K * d * d).sum())
 
     def desired_acceleration(
         self, x: np.ndarray, xd: np.ndarray, f_hand: np.ndarray
