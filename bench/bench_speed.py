@@ -367,6 +367,7 @@ def bench_workstation(case: str, sample_rate: float, seconds: float) -> dict:
         return {'error': 'no /device/timing received', 'output': output[-2000:]}
     last = msgs[-1]
     ages = [m.command_age_samples for m in msgs if m.command_age_samples >= 0]
+    lateness_us = np.array([m.lateness for m in msgs]) * 1e6
     stepped = int(last.samples_stepped)
     return {
         'sample_rate': sample_rate, 'seconds': seconds,
@@ -379,6 +380,10 @@ def bench_workstation(case: str, sample_rate: float, seconds: float) -> dict:
         'command_timeouts': int(last.command_timeouts),
         'command_age_median': float(statistics.median(ages)) if ages else None,
         'command_age_p99': float(np.percentile(ages, 99)) if ages else None,
+        # lateness of the published samples' ticks [us]: what the misses are made of
+        'lateness_us_median': float(np.median(lateness_us)),
+        'lateness_us_p99': float(np.percentile(lateness_us, 99)),
+        'lateness_us_max': float(lateness_us.max()),
         'timing_messages_received': len(msgs),
         'zero_torque_acknowledged': 'zero torque acknowledged' in output,
         'exit_code': proc.returncode,
@@ -458,7 +463,8 @@ def main() -> int:
                     f'misses {r["deadline_miss_percent"]:.1f} %, age median '
                     f'{r["command_age_median"]:.0f} p99 {r["command_age_p99"]:.0f}, published '
                     f'{r["samples_published"]}/{r["samples_stepped"]}, late '
-                    f'{r["late_commands"]}, zero acked {r["zero_torque_acknowledged"]}')
+                    f'{r["late_commands"]}, lateness p99 {r["lateness_us_p99"]:.0f} max '
+                    f'{r["lateness_us_max"]:.0f} us, zero acked {r["zero_torque_acknowledged"]}')
     res['machine']['load_average_end'] = os.getloadavg()
     res['table'] = rows
     Path(args.out).write_text(json.dumps(res, indent=2, default=float) + '\n')

@@ -24,11 +24,10 @@ Stamps are integer nanoseconds, ``t_k+1 = t_k + round(1e9 / sample_rate)`` (exac
 
 from __future__ import annotations
 
-import array
 import time
 
 import numpy as np
-from geometry_msgs.msg import PointStamped, WrenchStamped
+from geometry_msgs.msg import Point, PointStamped, Vector3, WrenchStamped
 from haptic_msgs.msg import AnalogReading, DeviceGroundTruth, LoopTiming
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -39,6 +38,8 @@ from std_srvs.srv import Trigger
 from haptic_common import intra
 from haptic_common.joints import JointOrderError, joint_state_by_name
 from haptic_common.lockstep import LockstepHold
+from haptic_common.messages import build, header
+from haptic_common.messages import time as time_msg
 from haptic_common.params import ParameterError
 from haptic_common.readiness import add_ready_service
 from haptic_common.ros_params import NodeParameters
@@ -46,7 +47,6 @@ from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
     refuse_unnamed_parameters,
     run_node,
-    set_stamp,
     stamp_to_ns,
 )
 from haptic_common.timing import period_ns
@@ -65,11 +65,6 @@ MAX_CATCH_UP = 50
 STAMP_MEMORY = 1000
 # Lockstep: the missing-command watchdog looks this many times per timeout.
 WATCHDOG_CHECKS_PER_TIMEOUT = 4
-_D = float
-
-
-def _darray(values) -> array.array:
-    return array.array('d', values)
 
 
 class DeviceNode(LockstepHold, Node):
@@ -217,64 +212,42 @@ class DeviceNode(LockstepHold, Node):
             for listener in self.clock_listeners:
                 listener(ns)
             if self._pub_clock.get_subscription_count():
-                clock = ClockMsg()
-                set_stamp(clock.clock, ns)
-                self._pub_clock.publish(clock)
+                self._pub_clock.publish(build(ClockMsg, clock=time_msg(ns)))
         if self._pub_joints.get_subscription_count():
-            js = JointState()
-            set_stamp(js.header.stamp, ns)
-            js.name = self._joint_names
-            js.position = _darray(s.position.tolist())
-            js.velocity = _darray(s.velocity.tolist())
-            js.effort = _darray(s.effort.tolist())
-            self._pub_joints.publish(js)
+            self._pub_joints.publish(build(
+                JointState, header=header(ns), name=self._joint_names,
+                position=s.position.tolist(), velocity=s.velocity.tolist(),
+                effort=s.effort.tolist()))
         if self._pub_raw.get_subscription_count():
-            raw = AnalogReading()
-            set_stamp(raw.header.stamp, ns)
-            raw.header.frame_id = TOOL_FRAME
-            raw.channel_names = self._channel_names
-            raw.full_scale_v = self._full_scale_v
-            raw.resolution_bits = self._resolution_bits
-            raw.voltage = _darray(s.volts.tolist())
-            raw.counts = array.array('i', s.counts.tolist())
-            self._pub_raw.publish(raw)
+            self._pub_raw.publish(build(
+                AnalogReading, header=header(ns, TOOL_FRAME), channel_names=self._channel_names,
+                full_scale_v=self._full_scale_v, resolution_bits=self._resolution_bits,
+                voltage=s.volts.tolist(), counts=s.counts.tolist()))
         if self._pub_truth.get_subscription_count():
             self._publish_truth(s, ns)
         if self._pub_timing.get_subscription_count():
-            tm = LoopTiming()
-            set_stamp(tm.header.stamp, ns)
-            tm.clock_mode = self.clock_mode
-            tm.sample = self.k
-            tm.missed_commands = self.missed_commands
-            tm.deadline_misses = self.deadline_misses
-            tm.lateness = self._lateness
-            tm.command_age_samples = self._age
-            tm.refused_commands = self.refused_commands
-            tm.samples_stepped = self.k
-            tm.samples_not_published = self.samples_not_published
-            tm.late_commands = self.late_commands
-            tm.command_timeouts = self.command_timeouts
-            self._pub_timing.publish(tm)
+            self._pub_timing.publish(build(
+                LoopTiming, header=header(ns), clock_mode=self.clock_mode, sample=self.k,
+                missed_commands=self.missed_commands, deadline_misses=self.deadline_misses,
+                lateness=self._lateness, command_age_samples=self._age,
+                refused_commands=self.refused_commands, samples_stepped=self.k,
+                samples_not_published=self.samples_not_published,
+                late_commands=self.late_commands, command_timeouts=self.command_timeouts))
 
     def _publish_truth(self, s, ns: int) -> None:
-        gt = DeviceGroundTruth()
-        set_stamp(gt.header.stamp, ns)
-        gt.header.frame_id = 'base_link'
-        gt.joint_names = self._joint_names
-        gt.position = _darray(s.true_position.tolist())
-        gt.velocity = _darray(s.true_velocity.tolist())
-        gt.acceleration = _darray(s.true_acceleration.tolist())
-        gt.motor_torque = _darray(s.effort.tolist())
-        gt.friction_torque = _darray(s.friction_torque.tolist())
-        gt.tool_position.x, gt.tool_position.y = s.tool_position.tolist()
-        gt.tool_velocity.x, gt.tool_velocity.y = s.tool_velocity.tolist()
-        gt.tool_acceleration.x, gt.tool_acceleration.y = s.tool_acceleration.tolist()
-        f = s.interaction_force.tolist()
-        gt.interaction_force.x, gt.interaction_force.y = f
-        ht = s.hand_target.tolist()
-        gt.hand_target.x, gt.hand_target.y = ht
-        gt.grip = bool(s.grip)
-        self._pub_truth.publish(gt)
+        def point(v, kind=Point):
+            x, y = v.tolist()
+            return kind(x=x, y=y, z=0.0)
+
+        self._pub_truth.publish(build(
+            DeviceGroundTruth, header=header(ns, 'base_link'), joint_names=self._joint_names,
+            position=s.true_position.tolist(), velocity=s.true_velocity.tolist(),
+            acceleration=s.true_acceleration.tolist(), motor_torque=s.effort.tolist(),
+            friction_torque=s.friction_torque.tolist(), tool_position=point(s.tool_position),
+            tool_velocity=point(s.tool_velocity, Vector3),
+            tool_acceleration=point(s.tool_acceleration, Vector3),
+            interaction_force=point(s.interaction_force, Vector3),
+            hand_target=point(s.hand_target), grip=bool(s.grip)))
 
     # --- loop ------------------------------------------------------------------------------------
     def start(self) -> bool:

@@ -32,6 +32,7 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
 from haptic_common.joints import JointOrderError, joint_state_by_name
+from haptic_common.messages import build, header
 
 # Longest time the spin loop waits before it looks at signals again [s].
 SPIN_PERIOD_S = 0.1
@@ -93,11 +94,8 @@ class TorqueCommand:
 
     def __call__(self, stamp_ns: int, effort: Sequence[float]) -> JointState:
         """The message stamped ``stamp_ns`` with ``effort`` [Nm]."""
-        msg = JointState()
-        set_stamp(msg.header.stamp, stamp_ns)
-        msg.name = self.names
-        msg.effort = [float(t) for t in effort]
-        return msg
+        return build(JointState, header=header(stamp_ns), name=self.names, position=[],
+                     velocity=[], effort=[float(t) for t in effort])
 
 
 def joint_effort_msg(stamp_ns: int, names: Sequence[str], effort: Sequence[float]) -> JointState:

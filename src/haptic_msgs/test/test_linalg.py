@@ -64,10 +64,14 @@ def test_2x2_closed_form_inverse_equals_numpy(values, sigma_min, damping) -> Non
     assert damped == (s < sigma_min)
     if damped:
         lam2 = (1.0 - (s / sigma_min) ** 2) * damping**2
-        if lam2 < 1e-12:  # at the threshold the damped formula is ill-conditioned itself
-            return
-        expected = jac.T @ np.linalg.inv(jac @ jac.T + lam2 * np.eye(2))
+        inverted = jac @ jac.T + lam2 * np.eye(2)
+        expected = jac.T @ np.linalg.inv(inverted)
     else:
+        inverted = jac
         expected = np.linalg.inv(jac)
+    # two correct inverses differ by about the condition number times the rounding error
+    cond = np.linalg.cond(inverted)
+    if not np.isfinite(cond):
+        return
     scale = np.abs(expected).max()
-    np.testing.assert_allclose(inv, expected, rtol=1e-9, atol=1e-9 * scale)
+    np.testing.assert_allclose(inv, expected, rtol=0, atol=1e-14 * cond * scale)

@@ -25,7 +25,7 @@ import math
 from collections import deque
 
 import numpy as np
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import Vector3, Wrench, WrenchStamped
 from haptic_msgs.msg import AnalogReading
 from haptic_msgs.srv import Calibrate
 from rclpy.node import Node
@@ -40,13 +40,13 @@ from haptic_common.filters import (
     validate_filter_params,
 )
 from haptic_common.joints import JointOrderError, joint_state_by_name
+from haptic_common.messages import build, header
 from haptic_common.readiness import add_ready_service
 from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
     refuse_unnamed_parameters,
     run_node,
-    set_stamp,
     stamp_to_ns,
 )
 from haptic_common.timing import ExactTimeSync
@@ -175,12 +175,10 @@ class ForceSensorNode(Node):
         f = self._filter.update(force_tool)
         phi = float(q[0] + q[1])
         c, s = math.cos(phi), math.sin(phi)
-        out = WrenchStamped()
-        set_stamp(out.header.stamp, stamp_ns)
-        out.header.frame_id = BASE_FRAME
-        out.wrench.force.x = c * f[0] - s * f[1]  # eq 5.7
-        out.wrench.force.y = s * f[0] + c * f[1]  # eq 5.8 (erratum: sin with F_mx, cos with F_my)
-        self._pub.publish(out)
+        force = Vector3(x=c * f[0] - s * f[1],  # eq 5.7
+                        y=s * f[0] + c * f[1])  # eq 5.8 (erratum: sin with F_mx, cos with F_my)
+        self._pub.publish(build(WrenchStamped, header=header(stamp_ns, BASE_FRAME),
+                                wrench=build(Wrench, force=force, torque=Vector3())))
         self.samples += 1
 
     # -- services ------------------------------------------------------------------------------

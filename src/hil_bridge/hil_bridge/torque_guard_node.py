@@ -21,6 +21,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 
 from haptic_common import intra
+from haptic_common.messages import build, header
 from haptic_common.readiness import add_ready_service
 from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
@@ -28,7 +29,6 @@ from haptic_common.ros_util import (
     ns_to_stamp,
     refuse_unnamed_parameters,
     run_node,
-    set_stamp,
     stamp_to_ns,
 )
 from hil_bridge.errors import SignalLayerError
@@ -74,10 +74,8 @@ class TorqueGuardNode(Node):
     def _send(self, out: GuardOutput, status_always: bool = False) -> None:
         # The status is built only when someone subscribes to it (or for the final zero, whose
         # delivery is awaited).
-        cmd = JointState()
-        set_stamp(cmd.header.stamp, out.stamp_ns)
-        cmd.name = self._joint_names
-        cmd.effort = list(out.effort)
+        cmd = build(JointState, header=header(out.stamp_ns), name=self._joint_names,
+                    position=[], velocity=[], effort=list(out.effort))
         self._pub.publish(cmd)
         if not (status_always or self._status_pub.get_subscription_count()):
             return

@@ -26,7 +26,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from geometry_msgs.msg import Point, Vector3, WrenchStamped
+from geometry_msgs.msg import Point, Vector3, Wrench, WrenchStamped
 from haptic_msgs.msg import VirtualEnvState
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -34,14 +34,13 @@ from std_srvs.srv import Trigger
 
 from haptic_common import intra
 from haptic_common.joints import JointOrderError, joint_state_by_name
+from haptic_common.messages import build, header
 from haptic_common.readiness import add_ready_service
 from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
-    ns_to_stamp,
     refuse_unnamed_parameters,
     run_node,
-    set_stamp,
     stamp_to_ns,
 )
 from haptic_common.timing import ExactTimeSync
@@ -175,12 +174,9 @@ class VirtualEnvNode(Node):
                                      f'{self.sample_rate:g} Hz: the VE integrates with '
                                      f'{dt * 1e3:.3f} ms')
         self._last_joint_stamp = stamp
-        out = WrenchStamped()
-        set_stamp(out.header.stamp, stamp)
-        out.header.frame_id = BASE_FRAME
-        force = out.wrench.force
-        force.x, force.y = float(tool.force[0]), float(tool.force[1])
-        self.pub_wrench.publish(out)
+        force = Vector3(x=float(tool.force[0]), y=float(tool.force[1]))
+        self.pub_wrench.publish(build(WrenchStamped, header=header(stamp, BASE_FRAME),
+                                      wrench=build(Wrench, force=force, torque=Vector3())))
         self._sync.add(JOINT_STATES, stamp, tool)
 
     def _on_sensor_wrench(self, msg: WrenchStamped) -> None:
@@ -208,19 +204,13 @@ class VirtualEnvNode(Node):
                                   'the tool')
         if not self.pub_state.get_subscription_count():
             return  # the state is built only when someone subscribes to it
-        out = VirtualEnvState()
-        out.header.stamp = ns_to_stamp(stamp_ns)
-        out.header.frame_id = BASE_FRAME
-        out.model = s.model
-        out.position = Point(x=float(s.position[0]), y=float(s.position[1]), z=0.0)
-        out.velocity = _vec3(s.velocity)
-        out.desired_acceleration = _vec3(s.desired_acceleration)
-        out.force = _vec3(s.force)
-        out.kinetic_energy = float(s.kinetic_energy)
-        out.potential_energy = float(s.potential_energy)
-        out.contact = bool(s.contact)
-        out.penetration = float(s.penetration)
-        self.pub_state.publish(out)
+        self.pub_state.publish(build(
+            VirtualEnvState, header=header(stamp_ns, BASE_FRAME), model=s.model,
+            position=Point(x=float(s.position[0]), y=float(s.position[1]), z=0.0),
+            velocity=_vec3(s.velocity), desired_acceleration=_vec3(s.desired_acceleration),
+            force=_vec3(s.force), kinetic_energy=float(s.kinetic_energy),
+            potential_energy=float(s.potential_energy), contact=bool(s.contact),
+            penetration=float(s.penetration)))
 
 
 def _check(values: dict[str, Any], changes: dict[str, Any]) -> VirtualEnvParams:  # noqa: ARG001

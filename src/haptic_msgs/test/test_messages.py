@@ -1,0 +1,91 @@
+"""haptic_common.messages.build: the same message as rclpy's constructor, without its defaults."""
+
+from __future__ import annotations
+
+import array
+
+import pytest
+from geometry_msgs.msg import Point, Vector3, Wrench, WrenchStamped
+from haptic_msgs.msg import AnalogReading, DeviceGroundTruth, LoopTiming, VirtualEnvState
+from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from haptic_common import messages
+from haptic_common.messages import build, header, time
+
+NS = 12_345_678_901
+
+
+def _cases():
+    """(type, fields) of every message the loop's nodes build with ``build``."""
+    return [
+        (Clock, {'clock': time(NS)}),
+        (JointState, {'header': header(NS), 'name': ['joint1', 'joint2'],
+                      'position': [0.1, -0.2], 'velocity': [1.5, 2.5], 'effort': [0.0, -0.0]}),
+        (JointState, {'header': header(NS), 'name': ['joint1', 'joint2'], 'position': [],
+                      'velocity': [], 'effort': [0.25, float('inf')]}),
+        (AnalogReading, {'header': header(NS, 'tool'), 'channel_names': ['fx', 'fy'],
+                         'full_scale_v': 10.0, 'resolution_bits': 16,
+                         'voltage': [0.5, -0.25], 'counts': [1638, -819]}),
+        (WrenchStamped, {'header': header(NS, 'base_link'),
+                         'wrench': build(Wrench, force=Vector3(x=1.0, y=-2.0),
+                                         torque=Vector3())}),
+        (VirtualEnvState, {'header': header(NS, 'base_link'), 'model': 'mbk',
+                           'position': Point(x=0.3, y=0.1, z=0.0),
+                           'velocity': Vector3(x=0.01), 'desired_acceleration': Vector3(y=2.0),
+                           'force': Vector3(x=-3.0), 'kinetic_energy': 0.5,
+                           'potential_energy': 1.5, 'contact': True, 'penetration': 0.002}),
+        (LoopTiming, {'header': header(NS), 'clock_mode': 'lockstep', 'sample': 7,
+                      'missed_commands': 0, 'deadline_misses': 1, 'lateness': 1e-4,
+                      'command_age_samples': -1, 'refused_commands': 2, 'samples_stepped': 7,
+                      'samples_not_published': 0, 'late_commands': 3, 'command_timeouts': 4}),
+        (DeviceGroundTruth, {'header': header(NS, 'base_link'),
+                             'joint_names': ['joint1', 'joint2'], 'position': [0.1, 0.2],
+                             'velocity': [0.0, 0.1], 'acceleration': [1.0, 2.0],
+                             'motor_torque': [0.5, 0.6], 'friction_torque': [0.0, 0.01],
+                             'tool_position': Point(x=0.35, y=0.1), 'tool_velocity': Vector3(),
+                             'tool_acceleration': Vector3(x=1.0), 'interaction_force': Vector3(),
+                             'hand_target': Point(x=0.3), 'grip': True}),
+    ]
+
+
+@pytest.mark.parametrize(('cls', 'fields'), _cases(), ids=lambda c: getattr(c, '__name__', ''))
+def test_build_equals_the_constructor_and_serializes_the_same(cls, fields):
+    built = build(cls, **fields)
+    plain = cls(**fields)
+    assert built == plain
+    data = serialize_message(built)
+    assert len(data) == len(serialize_message(plain))
+    assert deserialize_message(data, cls) == plain
+    for name, kind in cls.get_fields_and_field_types().items():
+        if kind.startswith('sequence<') and kind[9:-1] in ('double', 'int32'):
+            assert isinstance(getattr(built, name), array.array)  # as the setter makes it
+
+
+def test_time_and_header():
+    assert time(NS) == type(time(0))(sec=12, nanosec=345_678_901)
+    h = header(NS, 'base_link')
+    assert (h.stamp.sec, h.stamp.nanosec, h.frame_id) == (12, 345_678_901, 'base_link')
+
+
+def test_a_missing_or_unknown_field_is_refused():
+    with pytest.raises(TypeError, match=r"missing \['effort'\]"):
+        build(JointState, header=header(0), name=[], position=[], velocity=[])
+    with pytest.raises(TypeError, match=r"not fields \['torque'\]"):
+        build(Vector3, x=0.0, y=0.0, z=0.0, torque=1.0)
+
+
+def test_check_fields_uses_the_checking_constructor(monkeypatch):
+    # ROS_PYTHON_CHECK_FIELDS=1: rclpy's constructor, which then checks every field
+    calls = []
+    init = Vector3.__init__
+    monkeypatch.setattr(Vector3, '__init__',
+                        lambda self, **kw: calls.append(kw) or init(self, **kw))
+    monkeypatch.setattr(messages, '_CHECK_FIELDS', True)
+    assert build(Vector3, x=1.0, y=2.0, z=3.0) == Vector3(x=1.0, y=2.0, z=3.0)
+    assert calls[0] == {'x': 1.0, 'y': 2.0, 'z': 3.0}
+    monkeypatch.setattr(messages, '_CHECK_FIELDS', False)
+    calls.clear()
+    build(Vector3, x=1.0, y=2.0, z=3.0)
+    assert calls == []
