@@ -26,7 +26,6 @@ from haptic_common.readiness import add_ready_service
 from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
-    ns_to_stamp,
     refuse_unnamed_parameters,
     run_node,
     stamp_to_ns,
@@ -80,26 +79,15 @@ class TorqueGuardNode(Node):
         if not (status_always or self._status_pub.get_subscription_count()):
             return
         c = self.guard.counts
-        status = GuardStatus()
-        status.header.stamp = ns_to_stamp(out.stamp_ns)
-        status.joint_names = cmd.name
-        status.enabled = self.guard.enabled
-        status.intervention = out.intervention
-        status.torque_requested = list(out.requested)
-        status.torque_sent = list(out.effort)
-        status.torque_limit = list(self.guard.torque_limits)
-        status.count_clip = c.clip
-        status.count_nan = c.nan
-        status.count_inf = c.inf
-        status.count_names = c.names
-        status.count_length = c.length
-        status.count_stale = c.stale
-        status.count_disabled = c.disabled
-        status.count_startup = c.startup
-        status.count_shutdown = c.shutdown
-        status.count_valid = c.valid
-        status.samples_since_valid = min(self.guard.samples_since_valid, 2**32 - 1)
-        self._status_pub.publish(status)
+        self._status_pub.publish(build(
+            GuardStatus, header=header(out.stamp_ns), joint_names=cmd.name,
+            enabled=self.guard.enabled, intervention=out.intervention,
+            torque_requested=list(out.requested), torque_sent=list(out.effort),
+            torque_limit=list(self.guard.torque_limits), count_clip=c.clip, count_nan=c.nan,
+            count_inf=c.inf, count_names=c.names, count_length=c.length, count_stale=c.stale,
+            count_disabled=c.disabled, count_startup=c.startup, count_shutdown=c.shutdown,
+            count_valid=c.valid,
+            samples_since_valid=min(self.guard.samples_since_valid, 2**32 - 1)))
 
     def _on_joint_states(self, msg: JointState) -> None:
         self._apply_pending()
