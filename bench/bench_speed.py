@@ -333,9 +333,11 @@ def bench_workstation(case: str, sample_rate: float, seconds: float) -> dict:
         node = rclpy.create_node('bench_workstation', context=ctx)
         executor = SingleThreadedExecutor(context=ctx)
         executor.add_node(node)
-        msgs: list = []
-        node.create_subscription(LoopTiming, 'device/timing', msgs.append,
-                                 QoSProfile(depth=10000))
+        # Taken raw after the run, from the reader's history: the observer does no work per
+        # sample while the workstation runs on this 2-core machine (DDS only stores them).
+        raw: list = []
+        node.create_subscription(LoopTiming, 'device/timing', raw.append,
+                                 QoSProfile(depth=100_000), raw=True)
         proc = subprocess.Popen([str(executable('hil_bridge', 'workstation')), '--ros-args',
                                  '--params-file', str(path)],
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -350,9 +352,7 @@ def bench_workstation(case: str, sample_rate: float, seconds: float) -> dict:
                 executor.spin_once(timeout_sec=0.05)
             future = client.call_async(Trigger.Request())
             executor.spin_until_future_complete(future, timeout_sec=10.0)
-            end = time.monotonic() + seconds
-            while time.monotonic() < end:
-                executor.spin_once(timeout_sec=0.05)
+            time.sleep(seconds)  # the samples wait in the reader's history (depth 100,000)
         finally:
             proc.send_signal(2)
             try:
@@ -360,9 +360,18 @@ def bench_workstation(case: str, sample_rate: float, seconds: float) -> dict:
             except subprocess.TimeoutExpired:
                 proc.kill()
                 output = proc.communicate()[0]
+            quiet_until = time.monotonic() + 1.0  # take what the reader holds
+            while time.monotonic() < quiet_until:
+                before = len(raw)
+                executor.spin_once(timeout_sec=0.1)
+                if len(raw) != before:
+                    quiet_until = time.monotonic() + 1.0
             executor.shutdown()
             node.destroy_node()
             rclpy.try_shutdown(context=ctx)
+    from rclpy.serialization import deserialize_message
+
+    msgs = [deserialize_message(data, LoopTiming) for data in raw]
     if not msgs:
         return {'error': 'no /device/timing received', 'output': output[-2000:]}
     last = msgs[-1]
