@@ -305,8 +305,12 @@ def bench_processes(controller: str, seconds: float) -> dict:
 
 # --- the workstation in realtime -----------------------------------------------------------------
 
-def bench_workstation(case: str, sample_rate: float, seconds: float) -> dict:
-    """The ``workstation`` executable in realtime; figures from its ``/device/timing``."""
+def bench_workstation(case: str, sample_rate: float, seconds: float, priority: int = 0) -> dict:
+    """The ``workstation`` executable in realtime; figures from its ``/device/timing``.
+
+    ``priority`` > 0: its executor thread at that ``SCHED_FIFO`` priority (``realtime_priority``;
+    where the OS refuses, the run says so in ``scheduling``).
+    """
     import rclpy
     import yaml
     from haptic_msgs.msg import LoopTiming
@@ -321,6 +325,7 @@ def bench_workstation(case: str, sample_rate: float, seconds: float) -> dict:
     dev = data['/**/haptic_device']['ros__parameters']
     dev['autostart'] = False
     dev['command_timeout'] = 10.0 / sample_rate
+    data['/**/workstation']['ros__parameters']['realtime_priority'] = int(priority)
     if case == 'model_based_mbk':
         data['/**/virtual_env']['ros__parameters'] = {'model': 'mbk', 'K': 200.0, 'B': 40.0,
                                                       'M': 2.0}
@@ -395,6 +400,10 @@ def bench_workstation(case: str, sample_rate: float, seconds: float) -> dict:
         'lateness_us_max': float(lateness_us.max()),
         'timing_messages_received': len(msgs),
         'zero_torque_acknowledged': 'zero torque acknowledged' in output,
+        'scheduling': next((line.split('executor thread: ', 1)[1] for line in output.splitlines()
+                            if 'executor thread: ' in line),
+                           next((line for line in output.splitlines()
+                                 if 'normal scheduling' in line), 'normal')),
         'exit_code': proc.returncode,
     }
 
@@ -409,6 +418,8 @@ def main() -> int:
     ap.add_argument('--skip-processes', action='store_true')
     ap.add_argument('--skip-realtime', action='store_true')
     ap.add_argument('--rates', default='1000,2000', help='workstation sample rates [Hz]')
+    ap.add_argument('--realtime-priority', type=int, default=80,
+                    help='the workstation runs again with this SCHED_FIFO priority (0: not)')
     ap.add_argument('--out', default=str(ROOT / 'bench' / 'results.json'))
     args = ap.parse_args()
     n = int(args.seconds * 1000)
@@ -460,20 +471,24 @@ def main() -> int:
             row(f'{controller}: one process per node, lockstep', c['processes']['us_per_sample'])
     if not args.skip_realtime:
         res['workstation'] = {}
-        for case in ('open_loop_two_springs', 'model_based_mbk'):
-            for rate in [float(r) for r in args.rates.split(',')]:
-                key = f'{case}@{rate:.0f}Hz'
-                r = res['workstation'][key] = bench_workstation(case, rate,
-                                                                args.realtime_seconds)
-                if 'error' in r:
-                    row(f'workstation realtime {key}', None, r['error'])
-                    continue
-                row(f'workstation realtime {key}', None,
-                    f'misses {r["deadline_miss_percent"]:.1f} %, age median '
-                    f'{r["command_age_median"]:.0f} p99 {r["command_age_p99"]:.0f}, published '
-                    f'{r["samples_published"]}/{r["samples_stepped"]}, late '
-                    f'{r["late_commands"]}, lateness p99 {r["lateness_us_p99"]:.0f} max '
-                    f'{r["lateness_us_max"]:.0f} us, zero acked {r["zero_torque_acknowledged"]}')
+        runs = [(case, float(rate), prio)
+                for prio in sorted({0, args.realtime_priority})
+                for case in ('open_loop_two_springs', 'model_based_mbk')
+                for rate in args.rates.split(',')]
+        for case, rate, prio in runs:
+            key = f'{case}@{rate:.0f}Hz' + (f', SCHED_FIFO {prio}' if prio else '')
+            r = res['workstation'][key] = bench_workstation(case, rate,
+                                                            args.realtime_seconds, prio)
+            if 'error' in r:
+                row(f'workstation realtime {key}', None, r['error'])
+                continue
+            row(f'workstation realtime {key}', None,
+                f'misses {r["deadline_miss_percent"]:.1f} %, age median '
+                f'{r["command_age_median"]:.0f} p99 {r["command_age_p99"]:.0f}, published '
+                f'{r["samples_published"]}/{r["samples_stepped"]}, late '
+                f'{r["late_commands"]}, lateness p99 {r["lateness_us_p99"]:.0f} max '
+                f'{r["lateness_us_max"]:.0f} us, zero acked {r["zero_torque_acknowledged"]}'
+                + ('' if not prio else f'; {r["scheduling"]}'))
     res['machine']['load_average_end'] = os.getloadavg()
     res['table'] = rows
     Path(args.out).write_text(json.dumps(res, indent=2, default=float) + '\n')

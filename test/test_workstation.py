@@ -21,6 +21,7 @@ import yaml
 from geometry_msgs.msg import WrenchStamped
 from graph_util import lockstep_reference_maker
 from haptic_msgs.msg import LoopTiming
+from rclpy.exceptions import ParameterException
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -46,6 +47,20 @@ def test_params_files_are_read_from_the_ros_arguments():
 def test_a_bad_selection_is_refused_with_what_is_allowed():
     with isolated_context() as ctx, pytest.raises(WorkstationError, match='one of'):
         Workstation(ctx, overrides={'workstation': {'controller': 'pid'}})
+
+
+def test_realtime_scheduling_parameters_are_checked_at_start():
+    with isolated_context() as ctx:
+        with pytest.raises(WorkstationError, match='do not exist: this machine has CPUs 0 to'):
+            Workstation(ctx, overrides={'workstation': {'cpus': [4096]}})
+        with pytest.raises(ParameterException, match='realtime_priority'):  # rclpy's range
+            Workstation(ctx, overrides={'workstation': {'realtime_priority': 120}})
+        station = Workstation(ctx, overrides={'workstation': {'realtime_priority': 80,
+                                                              'cpus': [0]}})
+        try:
+            assert (station.realtime_priority, station.cpus) == (80, [0])
+        finally:
+            station.destroy()
 
 
 def test_lockstep_workstation_gives_the_messages_of_the_separate_node_graph():

@@ -268,9 +268,11 @@ class DeviceNode(LockstepHold, Node):
             self._publish()
             self._restart_watchdog()
         else:
-            self._next_deadline = time.monotonic_ns() + self._period_ns
             self._publish()
             self._restart_realtime_timer()
+            # The deadlines are the timer's own grid: set after it exists (publishing and
+            # creating it would otherwise put every tick that much past its deadline).
+            self._next_deadline = time.monotonic_ns() + self._period_ns
         return True
 
     def _on_start(self, request: Trigger.Request, response: Trigger.Response):  # noqa: ARG002

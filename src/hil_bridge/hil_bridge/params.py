@@ -154,4 +154,10 @@ WORKSTATION = NodeParams('workstation', (
     ParamSpec('controller', STRING, 'impedance', choices=CONTROLLERS, read_only=True,
               description='controller'),
     ParamSpec('recorder', BOOL, False, read_only=True, description='run the recorder node too'),
+    ParamSpec('realtime_priority', INTEGER, 0, unit='-', minimum=0, maximum=99, read_only=True,
+              description='SCHED_FIFO priority of the executor thread (1-99; 0 = the normal '
+                          "scheduler); needs CAP_SYS_NICE or an rtprio limit, else a warning"),
+    ParamSpec('cpus', INTEGER_ARRAY, None, unit='-', minimum=0, read_only=True,
+              description='CPUs the executor thread may run on (unset = any), e.g. a core '
+                          'isolated for the loop'),
 ))

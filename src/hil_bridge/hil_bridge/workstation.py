@@ -52,8 +52,9 @@ from rclpy.signals import SignalHandlerOptions
 
 from haptic_common.params import ParameterError
 from haptic_common.ros_params import NodeParameters
-from haptic_common.ros_util import load_params_file
+from haptic_common.ros_util import START_ERRORS, load_params_file, start_error_line
 from haptic_common.shared_clock import SharedSimClock
+from hil_bridge import realtime
 from hil_bridge.loop_nodes import node_classes, shipped_params
 from hil_bridge.params import CONTROLLERS, DEVICES, WORKSTATION
 
@@ -103,9 +104,17 @@ class Workstation:
             NODE_NAME, files, overrides, shipped=False), **ns)
         try:
             values = NodeParameters(self.node, WORKSTATION).values
+            self.realtime_priority, self.cpus = realtime.check(values['realtime_priority'],
+                                                               values['cpus'] or ())
         except ParameterError as exc:
             self.node.destroy_node()
             raise WorkstationError(f'workstation.{exc}') from exc
+        except ValueError as exc:
+            self.node.destroy_node()
+            raise WorkstationError(str(exc)) from exc
+        except START_ERRORS:
+            self.node.destroy_node()
+            raise
         device, controller, recorder = values['device'], values['controller'], values['recorder']
         self.names = [device, 'force_sensor', 'virtual_env', f'{controller}_controller',
                       'torque_guard'] + (['recorder'] if recorder else [])
@@ -175,9 +184,18 @@ def main(args: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, lambda signum, frame: stop.append(signum))
     station = None
     code = 0
-    executor = EventsExecutor(context=context)
+    executor = None
     try:
         station = Workstation(context, params_files(argv))
+        if station.realtime_priority or station.cpus:
+            # Before the executor exists: its timer thread, which wakes the loop, inherits it
+            # (the nodes' DDS threads, started already, keep the normal scheduler).
+            try:
+                how = realtime.apply(station.realtime_priority, station.cpus)
+                station.node.get_logger().info(f'executor thread: {how}')
+            except realtime.RealtimeError as exc:
+                station.node.get_logger().warning(f'{exc}; the loop runs with normal scheduling')
+        executor = EventsExecutor(context=context)
         station.add_to(executor)
         station.node.get_logger().info(
             f'nodes {", ".join(station.names)} on one executor, '
@@ -186,21 +204,23 @@ def main(args: list[str] | None = None) -> int:
             executor.spin_once(timeout_sec=SPIN_PERIOD_S)
     except KeyboardInterrupt:
         pass
-    except WorkstationError as exc:
-        print(f'workstation: {exc}', file=sys.stderr)
+    except START_ERRORS as exc:  # a bad selection or a node's bad parameter: one line
+        print(start_error_line('workstation', exc), file=sys.stderr)
         code = 2
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
-        if station is not None and station.nodes:
+        if executor is not None and station is not None and station.nodes:
             if not station.shutdown_zero(executor):
                 station.node.get_logger().error(
                     'shutdown zero-torque command not acknowledged in time')
                 code = 1
             else:
                 station.node.get_logger().info('shutdown: zero torque acknowledged')
+        if station is not None and station.nodes:
             station.destroy()
-        executor.shutdown()
+        if executor is not None:
+            executor.shutdown()
         rclpy.try_shutdown(context=context)
     return code
 
