@@ -14,6 +14,7 @@
     device: haptic_device            # default, shown: haptic_device | udp_rig
     controller: impedance            # default, shown: impedance | admittance
     recorder: false                  # default, shown: true records (recorder section: output)
+    realtime_priority: 0             # default, shown: SCHED_FIFO 1-99 (e.g. 80 with an rtprio limit)
 /**/haptic_device:
   ros__parameters:
     clock_mode: realtime             # this session runs on the wall clock
