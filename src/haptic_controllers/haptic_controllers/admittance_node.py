@@ -27,12 +27,12 @@ from sensor_msgs.msg import JointState
 
 from haptic_common import intra
 from haptic_common.joints import joint_state_by_name
+from haptic_common.messages import build, header
 from haptic_common.readiness import add_ready_service
 from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
     TorqueCommand,
-    ns_to_stamp,
     refuse_unnamed_parameters,
     run_node,
     stamp_to_ns,
@@ -292,25 +292,20 @@ class AdmittanceNode(Node):
                        'the limits: clipped, integral frozen on the saturated joints')
         if not self.pub_state.get_subscription_count():
             return  # diagnostics are built only when someone subscribes to ~/state
-        st = ControllerState()
-        st.header.stamp = ns_to_stamp(stamp_ns)
-        st.header.frame_id = 'base_link'
-        st.variant = 'admittance'
-        st.joint_names = list(JOINT_NAMES)
-        st.torque_computed = out.torque_computed.tolist()
-        st.torque_sent = torque.tolist()
-        NodePassivity.fill(st, passive)
-        st.term_names = list(TERM_NAMES)
-        st.terms = out.terms.reshape(-1).tolist()
-        st.force_command = Vector3(x=float(out.force_command[0]), y=float(out.force_command[1]))
-        st.saturation_predicted = [bool(s) for s in out.saturated]
-        st.loop_latency = latency
         now_ns = self.get_clock().now().nanoseconds
-        st.input_age_samples = int(round((now_ns - stamp_ns) * 1e-9 * self.values['sample_rate']))
-        st.jacobian_sigma_min = out.sigma_min
-        st.singularity_guard_active = bool(out.guard_active)
-        st.condition_names, st.condition_holds = self._conditions
-        self.pub_state.publish(st)
+        names, holds = self._conditions
+        self.pub_state.publish(build(
+            ControllerState, header=header(stamp_ns, 'base_link'), variant='admittance',
+            joint_names=list(JOINT_NAMES), torque_computed=out.torque_computed.tolist(),
+            torque_sent=torque.tolist(), term_names=list(TERM_NAMES),
+            terms=out.terms.reshape(-1).tolist(),
+            force_command=Vector3(x=float(out.force_command[0]),
+                                  y=float(out.force_command[1])),
+            saturation_predicted=[bool(s) for s in out.saturated], loop_latency=latency,
+            input_age_samples=int(round((now_ns - stamp_ns) * 1e-9
+                                        * self.values['sample_rate'])),
+            jacobian_sigma_min=out.sigma_min, singularity_guard_active=bool(out.guard_active),
+            condition_names=names, condition_holds=holds, **NodePassivity.fields(passive)))
 
     def _publish_torque(self, stamp_ns: int, torque: np.ndarray) -> None:
         self.pub_torque.publish(self._torque_msg(stamp_ns, torque))

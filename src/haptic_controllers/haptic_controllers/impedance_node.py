@@ -23,12 +23,12 @@ from sensor_msgs.msg import JointState
 
 from haptic_common import intra
 from haptic_common.joints import JointOrderError, joint_state_by_name
+from haptic_common.messages import build, header
 from haptic_common.readiness import add_ready_service
 from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
     TorqueCommand,
-    ns_to_stamp,
     refuse_unnamed_parameters,
     run_node,
     stamp_to_ns,
@@ -202,26 +202,20 @@ class ImpedanceNode(Node):
                     f'{out.sigma_min:.2e} m): damped least-squares inverse of J active')
         if not self.pub_state.get_subscription_count():
             return  # diagnostics are built only when someone subscribes to ~/state
-        st = ControllerState()
-        st.header.stamp = ns_to_stamp(stamp_ns)
-        st.header.frame_id = 'base_link'
-        st.variant = core.params.variant
-        st.joint_names = list(JOINT_NAMES)
-        st.torque_computed = out.torque.tolist()
-        st.torque_sent = torque.tolist()
-        NodePassivity.fill(st, passive)
-        st.term_names = list(out.terms)
-        st.terms = np.concatenate(list(out.terms.values())).tolist()
-        st.force_command = Vector3(x=float(out.force_command[0]), y=float(out.force_command[1]))
-        st.saturation_predicted = [bool(s) for s in out.saturation]
         now_ns = self.get_clock().now().nanoseconds
-        st.input_age_samples = int(round((now_ns - stamp_ns) * 1e-9 * core.params.sample_rate))
-        st.jacobian_sigma_min = out.sigma_min
-        st.singularity_guard_active = out.singularity_guard
-        st.condition_names = list(out.conditions)
-        st.condition_holds = [bool(v) for v in out.conditions.values()]
-        st.loop_latency = latency
-        self.pub_state.publish(st)
+        self.pub_state.publish(build(
+            ControllerState, header=header(stamp_ns, 'base_link'), variant=core.params.variant,
+            joint_names=list(JOINT_NAMES), torque_computed=out.torque.tolist(),
+            torque_sent=torque.tolist(), term_names=list(out.terms),
+            terms=np.concatenate(list(out.terms.values())).tolist(),
+            force_command=Vector3(x=float(out.force_command[0]),
+                                  y=float(out.force_command[1])),
+            saturation_predicted=[bool(s) for s in out.saturation], loop_latency=latency,
+            input_age_samples=int(round((now_ns - stamp_ns) * 1e-9 * core.params.sample_rate)),
+            jacobian_sigma_min=out.sigma_min, singularity_guard_active=out.singularity_guard,
+            condition_names=list(out.conditions),
+            condition_holds=[bool(v) for v in out.conditions.values()],
+            **NodePassivity.fields(passive)))
 
     def _publish_torque(self, stamp_ns: int, torque: np.ndarray) -> None:
         self.pub_torque.publish(self._torque_msg(stamp_ns, torque))

@@ -59,9 +59,9 @@ class NodePassivity:
         return torque + state.torque_added, state
 
     @staticmethod
-    def fill(st, state: PassivityState) -> None:
-        """Set the passivity fields of a ControllerState."""
-        st.passivity_energy = float(state.energy)
-        st.passivity_control_active = bool(state.active)
-        st.passivity_damping = float(state.damping)
-        st.passivity_dissipated_energy = float(state.dissipated)
+    def fields(state: PassivityState) -> dict:
+        """The passivity fields of a ControllerState."""
+        return {'passivity_energy': float(state.energy),
+                'passivity_control_active': bool(state.active),
+                'passivity_damping': float(state.damping),
+                'passivity_dissipated_energy': float(state.dissipated)}
