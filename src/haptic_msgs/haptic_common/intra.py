@@ -135,14 +135,14 @@ class _Queue:
         self.items.clear()
         self.scheduled = False
 
-    def _next(self) -> tuple[_BusSubscription | None, Any]:
+    def _next(self) -> tuple[_BusSubscription | None, Any, int]:
         with self.lock:
             entry = self.items.popleft()
             sub = entry[0]
             if sub is not None:
                 entry[0] = None
                 sub.waiting -= 1
-            return sub, entry[1]
+            return sub, entry[1], entry[2]
 
     def deliver(self) -> None:
         # What waited when the task began, and what its callbacks publish for the samples (the
@@ -159,9 +159,12 @@ class _Queue:
                 if i >= first and stamp not in stamps:
                     break
                 stamps.add(stamp)
-                sub, msg = self._next()
-                if sub is not None and sub.alive():
-                    sub.callback(msg)
+                sub, msg, stamp = self._next()
+                if sub is not None and sub.subscription in sub.owner:  # not destroyed since
+                    if sub.with_stamp:
+                        sub.callback(msg, stamp)
+                    else:
+                        sub.callback(msg)
         finally:
             with self.lock:
                 if items:
@@ -184,24 +187,28 @@ def _queue(executor: Any) -> _Queue:
 class _BusSubscription:
     """A subscription served in process: its node, callback, depth and remembered stamps."""
 
-    __slots__ = ('node', 'subscription', 'callback', 'depth', 'waiting', 'entries', 'recent',
-                 'recent_order', '_owner')
+    __slots__ = ('node', 'subscription', 'callback', 'with_stamp', 'depth', 'waiting', 'entries',
+                 'recent', 'recent_order', 'owner', 'queue')
 
-    def __init__(self, node: Node, callback: Callable[[Any], None], depth: int) -> None:
+    def __init__(self, node: Node, callback: Callable[..., None], depth: int,
+                 with_stamp: bool = False) -> None:
         self.node = node
         self.subscription: Subscription | None = None
         self.callback = callback
+        self.with_stamp = with_stamp  # callback(msg, stamp_ns) instead of callback(msg)
         self.depth = max(1, depth)
         self.waiting = 0  # messages queued for it, not yet delivered
         self.entries: deque = deque()  # its queue entries, oldest first
         self.recent: set[int] = set()
         self.recent_order: deque = deque()
         # The node's own list of subscriptions (destroy_subscription removes from it).
-        self._owner = getattr(node, '_subscriptions', None)
+        self.owner: list = node._subscriptions
+        # The queue of the executor it was last offered on (looked up again when that changes).
+        self.queue: _Queue | None = None
 
     def alive(self) -> bool:
-        owner = self._owner if self._owner is not None else list(self.node.subscriptions)
-        return self.subscription in owner
+        """False once its subscription is destroyed."""
+        return self.subscription in self.owner
 
     def remember(self, stamp: int) -> None:
         self.recent.add(stamp)
@@ -278,11 +285,14 @@ class BusPublish:
         stamp = self._stamp_ns(msg)
         for sub in self._route.subs:
             executor = sub.node.executor
-            if executor is None or not sub.alive():
+            if executor is None or sub.subscription not in sub.owner:
                 dds = True  # not spun here (yet): it takes the DDS copy
                 continue
             served.append(sub)
-            _queue(executor).offer(sub, msg, stamp)
+            queue = sub.queue
+            if queue is None or queue.executor() is not executor:
+                queue = sub.queue = _queue(executor)
+            queue.offer(sub, msg, stamp)
         if dds or self.count > len(served):
             if served:
                 for sub in served:
@@ -322,7 +332,7 @@ def create_subscription(
     qos: Any,
     *,
     raw: bool = False,
-    handed: Callable[[Any], None] | None = None,
+    handed: Callable[[Any, int], None] | None = None,
     **kwargs: Any,
 ) -> Subscription:
     """``node.create_subscription`` that is also served in process (module docstring).
@@ -332,13 +342,14 @@ def create_subscription(
     dropped without being deserialized; any other is deserialized for ``callback``.
 
     With ``raw=True`` (a recorder's subscription) ``callback`` gets the CDR bytes of what comes
-    over DDS, not deserialized, and the messages handed over in process go to ``handed``.
+    over DDS, not deserialized, and the messages handed over in process go to
+    ``handed(msg, stamp_ns)``, with their stamp [ns].
     """
     if raw and handed is None:
         raise ValueError('a raw subscription served in process needs handed= for the messages')
-    if not enabled() or stamp_getter(msg_type) is None:
+    if not enabled() or stamp_getter(msg_type) is None or not hasattr(node, '_subscriptions'):
         return node.create_subscription(msg_type, topic, callback, qos, raw=raw, **kwargs)
-    bus = _BusSubscription(node, handed if raw else callback, _depth(qos))
+    bus = _BusSubscription(node, handed if raw else callback, _depth(qos), with_stamp=raw)
 
     def from_dds(data: bytes) -> None:
         if bus.recent and cdr_stamp_ns(data) in bus.recent:

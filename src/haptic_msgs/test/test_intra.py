@@ -228,7 +228,7 @@ def test_raw_subscription_gets_objects_handed_and_bytes_from_dds(g):
     pub = intra.create_publisher(g.a, JointState, 'js', 10)
     foreign = g.a.create_publisher(JointState, 'js', 10)  # a plain rclpy publisher: over DDS
     intra.create_subscription(g.b, JointState, 'js', raw.append, 100, raw=True,
-                              handed=handed.append)
+                              handed=lambda msg, stamp: handed.append((msg, stamp)))
     with pytest.raises(ValueError, match='handed'):
         intra.create_subscription(g.b, JointState, 'js', raw.append, 100, raw=True)
     g.executor.add_node(g.a)
@@ -239,7 +239,7 @@ def test_raw_subscription_gets_objects_handed_and_bytes_from_dds(g):
     foreign.publish(_js(2))
     g.spin(lambda: handed and raw)
     g.spin(seconds=0.2)
-    assert handed == [mine] and handed[0] is mine
+    assert handed == [(mine, 1_000_000)] and handed[0][0] is mine
     assert len(raw) == 1 and isinstance(raw[0], bytes) and cdr_stamp_ns(raw[0]) == 2_000_000
 
 

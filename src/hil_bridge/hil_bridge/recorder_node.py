@@ -148,14 +148,13 @@ class RecorderNode(Node):
 
         if stamped:
             put_message = self.bag.put_message
-            stamp_ns = intra.stamp_getter(cls)  # None: the type is not served in process
 
             def callback(data: bytes, topic: str = topic) -> None:
                 put(topic, cdr_stamp_ns(data), data)
 
-            def handed(msg, topic: str = topic) -> None:
+            def handed(msg, stamp_ns: int, topic: str = topic) -> None:
                 # handed over in process (haptic_common.intra): serialized by the bag's writer
-                put_message(topic, stamp_ns(msg), msg)
+                put_message(topic, stamp_ns, msg)
 
         else:
 
