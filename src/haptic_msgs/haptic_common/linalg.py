@@ -47,20 +47,7 @@ def damped_pseudo_inverse(
     """
     s = smallest_singular_value(jac) if sigma is None else sigma
     if s >= sigma_min:
-        return _inverse(jac), False
+        return np.linalg.inv(jac), False
     lam2 = (1.0 - (s / sigma_min) ** 2) * damping**2
     n = jac.shape[0]
-    return jac.T @ _inverse(jac @ jac.T + lam2 * np.eye(n)), True
-
-
-def _inverse(m: np.ndarray) -> np.ndarray:
-    """The inverse of an invertible matrix; the adjugate over the determinant for a 2 x 2.
-
-    Called only where the smallest singular value is bounded away from 0 (the plain inverse at
-    ``sigma >= sigma_min``, or ``J J^T + lambda^2 I`` with ``lambda > 0``).
-    """
-    if m.shape != (2, 2):
-        return np.linalg.inv(m)
-    (a, b), (c, d) = m.tolist()
-    det = a * d - b * c
-    return np.array([[d / det, -b / det], [-c / det, a / det]])
+    return jac.T @ np.linalg.inv(jac @ jac.T + lam2 * np.eye(n)), True

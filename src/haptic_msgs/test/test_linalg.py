@@ -53,25 +53,15 @@ def test_smallest_singular_value_cases() -> None:
         np.linalg.svd(jac, compute_uv=False)[-1], rel=1e-12)
 
 
-@given(st.lists(st.floats(-1e3, 1e3, allow_nan=False), min_size=4, max_size=4),
-       st.floats(1e-3, 1e-1), st.floats(1e-3, 1e-1))
-def test_2x2_closed_form_inverse_equals_numpy(values, sigma_min, damping) -> None:
-    # the adjugate over the determinant, in both branches, against numpy.linalg.inv of the same
-    # formula: J^-1 (s >= sigma_min), J^T (J J^T + lambda^2 I)^-1 (below)
-    jac = np.array(values).reshape(2, 2)
+def test_a_given_sigma_is_used_instead_of_computing_it() -> None:
+    # the caller's smallest singular value decides the branch (it is also that of J^T)
+    jac = np.array([[0.3, -0.1], [0.2, 0.4]])
     s = smallest_singular_value(jac)
-    inv, damped = damped_pseudo_inverse(jac, sigma_min, damping)
-    assert damped == (s < sigma_min)
-    if damped:
-        lam2 = (1.0 - (s / sigma_min) ** 2) * damping**2
-        inverted = jac @ jac.T + lam2 * np.eye(2)
-        expected = jac.T @ np.linalg.inv(inverted)
-    else:
-        inverted = jac
-        expected = np.linalg.inv(jac)
-    # two correct inverses differ by about the condition number times the rounding error
-    cond = np.linalg.cond(inverted)
-    if not np.isfinite(cond):
-        return
-    scale = np.abs(expected).max()
-    np.testing.assert_allclose(inv, expected, rtol=0, atol=1e-14 * cond * scale)
+    assert not damped_pseudo_inverse(jac, sigma_min=0.01, damping=0.01, sigma=s)[1]
+    inv, damped = damped_pseudo_inverse(jac, sigma_min=0.01, damping=0.01, sigma=0.005)
+    assert damped
+    lam2 = (1.0 - 0.5**2) * 0.01**2
+    np.testing.assert_allclose(inv, jac.T @ np.linalg.inv(jac @ jac.T + lam2 * np.eye(2)),
+                               rtol=1e-12)
+    np.testing.assert_array_equal(damped_pseudo_inverse(jac.T, 0.01, 0.01, s)[0],
+                                  damped_pseudo_inverse(jac.T, 0.01, 0.01)[0])
