@@ -102,6 +102,42 @@ def test_lockstep_workstation_gives_the_messages_of_the_separate_node_graph():
                                            atol=1e-12, err_msg=f'{key} {field}')
 
 
+def test_realtime_workstation_records_every_published_sample_in_process(tmp_path):
+    # the recorder's subscriptions are served in process (nothing of the loop goes over DDS):
+    # every sample the device published is in the bag, with its command, none dropped
+    from rclpy.serialization import deserialize_message
+    from rosbags.rosbag2 import Reader
+
+    files = [CONFIG / 'workstation_realtime.yaml']
+    bag = tmp_path / 'bag'
+    with isolated_context() as ctx:
+        station = Workstation(ctx, files, overrides={
+            'haptic_device': {'autostart': False}, 'workstation': {'recorder': True},
+            'recorder': {'output': str(bag)}})
+        try:
+            with LockstepGraph(station.nodes, context=ctx) as graph:
+                graph.wait_for_matched(timeout=30.0)
+                graph.start()
+                graph.spin_for(1.0)
+                station.device.destroy_timer(station.device._timer)  # stop stepping
+                graph.spin_for(0.3)  # the commands of the last samples arrive
+            stats = station.recorder.close_bag()
+        finally:
+            station.destroy()
+    assert stats['total_dropped'] == 0 and not stats['write_error'], stats
+    topics: dict[str, list] = {}
+    with Reader(bag) as reader:
+        for conn, stamp, raw in reader.messages():
+            topics.setdefault(conn.topic, []).append((stamp, raw))
+    timing = [deserialize_message(raw, LoopTiming) for _, raw in topics['/device/timing']]
+    last = timing[-1]
+    published = [stamp for stamp, _ in topics['/joint_states']]
+    assert len(published) > 50
+    assert len(published) == len(timing) == last.samples_stepped - last.samples_not_published
+    answered = {stamp for stamp, _ in topics['/device/torque_cmd']}
+    assert not [s for s in published if s not in answered]
+
+
 def test_realtime_workstation_answers_every_published_sample_and_counts_add_up():
     files = [CONFIG / 'workstation_realtime.yaml']
     with isolated_context() as ctx:
