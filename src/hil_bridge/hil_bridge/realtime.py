@@ -16,10 +16,12 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 
+from hil_bridge.errors import SignalLayerError
+
 __all__ = ['RealtimeError', 'apply', 'check']
 
 
-class RealtimeError(OSError):
+class RealtimeError(SignalLayerError):
     """The operating system refused the scheduling asked for (the reason says what it needs)."""
 
 
@@ -55,18 +57,18 @@ def apply(priority: int, cpus: Sequence[int] = ()) -> str:
         try:
             os.sched_setaffinity(0, cpus)
         except OSError as exc:
-            raise RealtimeError(exc.errno, f'CPU affinity {cpus} refused: {exc.strerror}') from exc
+            raise RealtimeError(f'CPU affinity {cpus} refused: {exc.strerror}') from exc
     if priority:
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
         except PermissionError as exc:
             raise RealtimeError(
-                exc.errno, f'SCHED_FIFO priority {priority} refused ({exc.strerror}): the user '
+                f'SCHED_FIFO priority {priority} refused ({exc.strerror}): the user '
                 'needs CAP_SYS_NICE or an rtprio limit (e.g. "@realtime - rtprio 99" in '
                 '/etc/security/limits.conf)') from exc
         except OSError as exc:
-            raise RealtimeError(exc.errno, f'SCHED_FIFO priority {priority} refused: '
-                                           f'{exc.strerror}') from exc
+            raise RealtimeError(f'SCHED_FIFO priority {priority} refused: '
+                                f'{exc.strerror}') from exc
     policy = os.sched_getscheduler(0)
     name = {os.SCHED_FIFO: 'SCHED_FIFO', os.SCHED_OTHER: 'SCHED_OTHER'}.get(policy,
                                                                            f'policy {policy}')

@@ -273,13 +273,14 @@ def run_in_process(point: RunPoint, bag: Path, realtime: bool = False,
                 chunk = max(1, int(CHUNK_S * point.sample_rate))
                 if realtime:
                     graph.start()
-                    end = time.monotonic() + point.duration
-                    while time.monotonic() < end:
-                        graph.spin_for(min(CHUNK_S, end - time.monotonic()))
+                    # Until the device has stepped the scenario's samples: on a loaded machine
+                    # it skips samples after a long stall, and its time then lags the wall clock.
+                    limit = time.monotonic() + 3.0 * point.duration + 10.0
+                    while device.k < n_total and time.monotonic() < limit:
+                        graph.spin_for(CHUNK_S)
                         if progress:
-                            elapsed = point.duration - (end - time.monotonic())
-                            progress.update(point.index_in_run, point.label, elapsed,
-                                            point.duration)
+                            progress.update(point.index_in_run, point.label,
+                                            device.k / point.sample_rate, point.duration)
                 else:
                     done = 0
                     while done < n_total:
