@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from hil_bridge.workbench.isotropic_graph import (
+    GRIP,
     IDENTIFY,
     METRIC,
     _impedance_params,
@@ -65,3 +66,24 @@ def test_graph_route_gives_the_core_route_samples(kind, tmp_path):
         [core] = metric_runs(CENTRE, law, cfg, 2, device, seed, experiments=(0,))
         _compare(rec, core, ('f_d', 'f_cmd', 'f_meas', 'f_true', 'x_true', 'tau'))
         assert int(rec['saturated']) == 0
+
+
+def test_grip_released_through_the_graph_commands_zero_as_the_core_with_its_switch(tmp_path):
+    """``isotropic_grip_released``: the device publishes the released grip on ``grip``, the
+    controller's MIMO loop commands zero from the first sample (the ROS-free route with the grip
+    switch, sample for sample); without the switch the same loop drives the free tool."""
+    sc = _short(GRIP)
+    [(point, rec, params)] = run_records(sc, tmp_path)
+    assert point.extra['law'] == 'isotropic_force'
+    cfg = study_config(sc, point)
+    seed = int(point.params['virtual_env']['multisine_seed'])
+    device = device_overrides(params)
+    assert device['grip'] is False
+    law = _impedance_params(params['impedance_controller'])
+    [core] = metric_runs(CENTRE, law, cfg, 2, device, seed, grip_switch=True, experiments=(0,))
+    _compare(rec, core, ('f_d', 'f_cmd', 'f_meas', 'f_true', 'x_true', 'tau'))
+    assert np.max(np.abs(rec['f_d'])) > 1.0  # the desired force is there ...
+    assert np.all(rec['f_cmd'] == 0.0) and np.all(rec['tau'] == 0.0)  # ... and ignored
+    assert np.max(np.abs(rec['x_true'] - rec['x_true'][0])) < 1e-9
+    [free] = metric_runs(CENTRE, law, cfg, 2, device, seed, grip_switch=False, experiments=(0,))
+    assert np.max(np.linalg.norm(free['x_true'] - free['x_true'][0], axis=1)) > 0.01

@@ -15,6 +15,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/GuardStatus.msg"
   "msg/DeviceGroundTruth.msg"
   "msg/LoopTiming.msg"
+  "msg/Grip.msg"
   "srv/Calibrate.srv"
   "srv/Ready.srv"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs

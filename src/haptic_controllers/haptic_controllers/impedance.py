@@ -190,7 +190,9 @@ class ImpedanceInputs:
         grip: the grip switch (a handle switch or dead-man): False = no hand on the handle. The
             force loops (``force_feedback``, ``isotropic_force``, ``siso_force``) then command
             zero force and restart their states: with no hand the measured force stays zero
-            whatever the command, and a loop on it drives the tool away.
+            whatever the command, and a loop on it drives the tool away. None (the default):
+            the controller's switch state (:meth:`ImpedanceController.set_grip`, gripped
+            until told otherwise).
     """
 
     q: np.ndarray
@@ -198,7 +200,7 @@ class ImpedanceInputs:
     f_env: np.ndarray | None = None
     f_meas: np.ndarray | None = None
     xdd_desired: np.ndarray | None = None
-    grip: bool = True
+    grip: bool | None = None
 
 
 @dataclass
@@ -294,7 +296,12 @@ class ImpedanceController:
         self.params = ImpedanceParams()
         self._acc: FilteredDerivative | None = None
         self._xdd_filter: ButterworthLowPass | None = None
+        self.grip = True  # the grip switch's last state (set_grip)
         self.set_params(params if params is not None else ImpedanceParams())
+
+    def set_grip(self, grip: bool) -> None:
+        """The grip switch's state, used by every later sample whose inputs give no ``grip``."""
+        self.grip = bool(grip)
 
     @property
     def device_mass_min(self) -> float:
@@ -455,7 +462,8 @@ class ImpedanceController:
                 force_command = f_env
             else:
                 terms.update(self._model_feedforward_terms(q, dq, ddq_hat))
-        elif not inputs.grip and (v == 'force_feedback' or v in FORCE_LOOP_VARIANTS):
+        elif not (self.grip if inputs.grip is None else inputs.grip) and (
+                v == 'force_feedback' or v in FORCE_LOOP_VARIANTS):
             force_command = np.zeros(2)
             terms['force_loop'] = np.zeros(2)
             if self._force_loop is not None:

@@ -7,6 +7,11 @@ is computed and published on ``/torque_cmd`` (sensor_msgs/JointState, effort, sa
 controller's state on ``~/state`` (haptic_msgs/ControllerState). Purely event-driven: no timer in
 the loop path, so it runs in lockstep with the simulated device.
 
+The grip switch arrives on ``grip`` (haptic_msgs/Grip, from the device or a rig's handle switch;
+stamped, so that in one process it reaches the controller before the sample it belongs to): while
+released the force loops (``force_feedback``, ``isotropic_force``, ``siso_force``) command zero
+force and restart their states. Until a message has come the hand is taken as gripping.
+
 Parameters are validated in the on-set callback (the reason of a refusal says what is allowed)
 and applied at the next sample; a change of ``variant`` resets the filters.
 """
@@ -17,7 +22,7 @@ import time
 
 import numpy as np
 from geometry_msgs.msg import Vector3, WrenchStamped
-from haptic_msgs.msg import ControllerState, VirtualEnvState
+from haptic_msgs.msg import ControllerState, Grip, VirtualEnvState
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -104,6 +109,7 @@ class ImpedanceNode(Node):
         intra.create_subscription(
             self, VirtualEnvState, 'virtual_env/state', lambda m: self._on_input(VE_STATE, m),
             QOS_DEPTH)
+        intra.create_subscription(self, Grip, 'grip', self._on_grip, QOS_DEPTH)
         self.get_logger().info(
             f'variant {params.variant}, inputs {", ".join(self._sync.names)}; positive-feedback '
             f'stability limit m_m + m_h = {self.core.stability_limit():.4f} kg'
@@ -154,6 +160,15 @@ class ImpedanceNode(Node):
                 stamp, msg = self._latest[name]
                 if last is None or stamp > last:
                     self._sync.add(name, stamp, msg)
+
+    def _on_grip(self, msg: Grip) -> None:
+        """The handle switch: the core's grip state, for every sample computed after."""
+        grip = bool(msg.grip)
+        if grip != self.core.grip:
+            self.core.set_grip(grip)
+            self.get_logger().info(
+                f'grip {"on" if grip else "released: force loops command zero"} '
+                f'(stamp {stamp_to_ns(msg.header.stamp)} ns)')
 
     # Loop ---------------------------------------------------------------------------------
 

@@ -5,13 +5,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from geometry_msgs.msg import WrenchStamped
-from haptic_msgs.msg import ControllerState, VirtualEnvState
+from haptic_msgs.msg import ControllerState, Grip, VirtualEnvState
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from haptic_common.params import plain
 from haptic_common.ros_util import load_params_file, ns_to_stamp, params_file_values, stamp_to_ns
 from haptic_common.testing import NodeHarness
+from haptic_controllers.impedance import ImpedanceController, ImpedanceInputs
 from haptic_controllers.impedance_node import ImpedanceNode
 from haptic_controllers.params import IMPEDANCE
 from haptic_device_sim.arm import ArmModel
@@ -32,9 +33,10 @@ class Harness(NodeHarness):
         self.ve = self.publisher(WrenchStamped, '/virtual_env/wrench')
         self.fs = self.publisher(WrenchStamped, '/force_sensor/wrench')
         self.vs = self.publisher(VirtualEnvState, '/virtual_env/state')
+        self.grip = self.publisher(Grip, '/grip')
         self.torque = self.record(JointState, '/torque_cmd')
         self.state = self.record(ControllerState, '/impedance_controller/state')
-        self.wait_for_matched(self.js, self.ve, self.fs, self.vs,
+        self.wait_for_matched(self.js, self.ve, self.fs, self.vs, self.grip,
                               self.node.pub_torque, self.node.pub_state)
 
     def publish(self, k, ve=None, sensor=None, xdd=None, q=Q, dq=DQ):
@@ -64,6 +66,13 @@ class Harness(NodeHarness):
         self.spin_for(0.05)
         assert len(self.torque) == n
         return None, None
+
+    def set_grip(self, k, grip):
+        """The handle switch of sample ``k``; waits until the node has it."""
+        msg = Grip(grip=grip)
+        msg.header.stamp = ns_to_stamp(k * MS)
+        self.grip.publish(msg)
+        self.spin_until(lambda: self.node.core.grip == grip)
 
     def set(self, **values):
         return self.node.set_parameters_atomically(
@@ -204,3 +213,56 @@ def test_shipped_config_loads_and_declares_every_parameter():
         assert set(values) <= declared, set(values) - declared
         assert {n: plain(harness.node.get_parameter(n).value) for n in values} == values
         assert harness.node.get_parameter('variant').value == 'open_loop'
+
+
+# The grip switch (the force loops with no hand: docs/isotropic_force.md, "Grip released").
+GRIP_LAWS = {
+    'isotropic_force': dict(variant='isotropic_force',
+                            isotropic_model_file='isotropic_models.yaml',
+                            force_loop_gain=7.18, force_loop_lag_zero_hz=14.0,
+                            force_loop_lag_pole_hz=2.0, force_loop_lowpass_hz=150.0),
+    'force_feedback': dict(variant='force_feedback', K_F=4.75),
+}
+
+
+@pytest.mark.parametrize('law', sorted(GRIP_LAWS))
+def test_grip_released_commands_zero_and_regrip_restarts_from_rest(h, arm, law):
+    assert h.set(**GRIP_LAWS[law]).successful
+    f_e, f_m = np.array([1.0, -0.5]), np.array([0.2, -0.1])
+    h.sample(1, ve=f_e, sensor=f_m)  # applies the change
+    params = h.node.core.params
+    limits = np.asarray(params.torque_limits)
+    # No grip message yet: gripping, the node computes what the core does.
+    ref = ImpedanceController(params, arm=arm)
+    ref.update(ImpedanceInputs(q=np.array(Q), dq=np.array(DQ), f_env=f_e, f_meas=f_m))
+    for k in range(2, 6):
+        cmd, st = h.sample(k, ve=f_e, sensor=f_m)
+        out = ref.update(ImpedanceInputs(q=np.array(Q), dq=np.array(DQ), f_env=f_e, f_meas=f_m))
+        np.testing.assert_allclose(cmd.effort, out.torque, rtol=1e-12, atol=1e-12)
+        assert np.any(np.abs(cmd.effort) > 1e-3)
+    # Released: zero force command, zero torque, with the desired force still there.
+    h.set_grip(6, False)
+    for k in range(6, 11):
+        cmd, st = h.sample(k, ve=f_e, sensor=np.zeros(2))
+        assert np.all(np.asarray(cmd.effort) == 0.0)
+        assert (st.force_command.x, st.force_command.y) == (0.0, 0.0)
+    # Gripped again: the loop restarts from rest (as a new controller would), its first
+    # torques within the guard's limits (no jump from a state wound up while released).
+    h.set_grip(11, True)
+    fresh = ImpedanceController(params, arm=arm)
+    previous = np.zeros(2)
+    for k in range(11, 21):
+        cmd, st = h.sample(k, ve=f_e, sensor=f_m)
+        out = fresh.update(ImpedanceInputs(q=np.array(Q), dq=np.array(DQ), f_env=f_e,
+                                           f_meas=f_m))
+        np.testing.assert_allclose(cmd.effort, out.torque, rtol=1e-12, atol=1e-12)
+        assert np.all(np.abs(cmd.effort) < limits)
+        assert np.all(np.abs(np.asarray(cmd.effort) - previous) < limits)
+        previous = np.asarray(cmd.effort)
+
+
+def test_grip_released_leaves_the_laws_without_a_force_loop_alone(h, arm):
+    f_e = np.array([2.0, -3.0])
+    h.set_grip(1, False)
+    cmd, _ = h.sample(2, ve=f_e)
+    np.testing.assert_allclose(cmd.effort, arm.jacobian(np.array(Q)).T @ f_e, atol=1e-12)

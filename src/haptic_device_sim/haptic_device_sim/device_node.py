@@ -18,6 +18,10 @@ A thin adapter around :class:`haptic_device_sim.device.DeviceSimulator` (docs/ar
   (``late_commands``). When the newest command is older than ``command_timeout`` the motors are
   zeroed and the sample is counted (``command_timeouts``).
 
+The operator's grip (``operator.grip``) goes out on ``grip`` (haptic_msgs/Grip, as a handle switch
+reports it) with the first sample and with the first sample of each change, before that sample's
+``joint_states``.
+
 Stamps are integer nanoseconds, ``t_k+1 = t_k + round(1e9 / sample_rate)`` (exact for 1000, 800,
 500 and 200 Hz).
 """
@@ -28,7 +32,7 @@ import time
 
 import numpy as np
 from geometry_msgs.msg import Point, PointStamped, Vector3, WrenchStamped
-from haptic_msgs.msg import AnalogReading, DeviceGroundTruth, LoopTiming
+from haptic_msgs.msg import AnalogReading, DeviceGroundTruth, Grip, LoopTiming
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -105,6 +109,9 @@ class DeviceNode(LockstepHold, Node):
                                                  PUBLISHER_DEPTH)
         self._pub_timing = intra.create_publisher(self, LoopTiming, 'device/timing',
                                                   PUBLISHER_DEPTH)
+        # The handle switch: published on change (haptic_msgs/Grip; the controllers' grip input).
+        self._pub_grip = intra.create_publisher(self, Grip, 'grip', PUBLISHER_DEPTH)
+        self._grip_sent: bool | None = None
         self._sub_cmd = intra.create_subscription(
             self, JointState, 'device/torque_cmd', self._on_command, 10)
         self._sub_target = intra.create_subscription(
@@ -213,6 +220,8 @@ class DeviceNode(LockstepHold, Node):
                 listener(ns)
             if self._pub_clock.get_subscription_count():
                 self._pub_clock.publish(build(ClockMsg, clock=time_msg(ns)))
+        if s.grip != self._grip_sent:
+            self._publish_grip(bool(s.grip), ns)
         if self._pub_joints.get_subscription_count():
             self._pub_joints.publish(build(
                 JointState, header=header(ns), name=self._joint_names,
@@ -233,6 +242,10 @@ class DeviceNode(LockstepHold, Node):
                 refused_commands=self.refused_commands, samples_stepped=self.k,
                 samples_not_published=self.samples_not_published,
                 late_commands=self.late_commands, command_timeouts=self.command_timeouts))
+
+    def _publish_grip(self, grip: bool, ns: int) -> None:
+        self._pub_grip.publish(build(Grip, header=header(ns), grip=grip))
+        self._grip_sent = grip
 
     def _publish_truth(self, s, ns: int) -> None:
         def point(v, kind=Point):

@@ -563,7 +563,8 @@ def analyse_point(point: RunPoint, bag: Path, params: dict[str, dict[str, Any]],
         metrics['motion_rmse_n'] = err['rmse']
         metrics['motion_max_error_n'] = err['max_abs']
         metrics['force_rms_theory_n'] = err['rms_theory']
-        metrics['sensor_error_n'] = motion_error(f_meas[moving], f_int[moving])['rmse']
+        # Absolute: the interaction force is zero with the grip released.
+        metrics['sensor_error_n'] = free_space_error(f_meas[moving], f_int[moving])['rmse']
         try:
             single = point.operator['profile'] == 'sinusoid'
             # One frequency: a = -w^2 x, so M and K are not separable; fit B and the dynamic

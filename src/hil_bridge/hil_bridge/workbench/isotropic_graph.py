@@ -13,6 +13,10 @@ torque guard, recorder), every run recorded to a bag, and analyses the bags:
 2. ``isotropic_metric``: the multisine is the desired force of ``isotropic_force`` (the models
    just identified) and ``siso_force``; ``T(jw)`` on ``/force_sensor/wrench`` and on the true
    interaction force of ``/device/ground_truth`` (:func:`metric_records`).
+3. ``isotropic_grip_released``: the device's operator lets go of the handle; the device publishes
+   it on ``grip`` and the controller's force loops command zero (:func:`grip_graph`): force
+   command, torque and tool excursion per law, beside the ROS-free route with and without the
+   grip switch.
 
 Unless ``--no-core``, each result is compared with the ROS-free route of the same experiment
 (:func:`identify_pose`, :func:`metric_run`): the graph's lockstep order is the core route's
@@ -48,14 +52,16 @@ from hil_bridge.workbench.isotropic_study import (
     identify_records,
     metric_records,
     metric_run,
+    metric_runs,
 )
 from hil_bridge.workbench.scenario import RunPoint, Scenario, load_scenario, run_points
 
-__all__ = ['IDENTIFY', 'METRIC', 'bag_record', 'device_overrides', 'identify_graph',
-           'metric_graph', 'run_records', 'shorten', 'study_config', 'main']
+__all__ = ['GRIP', 'IDENTIFY', 'METRIC', 'bag_record', 'device_overrides', 'grip_graph',
+           'identify_graph', 'metric_graph', 'run_records', 'shorten', 'study_config', 'main']
 
 IDENTIFY = 'isotropic_identify'
 METRIC = 'isotropic_metric'
+GRIP = 'isotropic_grip_released'
 TOPICS = ('/virtual_env/wrench', '/force_sensor/wrench', '/joint_states',
           '/device/ground_truth', '/impedance_controller/state')
 # DeviceConfig field -> the device node's parameter (the ones the truth and the lags use).
@@ -326,7 +332,89 @@ def metric_graph(out: Path, models_file: str | Path | None, form: str = 'full',
     return {'rows': results}
 
 
-def _report(ident: dict, metric: dict, wall: float) -> str:
+def _grip_figures(rec: dict) -> dict[str, Any]:
+    """Force command peak [N], torque peak [N m], tool excursion [m], saturated samples."""
+    return {'force_command_peak_n': float(np.max(np.linalg.norm(rec['f_cmd'], axis=1))),
+            'torque_peak': np.max(np.abs(rec['tau']), axis=0).tolist(),
+            'excursion_m': float(np.max(np.linalg.norm(rec['x_true'] - rec['x_true'][0],
+                                                       axis=1))),
+            'saturated_samples': int(rec['saturated'])}
+
+
+def grip_graph(out: Path, models_file: str | Path | None, form: str = 'full',
+               scenario: Scenario | str | Path = GRIP, core: bool = True, log=print,
+               run: bool = True) -> dict[str, Any]:
+    """The force loops with the grip released, through the graph (module docstring, step 3).
+
+    Per run: the force command peak, torque peak, tool excursion and saturated samples of the
+    graph; unless ``core`` is False also the ROS-free route's with the grip switch (the same
+    samples: ``difference`` is the largest absolute difference of the force command and the
+    torque) and without it (what the loop does when nothing tells it the hand is gone).
+    """
+    sc = copy.deepcopy(scenario) if isinstance(scenario, Scenario) else load_scenario(scenario)
+    if models_file is not None:
+        sc.params.setdefault('impedance_controller', {})['isotropic_model_file'] = str(
+            Path(models_file).resolve())
+    rows = run_records(sc, Path(out) / 'grip', form, run)
+    results = []
+    for point, rec, params in rows:
+        law, pose = point.extra.get('law'), point.extra.get('pose')
+        if law is None or pose is None:
+            raise IsotropicGraphError(f'{point.label}: a run of {sc.name} names its law and pose')
+        device = device_overrides(params)
+        if device.get('grip', True):
+            raise IsotropicGraphError(f'{point.label}: the device grips (operator.grip true); '
+                                      f'{sc.name} releases the handle')
+        row = {'law': law, 'pose': list(pose), 'graph': _grip_figures(rec)}
+        if core:
+            cfg = study_config(sc, point)
+            fo, fc = _filter(params)
+            ve = point.params['virtual_env']
+            law_params = _impedance_params(params['impedance_controller'])
+            direction = [float(v) for v in ve.get('multisine_direction', [1.0, 1.0])]
+            if direction not in ([1.0, 1.0], [1.0, -1.0]):
+                raise IsotropicGraphError(f'{point.label}: direction {direction} is not a column '
+                                          'of the study\'s direction matrix (use --no-core)')
+            exp = (0 if direction == [1.0, 1.0] else 1,)
+            n = len(rec['f_cmd'])
+            switch, = metric_runs(pose, law_params, cfg, fo, device, int(ve['multisine_seed']),
+                                  fc, grip_switch=True, experiments=exp)
+            free, = metric_runs(pose, law_params, cfg, fo, device, int(ve['multisine_seed']),
+                                fc, grip_switch=False, experiments=exp)
+            m = min(n, len(switch['f_cmd']))
+            row['core_switch'] = _grip_figures(switch)
+            row['core_no_switch'] = _grip_figures(free)
+            row['difference'] = float(max(np.max(np.abs(rec[k][:m] - switch[k][:m]))
+                                          for k in ('f_cmd', 'tau')))
+        results.append(row)
+        g = row['graph']
+        log(f'graph grip released {law} q={np.round(pose, 3).tolist()}: force command peak '
+            f'{g["force_command_peak_n"]:.1f} N, torque peak '
+            f'{np.round(g["torque_peak"], 2).tolist()} N m, excursion '
+            f'{g["excursion_m"] * 1000:.1f} mm, saturated {g["saturated_samples"]}' + (
+                f'; core without the switch: {row["core_no_switch"]["force_command_peak_n"]:.1f}'
+                f' N, {row["core_no_switch"]["excursion_m"] * 1000:.1f} mm; graph vs core with '
+                f'it {row["difference"]:.1e}' if core else ''))
+    return {'rows': results}
+
+
+def _grip_lines(grip: dict) -> list[str]:
+    lines = ['', '## Grip released (the device publishes it on `grip`)', '',
+              '| law | pose | force command peak [N] | torque peak [N m] | excursion [mm] | '
+              'saturated | ROS-free without the switch: force command peak [N], excursion '
+              '[mm] | graph vs ROS-free with it |', '|---|---|---|---|---|---|---|---|']
+    for row in grip['rows']:
+        g, c = row['graph'], row.get('core_no_switch')
+        lines.append(
+            f'| {row["law"]} | {np.round(row["pose"], 3).tolist()} | '
+            f'{g["force_command_peak_n"]:.1f} | {np.round(g["torque_peak"], 2).tolist()} | '
+            f'{g["excursion_m"] * 1000:.1f} | {g["saturated_samples"]} | ' + (
+                f'{c["force_command_peak_n"]:.1f}, {c["excursion_m"] * 1000:.1f} | '
+                f'{row["difference"]:.1e}' if c else '- | -') + ' |')
+    return lines
+
+
+def _report(ident: dict, metric: dict, wall: float, grip: dict | None = None) -> str:
     lines = ['# Isotropic force control through the ROS graph (Lee et al. 2004)', '',
              f'Wall time {wall:.0f} s. Scenarios `{IDENTIFY}` and `{METRIC}`, lockstep, recorded.',
              '', '## Identified models (graph route) against the truth and the ROS-free route', '',
@@ -356,10 +444,12 @@ def _report(ident: dict, metric: dict, wall: float) -> str:
                          f'{_fmt_bw(c["bw_meas"])} / {_fmt_bw(c["bw_true"])} | '
                          f'{row["difference"]:.1e}' if c else '- | -') +
                      f' | {r["saturated_samples"]} |')
+    if grip is not None:
+        lines += _grip_lines(grip)
     return '\n'.join(lines) + '\n'
 
 
-def _summary(ident: dict, metric: dict) -> dict[str, Any]:
+def _summary(ident: dict, metric: dict, grip: dict | None = None) -> dict[str, Any]:
     def model(m):
         return {k: np.asarray(getattr(m, k)).tolist() for k in 'MBK'}
 
@@ -374,6 +464,7 @@ def _summary(ident: dict, metric: dict) -> dict[str, Any]:
                     'core_bw_meas': (r.get('core') or {}).get('bw_meas'),
                     'core_bw_true': (r.get('core') or {}).get('bw_true'),
                     'difference': r.get('difference')} for r in metric['rows']],
+        'grip_released': (grip or {}).get('rows', []),
     }
 
 
@@ -385,6 +476,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--out', default='results/isotropic_graph')
     parser.add_argument('--no-core', action='store_true',
                         help='leave out the comparison with the ROS-free route')
+    parser.add_argument('--no-grip', action='store_true',
+                        help=f'leave out the grip-released runs ({GRIP})')
+    parser.add_argument('--only-grip', action='store_true',
+                        help='only the grip-released runs, with the models of an earlier run '
+                        'in --out (or the shipped ones)')
     parser.add_argument('--analyse', choices=('identify', 'all'), default=None,
                         help="read the bags an earlier run left in --out instead of running: "
                         "'identify' reruns the metric only, 'all' runs nothing")
@@ -395,14 +491,33 @@ def main(argv: list[str] | None = None) -> int:
     if args.short:  # the study's short form, at the centre pose
         centre = [[0.0, 1.5707963267948966]]
         ident_sc, metric_sc = shorten(IDENTIFY, poses=centre), shorten(METRIC, poses=centre)
+        grip_sc = shorten(GRIP, poses=centre)
     else:
         ident_sc, metric_sc = load_scenario(IDENTIFY), load_scenario(METRIC)
+        grip_sc = load_scenario(GRIP)
+    if args.only_grip:
+        models = out / 'models.yaml'
+        grip = grip_graph(out, models if models.is_file() else None, 'full', grip_sc,
+                          core=not args.no_core, run=args.analyse != 'all')
+        wall = time.monotonic() - t0
+        text = '\n'.join(['# Force loops with the grip released, through the ROS graph', '',
+                          f'Wall time {wall:.0f} s. Scenario `{GRIP}`; models: '
+                          f'{models if models.is_file() else "the shipped ones"}.']
+                         + _grip_lines(grip)) + '\n'
+        (out / 'grip_report.md').write_text(text)
+        (out / 'grip_metrics.json').write_text(json.dumps(grip['rows'], indent=2))
+        print(f'wall {wall:.0f} s. Report: {out / "grip_report.md"}')
+        return 0
     ident = identify_graph(out, 'full', ident_sc, core=not args.no_core,
                            run=args.analyse is None)
     metric = metric_graph(out, ident['models_file'], 'full', metric_sc, core=not args.no_core,
                           run=args.analyse != 'all')
+    grip = None
+    if not args.no_grip:
+        grip = grip_graph(out, ident['models_file'], 'full', grip_sc, core=not args.no_core,
+                          run=args.analyse != 'all')
     wall = time.monotonic() - t0
-    (out / 'report.md').write_text(_report(ident, metric, wall))
-    (out / 'metrics.json').write_text(json.dumps(_summary(ident, metric), indent=2))
+    (out / 'report.md').write_text(_report(ident, metric, wall, grip))
+    (out / 'metrics.json').write_text(json.dumps(_summary(ident, metric, grip), indent=2))
     print(f'wall {wall:.0f} s. Report: {out / "report.md"}')
     return 0

@@ -502,6 +502,17 @@ WIDE_BINS = tuple(range(1, 200, 2))
 WIDE_FORCE_N = 0.22
 
 
+# Metric conditions: name -> (force filter of FILTERS, device overrides, poses: 'ident' the
+# identified ones, 'all' with the poses between them).
+CONDITIONS = {
+    # name: (force filter, device overrides, poses)
+    'filter20_coulomb': ('filter20', {}, 'all'),
+    'filter50_coulomb': ('filter50', {}, 'all'),
+    'nofilter_coulomb': ('nofilter', {}, 'ident'),
+    'filter20_nocoulomb': ('filter20', {'coulomb_friction': (0.0, 0.0)}, 'ident'),
+}
+
+
 def _filter_config(cfg: StudyConfig, name: str) -> StudyConfig:
     """The study's configuration for the metric runs under the force filter ``name``."""
     if name != 'nofilter':
@@ -525,14 +536,11 @@ def run_study(out: Path, cfg: StudyConfig | None = None, plots: bool = True,
     t0 = time.monotonic()
     summary: dict[str, Any] = {'config': dataclasses.asdict(cfg), 'identification': {},
                                'design': {}, 'metric': []}
-    all_conditions = {
-        # name: (force filter, device overrides, poses)
-        'filter20_coulomb': ('filter20', {}, 'all'),
-        'filter50_coulomb': ('filter50', {}, 'ident'),
-        'nofilter_coulomb': ('nofilter', {}, 'ident'),
-        'filter20_nocoulomb': ('filter20', {'coulomb_friction': (0.0, 0.0)}, 'ident'),
-    }
+    all_conditions = CONDITIONS
     conditions = conditions or tuple(all_conditions)
+    unknown = [c for c in conditions if c not in all_conditions]
+    if unknown:
+        raise ValueError(f'unknown metric condition(s) {unknown}; allowed: {list(all_conditions)}')
     schedules: dict[int, ModelSchedule] = {}
     idents: dict[str, list] = {}
     # Identification: filter on and off (its lag divided out), Coulomb friction on and off.
@@ -809,8 +817,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--short', action='store_true', help='the short form (test suite)')
     parser.add_argument('--out', default='results/isotropic')
     parser.add_argument('--no-plots', action='store_true')
+    parser.add_argument('--conditions', nargs='+', choices=tuple(CONDITIONS), default=None,
+                        metavar='CONDITION',
+                        help=f'metric conditions to run (default: all of {", ".join(CONDITIONS)}; '
+                        'the identification and the grip-released runs always run)')
     args = parser.parse_args(argv)
     cfg = StudyConfig.short() if args.short else StudyConfig()
-    summary = run_study(Path(args.out), cfg, plots=not args.no_plots)
+    summary = run_study(Path(args.out), cfg, plots=not args.no_plots,
+                        conditions=tuple(args.conditions) if args.conditions else None)
     print(f'wall {summary["wall_s"]:.0f} s. Report: {Path(args.out) / "report.md"}')
     return 0
