@@ -110,6 +110,20 @@ def _pair(value, name: str, nonnegative: bool = True) -> np.ndarray:
     return a
 
 
+# The notch stages of the force loops' compensator g (one value per notch each).
+NOTCH_FIELDS = ('force_loop_notch_hz', 'force_loop_notch_q', 'force_loop_notch_depth')
+
+
+def _values(value, name: str) -> tuple[float, ...]:
+    """A list of finite numbers as a tuple (None or empty: none)."""
+    if value is None:
+        return ()
+    a = np.asarray(value, dtype=float).reshape(-1)
+    if not np.isfinite(a).all():
+        raise ImpedanceError(f'{name} must hold finite numbers, got {value}')
+    return tuple(float(v) for v in a)
+
+
 @dataclass
 class ImpedanceParams:
     """Parameters of :class:`ImpedanceController` (names as in the sources).
@@ -143,6 +157,10 @@ class ImpedanceParams:
             force_loop_lowpass_hz, force_loop_lowpass_order, siso_gains: the force loops
             ``isotropic_force`` and ``siso_force`` (Lee et al. 2004;
             :func:`haptic_controllers.isotropic.build_force_loop`).
+        force_loop_notch_hz, force_loop_notch_q, force_loop_notch_depth: the notch stages of
+            the force loops' ``g`` (Lee et al. 2004, 5.3), one value per notch: frequency [Hz],
+            Q (-3 dB width of a full notch = f / Q) and depth (``|g|`` at the notch, 0 = full;
+            the paper's 0.3 with Q = 0.5); empty = none.
     """
 
     variant: str = 'open_loop'
@@ -171,6 +189,9 @@ class ImpedanceParams:
     force_loop_lowpass_hz: float = 0.0
     force_loop_lowpass_order: int = 1
     siso_gains: np.ndarray = field(default_factory=lambda: np.ones(2))
+    force_loop_notch_hz: tuple[float, ...] = ()
+    force_loop_notch_q: tuple[float, ...] = ()
+    force_loop_notch_depth: tuple[float, ...] = ()
 
     def replace(self, **changes) -> ImpedanceParams:
         """Copy with some fields changed (not validated; see ImpedanceController.check)."""
@@ -319,6 +340,7 @@ class ImpedanceController:
             siso_gains=_pair(params.siso_gains, 'siso_gains'),
             coulomb_friction=_pair(params.coulomb_friction, 'coulomb_friction'),
             torque_limits=_pair(params.torque_limits, 'torque_limits'),
+            **{name: _values(getattr(params, name), name) for name in NOTCH_FIELDS},
         )
         if p.variant not in VARIANTS:
             raise ImpedanceError(f'variant {p.variant!r} unknown; allowed: {", ".join(VARIANTS)}')

@@ -59,6 +59,7 @@ __all__ = [
     'ImpedanceModel',
     'ModelSchedule',
     'ScalarCompensator',
+    'notch_section',
     'InverseModel',
     'IsotropicForceLaw',
     'SisoForceLaw',
@@ -236,8 +237,37 @@ class _Filter:
         return y
 
 
+def notch_section(frequency_hz: float, q: float, depth: float, sample_rate: float
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Analog zeros and poles of one notch stage of ``g`` (Lee et al. 2004, 5.3), prewarped.
+
+    ``(s^2 + 2 z1 w s + w^2) / (s^2 + 2 z2 w s + w^2)`` with ``z2 = 1 / (2 q)`` and
+    ``z1 = depth z2``: unit gain at DC and far above, ``|g| = depth`` at the notch, and (for
+    ``depth = 0``) a -3 dB width of ``w / q``. The paper's shallow notches have ``z1 = 0.3``,
+    ``z2 = 1`` (``q = 0.5``, ``depth = 0.3``) at 17, 55 and 100 Hz. ``w`` is prewarped,
+    ``w = 2 fs tan(pi f / fs)``, so that the bilinear rule puts the notch at ``f`` exactly.
+
+    Raises:
+        ForceLoopError: ``f`` outside (0, Nyquist), ``q <= 0`` or ``depth`` outside [0, 1].
+    """
+    nyq = 0.5 * sample_rate
+    if not 0 < frequency_hz < nyq:
+        raise ForceLoopError(f'notch frequencies must lie in (0, {nyq}) Hz, got {frequency_hz}')
+    if not (np.isfinite(q) and q > 0):
+        raise ForceLoopError(f'notch Q must be > 0, got {q}')
+    if not 0.0 <= depth <= 1.0:
+        raise ForceLoopError(f'notch depth (|g| at the notch) must lie in [0, 1], got {depth}')
+    w = 2.0 * sample_rate * math.tan(math.pi * frequency_hz / sample_rate)
+    z2 = 1.0 / (2.0 * q)
+    z1 = depth * z2
+    return np.roots([1.0, 2.0 * z1 * w, w * w]), np.roots([1.0, 2.0 * z2 * w, w * w])
+
+
 class ScalarCompensator:
-    """``g(s) = K (1 + s/w_z) / (1 + s/w_p) prod_i 1 / (1 + s/w_i)`` by the bilinear rule.
+    """``g(s) = K (1 + s/w_z)/(1 + s/w_p) prod_i 1/(1 + s/w_i) prod_j N_j(s)``, bilinear rule.
+
+    Lee et al. 2004, 5.3: a gain, a lag, first-order low-pass stages and notch stages ``N_j``
+    (:func:`notch_section`).
 
     Args:
         gain: ``K`` [-] (> 0).
@@ -246,10 +276,12 @@ class ScalarCompensator:
         lowpass_hz: corner of each first-order low-pass stage [Hz] (< Nyquist).
         sample_rate: [Hz].
         channels: signals filtered in parallel.
+        notches: ``(frequency [Hz], Q, depth)`` of each notch stage.
     """
 
     def __init__(self, gain: float, lag_zero_hz: float, lag_pole_hz: float,
-                 lowpass_hz: Sequence[float], sample_rate: float, channels: int = 2) -> None:
+                 lowpass_hz: Sequence[float], sample_rate: float, channels: int = 2,
+                 notches: Sequence[tuple[float, float, float]] = ()) -> None:
         if not (np.isfinite(gain) and gain > 0):
             raise ForceLoopError(f'force-loop gain must be > 0, got {gain}')
         if not sample_rate > 0:
@@ -272,6 +304,11 @@ class ScalarCompensator:
             w = 2 * np.pi * f
             poles.append(-w)
             k *= w
+        for f, q, depth in notches:
+            nz, npl = notch_section(float(f), float(q), float(depth), sample_rate)
+            zeros.extend(nz)
+            poles.extend(npl)
+        self.notches = tuple((float(f), float(q), float(d)) for f, q, d in notches)
         self.gain = float(gain)
         self.lag = (float(lag_zero_hz), float(lag_pole_hz))
         self.lowpass_hz = tuple(float(f) for f in lowpass_hz)
@@ -404,7 +441,9 @@ def build_force_loop(params) -> IsotropicForceLaw | SisoForceLaw:
 
     Fields used: ``variant``, ``sample_rate``, ``isotropic_model_file`` (``isotropic_force``),
     ``force_loop_gain``, ``force_loop_lag_zero_hz``, ``force_loop_lag_pole_hz``,
-    ``force_loop_lowpass_hz`` with ``force_loop_lowpass_order`` stages (0 Hz = none), and
+    ``force_loop_lowpass_hz`` with ``force_loop_lowpass_order`` stages (0 Hz = none),
+    ``force_loop_notch_hz``, ``force_loop_notch_q``, ``force_loop_notch_depth`` (one per notch
+    stage), and
     ``siso_gains`` (``siso_force``).
 
     Raises:
@@ -417,9 +456,15 @@ def build_force_loop(params) -> IsotropicForceLaw | SisoForceLaw:
     f_lp = float(params.force_loop_lowpass_hz)
     lowpass = [f_lp] * order if f_lp > 0 else []
     gain = float(params.force_loop_gain) if params.variant == 'isotropic_force' else 1.0
+    notch = [tuple(getattr(params, f'force_loop_notch_{k}', ()) or ()) for k in
+             ('hz', 'q', 'depth')]
+    if not len(notch[0]) == len(notch[1]) == len(notch[2]):
+        raise ForceLoopError(
+            'force_loop_notch_hz, force_loop_notch_q and force_loop_notch_depth need one value '
+            f'per notch, got {len(notch[0])}, {len(notch[1])} and {len(notch[2])}')
     g = ScalarCompensator(gain, float(params.force_loop_lag_zero_hz),
                           float(params.force_loop_lag_pole_hz), lowpass,
-                          float(params.sample_rate))
+                          float(params.sample_rate), notches=list(zip(*notch, strict=True)))
     if params.variant == 'isotropic_force':
         if not params.isotropic_model_file:
             raise ForceLoopError('isotropic_force needs isotropic_model_file (the identified '

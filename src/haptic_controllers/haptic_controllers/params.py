@@ -111,6 +111,18 @@ IMPEDANCE_LAW = (
               description='force loops: first-order low-pass stages'),
     _pair('siso_gains', [1.0, 1.0], '-', 'siso_force: gain per Cartesian axis',
           constraint='> 0', axes='K_x, K_y'),
+    ParamSpec('force_loop_notch_hz', DOUBLE_ARRAY, None, unit='Hz',
+              constraint='< sample_rate / 2',
+              description='force loops: notch stages of g (Lee et al. 2004, 5.3), one frequency '
+                          'per notch; unset = none'),
+    ParamSpec('force_loop_notch_q', DOUBLE_ARRAY, None, unit='-',
+              constraint='> 0, one per notch',
+              description='force loops: Q of each notch (-3 dB width of a full notch = f / Q; '
+                          'the paper 0.5)'),
+    ParamSpec('force_loop_notch_depth', DOUBLE_ARRAY, None, unit='-', minimum=0.0,
+              maximum=1.0, constraint='one per notch',
+              description='force loops: |g| at each notch relative to its DC gain (0 = full '
+                          'notch; the paper 0.3)'),
     ParamSpec('torque_limits', DOUBLE_ARRAY, list(_TORQUE_LIMITS), unit='N m', read_only=True,
               description='motor torque limits per joint (saturation prediction)'),
 )

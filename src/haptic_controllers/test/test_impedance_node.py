@@ -266,3 +266,16 @@ def test_grip_released_leaves_the_laws_without_a_force_loop_alone(h, arm):
     h.set_grip(1, False)
     cmd, _ = h.sample(2, ve=f_e)
     np.testing.assert_allclose(cmd.effort, arm.jacobian(np.array(Q)).T @ f_e, atol=1e-12)
+
+
+def test_notch_stages_of_g_are_parameters(h):
+    # Lee et al. 2004, 5.3: shallow notches (Q 0.5, depth 0.3) in the scalar compensator g.
+    assert h.set(variant='siso_force', force_loop_lowpass_hz=150.0,
+                 force_loop_notch_hz=[17.0, 55.0], force_loop_notch_q=[0.5, 0.5],
+                 force_loop_notch_depth=[0.3, 0.3]).successful
+    h.sample(1, ve=[1.0, 0.0], sensor=[0.0, 0.0])
+    assert h.node.core._force_loop.g.notches == ((17.0, 0.5, 0.3), (55.0, 0.5, 0.3))
+    result = h.set(force_loop_notch_q=[0.5])
+    assert not result.successful and 'one value per notch' in result.reason
+    result = h.set(force_loop_notch_depth=[0.3, 1.5])
+    assert not result.successful and 'force_loop_notch_depth' in result.reason

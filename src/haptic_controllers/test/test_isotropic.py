@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy import signal
 
 from haptic_controllers.identification import frf_matrix, multisine, spectra
 from haptic_controllers.impedance import (
@@ -19,7 +20,9 @@ from haptic_controllers.isotropic import (
     InverseModel,
     ModelSchedule,
     ScalarCompensator,
+    build_force_loop,
     load_models,
+    notch_section,
     rotation,
     save_models,
 )
@@ -77,6 +80,92 @@ def test_scalar_compensator_gain_lag_lowpass():
         ScalarCompensator(1.0, 1.0, 20.0, [], FS)
     with pytest.raises(ForceLoopError, match='gain must be > 0'):
         ScalarCompensator(0.0, 0.0, 0.0, [], FS)
+
+
+def _notch_analog(f_hz, f_n, q, depth):
+    """Lee et al. 2004, 5.3: (s^2 + 2 z1 w s + w^2) / (s^2 + 2 z2 w s + w^2), z2 = 1/(2q),
+    z1 = depth z2, at ``s = j w_f``."""
+    s, w = 1j * np.asarray(f_hz, float), float(f_n)
+    z2 = 1 / (2 * q)
+    return (s**2 + 2 * depth * z2 * w * s + w**2) / (s**2 + 2 * z2 * w * s + w**2)
+
+
+def _warp(f_hz):
+    """The bilinear rule's frequency map: digital f -> analog 2 fs tan(pi f / fs) / (2 pi)."""
+    return FS * np.tan(np.pi * np.asarray(f_hz, float) / FS) / np.pi
+
+
+@pytest.mark.parametrize('f_n, q, depth', [(55.0, 2.0, 0.0), (17.0, 0.5, 0.3), (100.0, 0.5, 0.3),
+                                           (300.0, 5.0, 0.1)])
+def test_notch_stage_is_the_analog_notch_at_the_prewarped_frequency(f_n, q, depth):
+    g = ScalarCompensator(1.0, 0.0, 0.0, [], FS, notches=[(f_n, q, depth)])
+    f = np.linspace(0.0, 0.499 * FS, 2000)
+    # The bilinear rule with the notch prewarped: H(e^{jwT}) = H_a(j 2 fs tan(wT/2)) exactly,
+    # the analog notch placed at the warped notch frequency.
+    np.testing.assert_allclose(g.response(f), _notch_analog(_warp(f), _warp(f_n), q, depth),
+                               rtol=1e-9, atol=1e-12)
+    # |H| at DC 1, at the notch its depth.
+    assert abs(g.response(np.array([0.0]))[0]) == pytest.approx(1.0, abs=1e-12)
+    assert abs(g.response(np.array([f_n]))[0]) == pytest.approx(depth, abs=1e-9)
+    # A sinusoid at the notch comes out scaled by the depth (the per-sample filter).
+    n = np.arange(int(20 * FS))
+    x = np.sin(2 * np.pi * f_n * n / FS)
+    y = np.array([g.update(np.array([v, -v]))[0] for v in x])
+    tail = slice(len(n) // 2, None)  # whole periods of every notch frequency here
+    assert math.sqrt(2 * np.mean(y[tail] ** 2)) == pytest.approx(depth, abs=1e-3)
+
+
+def test_full_notch_width_and_zeros():
+    f_n, q = 55.0, 2.0
+    g = ScalarCompensator(1.0, 0.0, 0.0, [], FS, notches=[(f_n, q, 0.0)])
+    # -3 dB edges of the analog full notch: w+- = w (sqrt(1 + 1/(4 q^2)) +- 1/(2 q)), their
+    # difference w / q; in digital they are the edges mapped back through the warp.
+    w = _warp(f_n)
+    edges_a = w * (np.sqrt(1 + 1 / (4 * q * q)) + np.array([-1, 1]) / (2 * q))
+    assert edges_a[1] - edges_a[0] == pytest.approx(w / q, rel=1e-12)
+    edges_d = FS * np.arctan(np.pi * edges_a / FS) / np.pi
+    from scipy.optimize import brentq
+
+    def db3(f):
+        return abs(g.response(np.array([f]))[0]) ** 2 - 0.5
+    found = [brentq(db3, 1.0, f_n - 1e-6, xtol=1e-12), brentq(db3, f_n + 1e-6, 400.0, xtol=1e-12)]
+    np.testing.assert_allclose(found, edges_d, atol=1e-7)
+    # Its zeros lie on the unit circle at the notch, where scipy's iirnotch puts them.
+    b_ref, _ = signal.iirnotch(f_n, q, fs=FS)
+    np.testing.assert_allclose(np.sort_complex(np.roots(g.b)), np.sort_complex(np.roots(b_ref)),
+                               atol=1e-9)
+
+
+def test_notches_multiply_into_g_and_are_parameters(tmp_path):
+    notches = [(17.0, 0.5, 0.3), (55.0, 0.5, 0.3), (100.0, 0.5, 0.3)]  # Lee et al. 2004, 5.3
+    f = np.array([0.5, 5.0, 17.0, 40.0, 55.0, 100.0, 300.0])
+    base = ScalarCompensator(7.0, 14.0, 2.0, [150.0], FS)
+    g = ScalarCompensator(7.0, 14.0, 2.0, [150.0], FS, notches=notches)
+    expected = base.response(f)
+    for fn, q, depth in notches:
+        expected = expected * _notch_analog(_warp(f), _warp(fn), q, depth)
+    # rtol: the rounding of the 8th-order polynomial form (b, a) near z = 1 (2 Hz pole).
+    np.testing.assert_allclose(g.response(f), expected, rtol=1e-7)
+    params = ImpedanceParams(variant='siso_force', force_loop_lag_zero_hz=14.0,
+                             force_loop_lag_pole_hz=2.0, force_loop_lowpass_hz=150.0,
+                             siso_gains=np.array([1.0, 1.0]),
+                             force_loop_notch_hz=[n[0] for n in notches],
+                             force_loop_notch_q=[n[1] for n in notches],
+                             force_loop_notch_depth=[n[2] for n in notches])
+    law = ImpedanceController(params)._force_loop
+    np.testing.assert_allclose(law.g.response(f), g.response(f) / 7.0, rtol=1e-9)
+    # No notch: the compensator of before (the lockstep references rest on it).
+    plain = build_force_loop(params.replace(force_loop_notch_hz=(), force_loop_notch_q=(),
+                                            force_loop_notch_depth=()))
+    unit = ScalarCompensator(1.0, 14.0, 2.0, [150.0], FS)
+    np.testing.assert_array_equal(plain.g.b, unit.b)
+    np.testing.assert_array_equal(plain.g.a, unit.a)
+    for bad, match in (((60.0, 0.0, 0.3), 'Q must be > 0'), ((600.0, 1.0, 0.3), r'\(0, 500.0\)'),
+                       ((60.0, 1.0, 1.5), r'depth .* \[0, 1\]')):
+        with pytest.raises(ForceLoopError, match=match):
+            notch_section(*bad, FS)
+    with pytest.raises(ImpedanceError, match='one value per notch, got 3, 1 and 3'):
+        ImpedanceController(params.replace(force_loop_notch_q=[0.5]))
 
 
 def test_schedule_rotates_with_theta1_and_interpolates_theta2():
