@@ -160,7 +160,7 @@ class ImpedanceParams:
         force_loop_notch_hz, force_loop_notch_q, force_loop_notch_depth: the notch stages of
             the force loops' ``g`` (Lee et al. 2004, 5.3), one value per notch: frequency [Hz],
             Q (-3 dB width of a full notch = f / Q) and depth (``|g|`` at the notch, 0 = full;
-            the paper's 0.3 with Q = 0.5); empty = none.
+            the paper's 0.3 with Q = 0.5); None or empty = none.
     """
 
     variant: str = 'open_loop'
@@ -189,9 +189,9 @@ class ImpedanceParams:
     force_loop_lowpass_hz: float = 0.0
     force_loop_lowpass_order: int = 1
     siso_gains: np.ndarray = field(default_factory=lambda: np.ones(2))
-    force_loop_notch_hz: tuple[float, ...] = ()
-    force_loop_notch_q: tuple[float, ...] = ()
-    force_loop_notch_depth: tuple[float, ...] = ()
+    force_loop_notch_hz: tuple[float, ...] | None = None
+    force_loop_notch_q: tuple[float, ...] | None = None
+    force_loop_notch_depth: tuple[float, ...] | None = None
 
     def replace(self, **changes) -> ImpedanceParams:
         """Copy with some fields changed (not validated; see ImpedanceController.check)."""
