@@ -316,7 +316,8 @@ def predicted(law: str, G: np.ndarray, P: np.ndarray, lags: dict) -> dict[str, n
 
 def design_gain(law: str, hand: ImpedanceModel, totals: list[ImpedanceModel],
                 sample_rate: float, lags_dense: dict, f_dense: np.ndarray, f_metric: np.ndarray,
-                lags_metric: dict) -> dict[str, Any]:
+                lags_metric: dict, notches: tuple = (),
+                stages: tuple | None = None) -> dict[str, Any]:
     """Choose the lag stage and gain(s) of ``law`` for all poses at once (module docstring).
 
     A candidate must keep the predicted sensitivity peak at or below :data:`MS_MAX` at every
@@ -325,6 +326,8 @@ def design_gain(law: str, hand: ImpedanceModel, totals: list[ImpedanceModel],
     loop ``H_s P_ii H_a K_i g0`` (smallest over the poses), then scaled together, upwards from
     2 % of them, as far as the coupled loops meet the same bound. Every scan of a gain goes
     upwards and stops at the first violation: past it, a small peak can hide an encirclement.
+    ``notches``: notch stages ``(f [Hz], Q, depth)`` of ``g`` in every candidate (none by
+    default); ``stages``: the lag stages tried (default :data:`LAG_STAGES_HZ`).
     """
     eye = np.eye(2)
     P = [_plant(hand, t, f_dense) for t in totals]
@@ -339,13 +342,16 @@ def design_gain(law: str, hand: ImpedanceModel, totals: list[ImpedanceModel],
                 return False
         return True
 
-    stages = LAG_STAGES_HZ if law in ('isotropic_force', 'siso_force') else ((0.0, 0.0),)
+    if law not in ('isotropic_force', 'siso_force'):
+        stages = ((0.0, 0.0),)
+    elif stages is None:
+        stages = LAG_STAGES_HZ
     for fz, fp in stages:
         if law == 'force_feedback':
             shape = np.ones(len(f_dense), complex)
             shape_m = np.ones(len(f_metric), complex)
         else:
-            g0 = ScalarCompensator(1.0, fz, fp, [LOWPASS_HZ], sample_rate)
+            g0 = ScalarCompensator(1.0, fz, fp, [LOWPASS_HZ], sample_rate, notches=notches)
             shape, shape_m = g0.response(f_dense), g0.response(f_metric)
         if law == 'isotropic_force':
             inv = [t.response(f_dense) @ np.linalg.inv(hand.response(f_dense)) for t in totals]
@@ -395,6 +401,8 @@ def design_gain(law: str, hand: ImpedanceModel, totals: list[ImpedanceModel],
             if min(bws) > best['bandwidth_hz']:
                 best = {'bandwidth_hz': min(bws), 'per_pose': bws,
                         'gain': np.atleast_1d(k).tolist(), 'lag_zero_hz': fz, 'lag_pole_hz': fp}
+                if notches:
+                    best['notches'] = [list(n) for n in notches]
     best['predicted_bandwidth_hz'] = best.pop('per_pose')
     best.pop('bandwidth_hz')
     return best
