@@ -819,9 +819,14 @@ def main(argv: list[str] | None = None) -> int:
         from hil_bridge.workbench.isotropic_graph import main as graph_main
 
         return graph_main(argv[1:])
+    if argv[:1] == ['notch']:
+        from hil_bridge.workbench.isotropic_notch import main as notch_main
+
+        return notch_main(argv[1:])
     parser = argparse.ArgumentParser(prog='haptic_experiment isotropic',
                                      epilog='haptic_experiment isotropic graph --help: the same '
-                                     'identification and metric through the ROS graph')
+                                     'identification and metric through the ROS graph; '
+                                     'isotropic notch --help: notch stages in g')
     parser.add_argument('--short', action='store_true', help='the short form (test suite)')
     parser.add_argument('--out', default='results/isotropic')
     parser.add_argument('--no-plots', action='store_true')
