@@ -9,12 +9,23 @@ import dataclasses
 import numpy as np
 import pytest
 
+from haptic_controllers.identification import isotropic_bandwidth, isotropic_error
 from haptic_controllers.impedance import ImpedanceParams
-from haptic_controllers.isotropic import ImpedanceModel, ModelSchedule, save_models
+from haptic_controllers.isotropic import (
+    ImpedanceModel,
+    ModelSchedule,
+    ScalarCompensator,
+    save_models,
+)
 from hil_bridge.workbench.isotropic_study import (
+    FILTERS,
+    LOWPASS_HZ,
     StudyConfig,
+    _lags,
+    design_gain,
     identify_pose,
     metric_run,
+    predicted,
 )
 
 # Coulomb friction off (the identification targets); the default hand (b_h = 10 N s/m, its
@@ -72,3 +83,28 @@ def test_mimo_metric_beats_siso(ident, tmp_path):
     assert siso['bw_meas'] is None or siso['bw_meas'] < mimo['bw_meas']
     # The true interaction force tracks at least as far as the measured (filtered) one.
     assert mimo['bw_true'] >= mimo['bw_meas']
+
+
+@pytest.mark.parametrize('notches', [(), ((45.0, 1.0, 0.5),)])
+def test_design_with_a_notch_stage_predicts_with_it(ident, notches):
+    """design_gain's notch stages are in the compensator its prediction uses: its predicted
+    bandwidth is that of ``T = (I + L)^-1 L`` with ``g`` built independently with the notch, at
+    the gain it chose (50 Hz filter)."""
+    cfg = StudyConfig()
+    hand = ImpedanceModel(ident['hand'].M, ident['hand'].B, ident['hand'].K)
+    total = ImpedanceModel(ident['total'].M, ident['total'].B, ident['total'].K)
+    fo, fc = FILTERS['filter50']
+    f_dense = np.geomspace(0.1, 490.0, 300)
+    f_metric = np.asarray(cfg.metric_bins) * cfg.sample_rate / cfg.period_samples
+    lags_d, lags_m = _lags(cfg, f_dense, fo, {}, fc), _lags(cfg, f_metric, fo, {}, fc)
+    d = design_gain('isotropic_force', hand, [total], cfg.sample_rate, lags_d, f_dense,
+                    f_metric, lags_m, notches=notches, stages=((40.0, 2.0),))
+    assert d.get('notches', []) == [list(n) for n in notches]
+    g = ScalarCompensator(d['gain'][0], 40.0, 2.0, [LOWPASS_HZ], cfg.sample_rate,
+                          notches=notches)
+    G = g.response(f_metric)[:, None, None] * (total.response(f_metric)
+                                               @ np.linalg.inv(hand.response(f_metric)))
+    P = hand.response(f_metric) @ np.linalg.inv(total.response(f_metric))
+    T = predicted('isotropic_force', G, P, lags_m)['T_meas']
+    bw = isotropic_bandwidth(f_metric, isotropic_error(T)[:, 0])
+    assert d['predicted_bandwidth_hz'] == [pytest.approx(bw, rel=1e-12)]
