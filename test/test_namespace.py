@@ -64,6 +64,7 @@ TOPICS = frozenset({
     '/device/timing', '/operator/target', '/operator/wrench', '/torque_guard/status',
     '/impedance_controller/state',
     '/admittance_controller/state',  # recorded when there (the recorder's default topics)
+    '/grip',  # the handle switch (haptic_msgs/Grip), device -> impedance controller
 })
 SERVICES = frozenset({
     '/haptic_device/start', '/force_sensor/tare', '/force_sensor/calibrate',
