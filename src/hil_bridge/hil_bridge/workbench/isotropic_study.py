@@ -316,7 +316,8 @@ def predicted(law: str, G: np.ndarray, P: np.ndarray, lags: dict) -> dict[str, n
 
 def design_gain(law: str, hand: ImpedanceModel, totals: list[ImpedanceModel],
                 sample_rate: float, lags_dense: dict, f_dense: np.ndarray, f_metric: np.ndarray,
-                lags_metric: dict) -> dict[str, Any]:
+                lags_metric: dict, notches: tuple = (),
+                stages: tuple | None = None) -> dict[str, Any]:
     """Choose the lag stage and gain(s) of ``law`` for all poses at once (module docstring).
 
     A candidate must keep the predicted sensitivity peak at or below :data:`MS_MAX` at every
@@ -325,6 +326,8 @@ def design_gain(law: str, hand: ImpedanceModel, totals: list[ImpedanceModel],
     loop ``H_s P_ii H_a K_i g0`` (smallest over the poses), then scaled together, upwards from
     2 % of them, as far as the coupled loops meet the same bound. Every scan of a gain goes
     upwards and stops at the first violation: past it, a small peak can hide an encirclement.
+    ``notches``: notch stages ``(f [Hz], Q, depth)`` of ``g`` in every candidate (none by
+    default); ``stages``: the lag stages tried (default :data:`LAG_STAGES_HZ`).
     """
     eye = np.eye(2)
     P = [_plant(hand, t, f_dense) for t in totals]
@@ -339,13 +342,16 @@ def design_gain(law: str, hand: ImpedanceModel, totals: list[ImpedanceModel],
                 return False
         return True
 
-    stages = LAG_STAGES_HZ if law in ('isotropic_force', 'siso_force') else ((0.0, 0.0),)
+    if law not in ('isotropic_force', 'siso_force'):
+        stages = ((0.0, 0.0),)
+    elif stages is None:
+        stages = LAG_STAGES_HZ
     for fz, fp in stages:
         if law == 'force_feedback':
             shape = np.ones(len(f_dense), complex)
             shape_m = np.ones(len(f_metric), complex)
         else:
-            g0 = ScalarCompensator(1.0, fz, fp, [LOWPASS_HZ], sample_rate)
+            g0 = ScalarCompensator(1.0, fz, fp, [LOWPASS_HZ], sample_rate, notches=notches)
             shape, shape_m = g0.response(f_dense), g0.response(f_metric)
         if law == 'isotropic_force':
             inv = [t.response(f_dense) @ np.linalg.inv(hand.response(f_dense)) for t in totals]
@@ -395,6 +401,8 @@ def design_gain(law: str, hand: ImpedanceModel, totals: list[ImpedanceModel],
             if min(bws) > best['bandwidth_hz']:
                 best = {'bandwidth_hz': min(bws), 'per_pose': bws,
                         'gain': np.atleast_1d(k).tolist(), 'lag_zero_hz': fz, 'lag_pole_hz': fp}
+                if notches:
+                    best['notches'] = [list(n) for n in notches]
     best['predicted_bandwidth_hz'] = best.pop('per_pose')
     best.pop('bandwidth_hz')
     return best
@@ -502,6 +510,17 @@ WIDE_BINS = tuple(range(1, 200, 2))
 WIDE_FORCE_N = 0.22
 
 
+# Metric conditions: name -> (force filter of FILTERS, device overrides, poses: 'ident' the
+# identified ones, 'all' with the poses between them).
+CONDITIONS = {
+    # name: (force filter, device overrides, poses)
+    'filter20_coulomb': ('filter20', {}, 'all'),
+    'filter50_coulomb': ('filter50', {}, 'all'),
+    'nofilter_coulomb': ('nofilter', {}, 'ident'),
+    'filter20_nocoulomb': ('filter20', {'coulomb_friction': (0.0, 0.0)}, 'ident'),
+}
+
+
 def _filter_config(cfg: StudyConfig, name: str) -> StudyConfig:
     """The study's configuration for the metric runs under the force filter ``name``."""
     if name != 'nofilter':
@@ -525,14 +544,11 @@ def run_study(out: Path, cfg: StudyConfig | None = None, plots: bool = True,
     t0 = time.monotonic()
     summary: dict[str, Any] = {'config': dataclasses.asdict(cfg), 'identification': {},
                                'design': {}, 'metric': []}
-    all_conditions = {
-        # name: (force filter, device overrides, poses)
-        'filter20_coulomb': ('filter20', {}, 'all'),
-        'filter50_coulomb': ('filter50', {}, 'ident'),
-        'nofilter_coulomb': ('nofilter', {}, 'ident'),
-        'filter20_nocoulomb': ('filter20', {'coulomb_friction': (0.0, 0.0)}, 'ident'),
-    }
+    all_conditions = CONDITIONS
     conditions = conditions or tuple(all_conditions)
+    unknown = [c for c in conditions if c not in all_conditions]
+    if unknown:
+        raise ValueError(f'unknown metric condition(s) {unknown}; allowed: {list(all_conditions)}')
     schedules: dict[int, ModelSchedule] = {}
     idents: dict[str, list] = {}
     # Identification: filter on and off (its lag divided out), Coulomb friction on and off.
@@ -803,14 +819,24 @@ def main(argv: list[str] | None = None) -> int:
         from hil_bridge.workbench.isotropic_graph import main as graph_main
 
         return graph_main(argv[1:])
+    if argv[:1] == ['notch']:
+        from hil_bridge.workbench.isotropic_notch import main as notch_main
+
+        return notch_main(argv[1:])
     parser = argparse.ArgumentParser(prog='haptic_experiment isotropic',
                                      epilog='haptic_experiment isotropic graph --help: the same '
-                                     'identification and metric through the ROS graph')
+                                     'identification and metric through the ROS graph; '
+                                     'isotropic notch --help: notch stages in g')
     parser.add_argument('--short', action='store_true', help='the short form (test suite)')
     parser.add_argument('--out', default='results/isotropic')
     parser.add_argument('--no-plots', action='store_true')
+    parser.add_argument('--conditions', nargs='+', choices=tuple(CONDITIONS), default=None,
+                        metavar='CONDITION',
+                        help=f'metric conditions to run (default: all of {", ".join(CONDITIONS)}; '
+                        'the identification and the grip-released runs always run)')
     args = parser.parse_args(argv)
     cfg = StudyConfig.short() if args.short else StudyConfig()
-    summary = run_study(Path(args.out), cfg, plots=not args.no_plots)
+    summary = run_study(Path(args.out), cfg, plots=not args.no_plots,
+                        conditions=tuple(args.conditions) if args.conditions else None)
     print(f'wall {summary["wall_s"]:.0f} s. Report: {Path(args.out) / "report.md"}')
     return 0
