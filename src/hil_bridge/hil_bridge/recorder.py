@@ -93,6 +93,7 @@ DEFAULT_TOPICS: dict[str, str] = {
     'admittance_controller/state': 'haptic_msgs/msg/ControllerState',
     'operator/target': 'geometry_msgs/msg/PointStamped',
     'operator/wrench': 'geometry_msgs/msg/WrenchStamped',
+    'grip': 'haptic_msgs/msg/Grip',
     '/parameter_events': 'rcl_interfaces/msg/ParameterEvent',
 }
 
@@ -112,6 +113,7 @@ STAMPED_TYPES = frozenset({
     'haptic_msgs/msg/DeviceGroundTruth',
     'haptic_msgs/msg/GuardStatus',
     'haptic_msgs/msg/LoopTiming',
+    'haptic_msgs/msg/Grip',
 })
 
 
