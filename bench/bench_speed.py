@@ -314,7 +314,7 @@ def bench_workstation(case: str, sample_rate: float, seconds: float, priority: i
     import rclpy
     import yaml
     from haptic_msgs.msg import LoopTiming
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
     from rclpy.qos import QoSProfile
 
     from hil_bridge.workbench.experiment import executable
@@ -336,10 +336,11 @@ def bench_workstation(case: str, sample_rate: float, seconds: float, priority: i
         ctx = rclpy.Context()
         rclpy.init(context=ctx)  # the domain and discovery range tools/bench.py leased
         node = rclpy.create_node('bench_workstation', context=ctx)
-        executor = SingleThreadedExecutor(context=ctx)
+        executor = EventsExecutor(context=ctx)
         executor.add_node(node)
-        # Taken raw after the run, from the reader's history: the observer does no work per
-        # sample while the workstation runs on this 2-core machine (DDS only stores them).
+        # Taken raw, in bursts twice a second: the observer does no work per sample while the
+        # workstation runs on this 2-core machine (the reader's history holds what arrives
+        # meanwhile; FastDDS keeps at most 5000 samples per reader by default).
         raw: list = []
         node.create_subscription(LoopTiming, 'device/timing', raw.append,
                                  QoSProfile(depth=100_000), raw=True)
@@ -357,7 +358,14 @@ def bench_workstation(case: str, sample_rate: float, seconds: float, priority: i
                 executor.spin_once(timeout_sec=0.05)
             future = client.call_async(Trigger.Request())
             executor.spin_until_future_complete(future, timeout_sec=10.0)
-            time.sleep(seconds)  # the samples wait in the reader's history (depth 100,000)
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                time.sleep(min(0.5, max(0.0, end - time.monotonic())))
+                for _ in range(20_000):  # what the reader holds now, then sleep again
+                    before = len(raw)
+                    executor.spin_once(timeout_sec=0.0)
+                    if len(raw) == before:
+                        break
         finally:
             proc.send_signal(2)
             try:
