@@ -583,10 +583,10 @@ class AdmittanceController:
         # Conditional integration: while a joint is at its limit and the increment pushes it
         # further, the whole increment is dropped (so the integral keeps its Cartesian direction).
         frozen = (np.abs(total) > lim) & (np.sign(tau_i_inc) == np.sign(total))
-        self.tau_i = np.clip(self.tau_i if np.any(frozen) else candidate, -lim, lim)
+        self.tau_i = (self.tau_i if frozen.any() else candidate).clip(-lim, lim)
         computed = self.tau_i + rest
-        sent = np.clip(computed, -lim, lim)
-        terms = np.vstack([tau_p, self.tau_i, tau_d, tau_ff, tau_gf])
+        sent = computed.clip(-lim, lim)
+        terms = np.array([tau_p, self.tau_i, tau_d, tau_ff, tau_gf])
         jt_inv, _ = damped_pseudo_inverse(jt, self.sigma_min, self.damping, sigma)
         return ControllerOutput(
             torque=sent,
