@@ -9,7 +9,10 @@ One run prints a table and writes ``bench/results.json`` (docs/speed.md explains
 - ``floor``, in process: the same chain handed over in process (:mod:`haptic_common.intra`);
 - ``graph``: the whole graph in one process, lockstep, recorder off and on, with the loop's
   in-process delivery and with every topic over DDS (the loop before it: before/after in one run);
-- ``processes``: one process per node, lockstep (recorder on, as ``haptic_experiment``);
+- ``processes``: one process per node, lockstep (recorder on, as ``haptic_experiment``), on the
+  events executor and (impedance) on the SingleThreadedExecutor (before/after in one run), with
+  the CPU time of all processes per sample; and in realtime at a few sample rates, with the
+  highest rate at which deadline misses stay <= 1 % and the command age p99 <= 2 samples;
 - ``workstation``: the ``workstation`` executable in realtime (deadline misses, command age median
   and p99, samples published / stepped) at 1 kHz and 2 kHz;
 - the ratios graph / (floor + cores).
@@ -17,7 +20,8 @@ One run prints a table and writes ``bench/results.json`` (docs/speed.md explains
 Both controllers: impedance (open loop on M-B-K) and admittance (VE object driven by the force).
 
     python bench/bench_speed.py [--seconds 3] [--realtime-seconds 10] [--skip-processes]
-                                [--skip-realtime] [--out bench/results.json]
+                                [--skip-realtime] [--process-rates 250,500,1000]
+                                [--process-seconds 3] [--out bench/results.json]
 """
 
 from __future__ import annotations
@@ -292,15 +296,78 @@ def _bench_graph(controller: str, n: int, record: bool) -> dict:
     return out
 
 
-def bench_processes(controller: str, seconds: float) -> dict:
-    """One process per node, lockstep, recorder on (``haptic_experiment --processes``)."""
+def bench_processes(controller: str, seconds: float, executor: str | None = None) -> dict:
+    """One process per node, lockstep, recorder on (``haptic_experiment --processes``).
+
+    ``executor``: the nodes' executor (``$HAPTIC_EXECUTOR`` of their processes, haptic_common.
+    ros_util.node_executor); None: the default (the events executor).
+    """
     from hil_bridge.workbench import experiment
 
-    with tempfile.TemporaryDirectory() as tmp:
-        info = experiment.run_processes(_point(controller, seconds), Path(tmp) / 'runs' / 'bag')
+    saved = os.environ.get('HAPTIC_EXECUTOR')
+    if executor is not None:
+        os.environ['HAPTIC_EXECUTOR'] = executor
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            info = experiment.run_processes(_point(controller, seconds),
+                                            Path(tmp) / 'runs' / 'bag')
+    finally:
+        if saved is None:
+            os.environ.pop('HAPTIC_EXECUTOR', None)
+        else:
+            os.environ['HAPTIC_EXECUTOR'] = saved
+    samples = max(1, info['samples'])
+    cpu = {n: c / samples * 1e6 for n, c in info['run_cpu_s'].items() if c is not None}
     return {'sim_s_per_wall_s': seconds / info['run_wall_s'],
-            'us_per_sample': info['run_wall_s'] / max(1, info['samples']) * 1e6,
+            'us_per_sample': info['run_wall_s'] / samples * 1e6,
+            'cpu_us_per_sample': sum(cpu.values()) if cpu else None,
+            'cpu_us_per_sample_by_process': cpu,
+            'executor': executor or 'events',
             'missed_commands': info['missed_commands']}
+
+
+def bench_processes_realtime(sample_rate: float, seconds: float) -> dict:
+    """One process per node in realtime (impedance, recorder on): figures of ``/device/timing``.
+
+    Read from the recorded bag (every published sample): deadline misses and samples not
+    published over the samples stepped, and the command age of the published samples, up to the
+    run's last sample (the device steps on until it is stopped).
+    """
+    from hil_bridge.workbench import experiment
+    from hil_bridge.workbench.analysis import load_bag
+
+    point = _point('impedance', seconds, sample_rate=sample_rate)
+    with tempfile.TemporaryDirectory() as tmp:
+        bag = Path(tmp) / 'runs' / 'bag'
+        info = experiment.run_processes(point, bag, realtime=True)
+        timing = load_bag(bag, ['/device/timing'])['/device/timing']
+    keep = np.asarray(timing['sample']) <= point.n_samples
+    if not keep.any():
+        return {'sample_rate': sample_rate, 'error': 'no /device/timing recorded'}
+    ages = np.asarray(timing['command_age_samples'])[keep]
+    ages = ages[ages >= 0]
+    last = int(np.flatnonzero(keep)[-1])
+    stepped = int(timing['samples_stepped'][last])
+    misses = int(timing['deadline_misses'][last])
+    return {
+        'sample_rate': sample_rate, 'seconds': seconds,
+        'samples_stepped': stepped,
+        'samples_not_published': int(timing['samples_not_published'][last]),
+        'deadline_misses': misses,
+        'deadline_miss_percent': 100.0 * misses / max(1, stepped),
+        'late_commands': int(timing['late_commands'][last]),
+        'command_timeouts': int(timing['command_timeouts'][last]),
+        'command_age_median': float(np.median(ages)) if ages.size else None,
+        'command_age_p99': float(np.percentile(ages, 99)) if ages.size else None,
+        'cpu_us_per_sample': sum(c for c in info['run_cpu_s'].values() if c is not None)
+        / max(1, info['samples']) * 1e6,
+    }
+
+
+def meets_realtime(r: dict) -> bool:
+    """Issue 11's realtime bounds: deadline misses <= 1 % and command age p99 <= 2 samples."""
+    return ('error' not in r and r['command_age_p99'] is not None
+            and r['deadline_miss_percent'] <= 1.0 and r['command_age_p99'] <= 2.0)
 
 
 # --- the workstation in realtime -----------------------------------------------------------------
@@ -428,6 +495,10 @@ def main() -> int:
     ap.add_argument('--rates', default='1000,2000', help='workstation sample rates [Hz]')
     ap.add_argument('--realtime-priority', type=int, default=80,
                     help='the workstation runs again with this SCHED_FIFO priority (0: not)')
+    ap.add_argument('--process-rates', default='250,500,1000',
+                    help='sample rates of the one-process-per-node realtime search [Hz]')
+    ap.add_argument('--process-seconds', type=float, default=3.0,
+                    help='wall s per rate of the one-process-per-node realtime search')
     ap.add_argument('--out', default=str(ROOT / 'bench' / 'results.json'))
     args = ap.parse_args()
     n = int(args.seconds * 1000)
@@ -475,8 +546,36 @@ def main() -> int:
             f'{c["ratio_graph_to_intra_floor_plus_cores"]:.2f}; in-process / DDS only '
             f'{c["speedup_intra_over_dds"]:.2f}x')
         if not args.skip_processes:
-            c['processes'] = bench_processes(controller, min(args.seconds, 1.0))
-            row(f'{controller}: one process per node, lockstep', c['processes']['us_per_sample'])
+            runs = [('processes', None)]
+            if controller == 'impedance':  # before/after of the nodes' executor, same run
+                runs.insert(0, ('processes_single_executor', 'single'))
+            for key, executor in runs:
+                c[key] = bench_processes(controller, min(args.seconds, 1.0), executor)
+                row(f'{controller}: one process per node, lockstep, {c[key]["executor"]} '
+                    'executor', c[key]['us_per_sample'],
+                    f'cpu {c[key]["cpu_us_per_sample"]:.0f} us (all processes)'
+                    if c[key]['cpu_us_per_sample'] else '')
+    if not args.skip_processes and not args.skip_realtime:
+        res['processes_realtime'] = {}
+        for rate in [float(r) for r in args.process_rates.split(',')]:
+            r = res['processes_realtime'][f'{rate:.0f}Hz'] = bench_processes_realtime(
+                rate, args.process_seconds)
+            if 'error' in r:
+                row(f'processes realtime {rate:.0f} Hz', None, r['error'])
+                continue
+            r['meets_bounds'] = meets_realtime(r)
+            row(f'processes realtime {rate:.0f} Hz, impedance', None,
+                f'misses {r["deadline_miss_percent"]:.1f} %, age median '
+                f'{r["command_age_median"]:.0f} p99 {r["command_age_p99"]:.0f}, not published '
+                f'{r["samples_not_published"]}/{r["samples_stepped"]}, cpu '
+                f'{r["cpu_us_per_sample"]:.0f} us/sample, '
+                f'{"meets" if r["meets_bounds"] else "fails"}')
+        ok = [r['sample_rate'] for r in res['processes_realtime'].values()
+              if r.get('meets_bounds')]
+        res['processes_realtime_highest_rate'] = max(ok) if ok else None
+        row('processes realtime: highest rate within bounds', None,
+            f'{max(ok):.0f} Hz (misses <= 1 %, age p99 <= 2)' if ok else
+            'none of the rates tried (misses <= 1 %, age p99 <= 2)')
     if not args.skip_realtime:
         res['workstation'] = {}
         runs = [(case, float(rate), prio)

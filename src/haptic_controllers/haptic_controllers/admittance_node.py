@@ -313,7 +313,7 @@ class AdmittanceNode(Node):
 
 def main(args=None) -> None:
     """Run the node (``ros2 run haptic_controllers admittance_node``)."""
-    run_node(AdmittanceNode, args)
+    run_node(AdmittanceNode, args, sim_clock_topic='joint_states')
 
 
 if __name__ == '__main__':

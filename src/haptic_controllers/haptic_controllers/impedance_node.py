@@ -238,7 +238,7 @@ class ImpedanceNode(Node):
 
 def main(args=None) -> None:
     """Run the node (``ros2 run haptic_controllers impedance_node``)."""
-    run_node(ImpedanceNode, args)
+    run_node(ImpedanceNode, args, sim_clock_topic='joint_states')
 
 
 if __name__ == '__main__':

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import fnmatch
+import os
 import signal
 import sys
 import time
@@ -36,6 +37,10 @@ from haptic_common.messages import build, header
 
 # Longest time the spin loop waits before it looks at signals again [s].
 SPIN_PERIOD_S = 0.1
+# The executor ``run_node`` spins a node process on: ``events`` (rclpy's EventsExecutor, the
+# default where rclpy has it) or ``single`` (SingleThreadedExecutor), chosen by this variable.
+EXECUTOR_ENV = 'HAPTIC_EXECUTOR'
+EXECUTORS = ('events', 'single')
 # At shutdown, wall time a node waits for its readers to acknowledge what it published [s].
 SHUTDOWN_DELIVERY_S = 2.0
 # History depth of the loop's publishers [messages]. Their QoS is reliable keep-last: a writer
@@ -61,6 +66,8 @@ __all__ = [
     'refuse_unnamed_parameters',
     'deliver_published',
     'run_node',
+    'node_executor',
+    'EXECUTOR_ENV',
     'start_error_line',
     'START_ERRORS',
 ]
@@ -169,8 +176,26 @@ def deliver_published(node: Node, timeout_s: float = SHUTDOWN_DELIVERY_S) -> boo
     return acked
 
 
-def _raise_interrupt(signum, frame):  # noqa: ARG001
-    raise KeyboardInterrupt
+def node_executor(context=None, kind: str | None = None):
+    """The executor a node process spins on: ``kind``, else ``$HAPTIC_EXECUTOR``, else ``events``.
+
+    ``events`` is rclpy's EventsExecutor (``rclpy.experimental``; SingleThreadedExecutor where
+    rclpy has none): it takes the middleware's events in C++ instead of building a wait set of
+    every entity of the node at each ``spin_once``, which in a process of one node was about half
+    of the node's time per sample (docs/speed.md). ``single`` is rclpy's SingleThreadedExecutor.
+    """
+    if kind is None:
+        kind = os.environ.get(EXECUTOR_ENV, '').strip() or 'events'
+    if kind not in EXECUTORS:
+        raise ValueError(f'{EXECUTOR_ENV}={kind!r} refused: allowed {", ".join(EXECUTORS)}')
+    if kind == 'events':
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:
+            pass
+        else:
+            return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
 
 
 # What a node raises at start on a bad parameter or argument: the project's errors (ValueError
@@ -195,15 +220,23 @@ def run_node(
     node_factory: Callable[[], Node],
     args: Sequence[str] | None = None,
     on_shutdown: Callable[[Node], None] | None = None,
+    sim_clock_topic: str | None = None,
 ) -> None:
     """Jazzy main(): init, spin until SIGINT/SIGTERM, call ``on_shutdown(node)``, clean up.
 
-    rclpy's own signal handlers are not installed: SIGINT and SIGTERM both raise
-    KeyboardInterrupt here, so that ``on_shutdown`` (e.g. the torque guard's zero-torque command)
-    runs while the context is still valid and can still publish.
+    ``sim_clock_topic`` (a loop node's ``joint_states``): with ``use_sim_time`` the node's clock
+    is set from that subscription's stamps instead of ``/clock``
+    (:mod:`haptic_common.stamp_clock`; ``HAPTIC_STAMP_CLOCK=0`` keeps ``/clock``).
 
-    A bad parameter or argument at start (``START_ERRORS``) ends the process with one line on
-    stderr saying what was refused and what is allowed, and exit status 1 (no traceback).
+    rclpy's own signal handlers are not installed: SIGINT and SIGTERM raise KeyboardInterrupt
+    while the node is built, and once it spins they end the spin loop (within ``SPIN_PERIOD_S``,
+    never inside a callback), so that ``on_shutdown`` (e.g. the torque guard's zero-torque
+    command) runs while the context is still valid and can still publish. The executor is
+    :func:`node_executor`'s (``$HAPTIC_EXECUTOR``).
+
+    A bad parameter or argument at start (``START_ERRORS``, an unknown ``$HAPTIC_EXECUTOR``
+    included) ends the process with one line on stderr saying what was refused and what is
+    allowed, and exit status 1 (no traceback).
     """
     argv = list(args if args is not None else sys.argv)
     program = Path(argv[0]).name if argv else 'node'
@@ -214,17 +247,31 @@ def run_node(
         raise SystemExit(1) from None
     node = None
     failed = None
-    signal.signal(signal.SIGINT, _raise_interrupt)
-    signal.signal(signal.SIGTERM, _raise_interrupt)
+    spin = {'on': False, 'stop': False}
+
+    def on_signal(signum, frame):  # noqa: ARG001
+        if not spin['on']:  # building the node: abandon it
+            raise KeyboardInterrupt
+        spin['stop'] = True  # spinning: the loop ends after the callback running now
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    executor = None
     try:
         try:
             node = node_factory()
+            executor = node_executor()
         except START_ERRORS as exc:
             failed = start_error_line(program, exc)
             return
-        executor = SingleThreadedExecutor()
+        if sim_clock_topic is not None:
+            from haptic_common.stamp_clock import attach_stamp_clock, stamp_clock_enabled
+
+            if stamp_clock_enabled():
+                attach_stamp_clock(node, sim_clock_topic)
         executor.add_node(node)
-        while rclpy.ok():
+        spin['on'] = True
+        while not spin['stop'] and rclpy.ok():
             executor.spin_once(timeout_sec=SPIN_PERIOD_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -235,6 +282,8 @@ def run_node(
             if on_shutdown is not None:
                 on_shutdown(node)
             deliver_published(node)
+            if executor is not None:
+                executor.shutdown()
             node.destroy_node()
         rclpy.try_shutdown()
         if failed is not None:

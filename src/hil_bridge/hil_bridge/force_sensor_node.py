@@ -246,7 +246,7 @@ class ForceSensorNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run the force_sensor node until SIGINT or SIGTERM."""
-    run_node(ForceSensorNode, args)
+    run_node(ForceSensorNode, args, sim_clock_topic='joint_states')
 
 
 if __name__ == '__main__':

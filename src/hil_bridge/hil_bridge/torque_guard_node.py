@@ -133,7 +133,7 @@ def _on_shutdown(node: TorqueGuardNode) -> None:
 
 def main(args: list[str] | None = None) -> None:
     """Run the torque_guard node until SIGINT or SIGTERM, then send zero torque."""
-    run_node(TorqueGuardNode, args, on_shutdown=_on_shutdown)
+    run_node(TorqueGuardNode, args, on_shutdown=_on_shutdown, sim_clock_topic='joint_states')
 
 
 if __name__ == '__main__':

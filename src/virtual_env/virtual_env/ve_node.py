@@ -220,7 +220,7 @@ def _check(values: dict[str, Any], changes: dict[str, Any]) -> VirtualEnvParams:
 
 def main(args=None) -> None:
     """Run the node (``ros2 run virtual_env ve_node``)."""
-    run_node(VirtualEnvNode, args)
+    run_node(VirtualEnvNode, args, sim_clock_topic='joint_states')
 
 
 if __name__ == '__main__':

@@ -334,10 +334,11 @@ def run_processes(point: RunPoint, bag: Path, realtime: bool = False,
     """Run one point with every node as its own process (``ros2 run`` layout, params files)."""
     import rclpy
     from haptic_msgs.msg import LoopTiming
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_srvs.srv import Trigger
 
     from haptic_common.isolation import init_context, process_environ, reserve_domain
+    from haptic_common.ros_util import node_executor
 
     params = graph_params(point, realtime)
     params['recorder'] = _recorder_params(bag, realtime)
@@ -352,7 +353,7 @@ def run_processes(point: RunPoint, bag: Path, realtime: bool = False,
     env = process_environ(lease.domain_id)
     ctx = init_context(lease.domain_id, env['ROS_AUTOMATIC_DISCOVERY_RANGE'])
     node = rclpy.create_node('haptic_experiment', context=ctx)
-    executor = SingleThreadedExecutor(context=ctx)
+    executor = node_executor(context=ctx)
     executor.add_node(node)
     timing: dict[str, Any] = {'sample': 0, 'missed': 0}
 
@@ -360,7 +361,11 @@ def run_processes(point: RunPoint, bag: Path, realtime: bool = False,
         timing['sample'] = int(msg.sample)
         timing['missed'] = int(msg.missed_commands)
 
-    node.create_subscription(LoopTiming, 'device/timing', on_timing, 100)
+    # Only the newest /device/timing matters here (how far the run is); best effort, depth 1: the
+    # device keeps no acknowledgement state for this reader, and a lost message is made good by
+    # the next sample's (the device steps on until it is stopped). The recorder keeps them all.
+    node.create_subscription(LoopTiming, 'device/timing', on_timing,
+                             QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
     info: dict[str, Any] = {}
     try:
         order = ['recorder', 'torque_guard', f'{point.controller}_controller', 'virtual_env',
@@ -382,10 +387,16 @@ def run_processes(point: RunPoint, bag: Path, realtime: bool = False,
         future = client.call_async(Trigger.Request())
         executor.spin_until_future_complete(future, timeout_sec=10.0)
         t_run = time.monotonic()
+        cpu0 = {n: process_cpu_s(p.pid) for n, p in procs.items()}
+        cpu0['haptic_experiment'] = time.process_time()
         n_total = point.n_samples
         limit = t_run + max(120.0, 20.0 * point.duration)
+        checked = 0.0
         while timing['sample'] < n_total:
             executor.spin_once(timeout_sec=0.05)
+            if time.monotonic() - checked < 0.05:
+                continue  # a message per sample: the checks below 20 times a second
+            checked = time.monotonic()
             if progress:
                 progress.update(point.index_in_run, point.label,
                                 timing['sample'] / point.sample_rate, point.duration)
@@ -396,6 +407,11 @@ def run_processes(point: RunPoint, bag: Path, realtime: bool = False,
                 raise ScenarioError(f'sample {timing["sample"]} of {n_total} after '
                                     f'{limit - t_run:.0f} s; logs in {workdir}')
         info['run_wall_s'] = time.monotonic() - t_run
+        cpu1 = {n: process_cpu_s(p.pid) for n, p in procs.items()}
+        cpu1['haptic_experiment'] = time.process_time()
+        # CPU time of each process while the device ran (DDS threads included; None: no /proc)
+        info['run_cpu_s'] = {n: (cpu1[n] - cpu0[n]) if None not in (cpu0[n], cpu1[n]) else None
+                             for n in cpu1}
         info['missed_commands'] = timing['missed']
         info['samples'] = timing['sample']
     finally:
@@ -412,6 +428,15 @@ def run_processes(point: RunPoint, bag: Path, realtime: bool = False,
     info['wall_s'] = time.monotonic() - wall0
     info['params_dir'] = str(workdir)
     return info
+
+
+def process_cpu_s(pid: int) -> float | None:
+    """User + system CPU time [s] the process ``pid`` used so far (Linux /proc), or None."""
+    try:
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
 def stop_processes(procs: dict[str, subprocess.Popen], order: list[str]) -> None:
