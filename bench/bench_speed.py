@@ -9,10 +9,11 @@ One run prints a table and writes ``bench/results.json`` (docs/speed.md explains
 - ``floor``, in process: the same chain handed over in process (:mod:`haptic_common.intra`);
 - ``graph``: the whole graph in one process, lockstep, recorder off and on, with the loop's
   in-process delivery and with every topic over DDS (the loop before it: before/after in one run);
-- ``processes``: one process per node, lockstep (recorder on, as ``haptic_experiment``), on the
-  events executor and (impedance) on the SingleThreadedExecutor (before/after in one run), with
-  the CPU time of all processes per sample; and in realtime at a few sample rates, with the
-  highest rate at which deadline misses stay <= 1 % and the command age p99 <= 2 samples;
+- ``processes``: one process per node, lockstep (recorder on, as ``haptic_experiment``), with
+  the CPU time of all processes per sample; for impedance also as before its changes
+  (SingleThreadedExecutor, ``/clock`` to every node) and with the events executor only; and
+  in realtime at a few sample rates, with the highest rate at which deadline misses stay
+  <= 1 % and the command age p99 <= 2 samples;
 - ``workstation``: the ``workstation`` executable in realtime (deadline misses, command age median
   and p99, samples published / stepped) at 1 kHz and 2 kHz;
 - the ratios graph / (floor + cores).
@@ -20,7 +21,7 @@ One run prints a table and writes ``bench/results.json`` (docs/speed.md explains
 Both controllers: impedance (open loop on M-B-K) and admittance (VE object driven by the force).
 
     python bench/bench_speed.py [--seconds 3] [--realtime-seconds 10] [--skip-processes]
-                                [--skip-realtime] [--process-rates 250,500,1000]
+                                [--skip-realtime] [--process-rates 100,250,500,1000]
                                 [--process-seconds 3] [--out bench/results.json]
 """
 
@@ -296,33 +297,126 @@ def _bench_graph(controller: str, n: int, record: bool) -> dict:
     return out
 
 
-def bench_processes(controller: str, seconds: float, executor: str | None = None) -> dict:
+# A hop of the ring of processes: take ``ring{i-1}``, publish the same bytes on ``ring{i}``, on the
+# executor the loop's node processes use (haptic_common.ros_util.node_executor).
+RING_HOP = """
+import sys, rclpy
+from sensor_msgs.msg import JointState
+from haptic_common.ros_util import node_executor
+i = int(sys.argv[1])
+rclpy.init()
+node = rclpy.create_node(f'ring{i}')
+pub = node.create_publisher(JointState, f'ring{i}', 10)
+node.create_subscription(JointState, f'ring{i - 1}', pub.publish, 10, raw=True)
+executor = node_executor()
+executor.add_node(node)
+try:
+    while rclpy.ok():
+        executor.spin_once(timeout_sec=0.1)
+except KeyboardInterrupt:
+    pass
+"""
+
+
+def bench_process_floor(n: int, processes: int = 6) -> dict:
+    """A message around a ring of ``processes`` processes (this one and ``processes - 1`` hops).
+
+    The loop's critical path as processes is six hops per sample (device, force sensor, VE,
+    controller, guard, device); each hop here is one delivery to one reader, no work. Wall and
+    CPU time (all processes) per hop.
+    """
+    import rclpy
+    from sensor_msgs.msg import JointState
+
+    from haptic_common.ros_util import node_executor
+    from hil_bridge.workbench.experiment import process_cpu_s
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)  # the domain and discovery range tools/bench.py leased
+    hops = [subprocess.Popen([sys.executable, '-c', RING_HOP, str(i)])
+            for i in range(1, processes)]
+    node = rclpy.create_node('ring0', context=ctx)
+    executor = node_executor(context=ctx)
+    executor.add_node(node)
+    back: list = []
+    pub = node.create_publisher(JointState, 'ring0', 10)
+    node.create_subscription(JointState, f'ring{processes - 1}', back.append, 10, raw=True)
+    msg = JointState(name=['joint1', 'joint2'], position=[0.1, 0.2], velocity=[0.0, 0.0],
+                     effort=[0.0, 0.0])
+    try:
+        end = time.monotonic() + 60.0
+        while not back and time.monotonic() < end:  # until the whole ring is matched
+            pub.publish(msg)
+            executor.spin_once(timeout_sec=0.2)
+        if not back:
+            return {'error': 'the ring did not close in 60 s'}
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        cpu0 = sum(process_cpu_s(p.pid) or 0.0 for p in hops) + time.process_time()
+        t0 = time.perf_counter()
+        for _ in range(n):
+            back.clear()
+            pub.publish(msg)
+            while not back:
+                executor.spin_once(timeout_sec=1.0)
+        wall = time.perf_counter() - t0
+        cpu = sum(process_cpu_s(p.pid) or 0.0 for p in hops) + time.process_time() - cpu0
+    finally:
+        for p in hops:
+            p.send_signal(2)
+        for p in hops:
+            try:
+                p.wait(timeout=10.0)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    return {'processes': processes, 'round_trips': n,
+            'us_per_hop': wall / (n * processes) * 1e6,
+            'cpu_us_per_hop': cpu / (n * processes) * 1e6,
+            'us_per_round_trip': wall / n * 1e6}
+
+
+# The one-process-per-node cases: (key, label, environment of the node processes). The first
+# two are the layout before its changes (SingleThreadedExecutor, /clock to every node) and with the
+# events executor only, measured in the same run as the layout as it is (docs/speed.md).
+PROCESS_CASES = [
+    ('processes_before', 'single executor, /clock',
+     {'HAPTIC_EXECUTOR': 'single', 'HAPTIC_STAMP_CLOCK': '0'}),
+    ('processes_events_clock', 'events executor, /clock',
+     {'HAPTIC_EXECUTOR': 'events', 'HAPTIC_STAMP_CLOCK': '0'}),
+    ('processes', 'events executor, stamp clock', {}),
+]
+
+
+def bench_processes(controller: str, seconds: float, env: dict | None = None) -> dict:
     """One process per node, lockstep, recorder on (``haptic_experiment --processes``).
 
-    ``executor``: the nodes' executor (``$HAPTIC_EXECUTOR`` of their processes, haptic_common.
-    ros_util.node_executor); None: the default (the events executor).
+    ``env``: variables set for the node processes (``HAPTIC_EXECUTOR``, ``HAPTIC_STAMP_CLOCK``).
     """
     from hil_bridge.workbench import experiment
 
-    saved = os.environ.get('HAPTIC_EXECUTOR')
-    if executor is not None:
-        os.environ['HAPTIC_EXECUTOR'] = executor
+    saved = {k: os.environ.get(k) for k in (env or {})}
+    os.environ.update(env or {})
     try:
         with tempfile.TemporaryDirectory() as tmp:
             info = experiment.run_processes(_point(controller, seconds),
                                             Path(tmp) / 'runs' / 'bag')
     finally:
-        if saved is None:
-            os.environ.pop('HAPTIC_EXECUTOR', None)
-        else:
-            os.environ['HAPTIC_EXECUTOR'] = saved
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
     samples = max(1, info['samples'])
     cpu = {n: c / samples * 1e6 for n, c in info['run_cpu_s'].items() if c is not None}
     return {'sim_s_per_wall_s': seconds / info['run_wall_s'],
             'us_per_sample': info['run_wall_s'] / samples * 1e6,
             'cpu_us_per_sample': sum(cpu.values()) if cpu else None,
             'cpu_us_per_sample_by_process': cpu,
-            'executor': executor or 'events',
+            'env': dict(env or {}),
             'missed_commands': info['missed_commands']}
 
 
@@ -495,7 +589,7 @@ def main() -> int:
     ap.add_argument('--rates', default='1000,2000', help='workstation sample rates [Hz]')
     ap.add_argument('--realtime-priority', type=int, default=80,
                     help='the workstation runs again with this SCHED_FIFO priority (0: not)')
-    ap.add_argument('--process-rates', default='250,500,1000',
+    ap.add_argument('--process-rates', default='100,250,500,1000',
                     help='sample rates of the one-process-per-node realtime search [Hz]')
     ap.add_argument('--process-seconds', type=float, default=3.0,
                     help='wall s per rate of the one-process-per-node realtime search')
@@ -546,15 +640,20 @@ def main() -> int:
             f'{c["ratio_graph_to_intra_floor_plus_cores"]:.2f}; in-process / DDS only '
             f'{c["speedup_intra_over_dds"]:.2f}x')
         if not args.skip_processes:
-            runs = [('processes', None)]
-            if controller == 'impedance':  # before/after of the nodes' executor, same run
-                runs.insert(0, ('processes_single_executor', 'single'))
-            for key, executor in runs:
-                c[key] = bench_processes(controller, min(args.seconds, 1.0), executor)
-                row(f'{controller}: one process per node, lockstep, {c[key]["executor"]} '
-                    'executor', c[key]['us_per_sample'],
-                    f'cpu {c[key]["cpu_us_per_sample"]:.0f} us (all processes)'
-                    if c[key]['cpu_us_per_sample'] else '')
+            if controller == 'impedance':
+                r = res['process_floor'] = bench_process_floor(min(n, 2000))
+                if 'error' in r:
+                    row('floor: ring of processes', None, r['error'])
+                else:
+                    row(f'floor: ring of {r["processes"]} processes, per hop', r['us_per_hop'],
+                        f'cpu {r["cpu_us_per_hop"]:.0f} us (all processes); round trip '
+                        f'{r["us_per_round_trip"]:.0f} us')
+            cases = PROCESS_CASES if controller == 'impedance' else PROCESS_CASES[-1:]
+            for key, label, env in cases:
+                c[key] = bench_processes(controller, min(args.seconds, 1.0), env)
+                cpu = c[key]['cpu_us_per_sample']
+                row(f'{controller}: one process per node, {label}', c[key]['us_per_sample'],
+                    f'cpu {cpu:.0f} us (all processes)' if cpu else '')
     if not args.skip_processes and not args.skip_realtime:
         res['processes_realtime'] = {}
         for rate in [float(r) for r in args.process_rates.split(',')]:
