@@ -22,7 +22,8 @@ Both controllers: impedance (open loop on M-B-K) and admittance (VE object drive
 
     python bench/bench_speed.py [--seconds 3] [--realtime-seconds 10] [--skip-processes]
                                 [--skip-realtime] [--process-rates 100,250,500,1000]
-                                [--process-seconds 3] [--out bench/results.json]
+                                [--process-seconds 3] [--process-samples 1000]
+                                [--out bench/results.json]
 """
 
 from __future__ import annotations
@@ -593,6 +594,9 @@ def main() -> int:
                     help='sample rates of the one-process-per-node realtime search [Hz]')
     ap.add_argument('--process-seconds', type=float, default=3.0,
                     help='wall s per rate of the one-process-per-node realtime search')
+    ap.add_argument('--process-samples', type=int, default=1000,
+                    help='at least this many samples per rate of that search (longer runs at '
+                         'low rates, so that 1 %% of misses is 10 samples)')
     ap.add_argument('--out', default=str(ROOT / 'bench' / 'results.json'))
     args = ap.parse_args()
     n = int(args.seconds * 1000)
@@ -645,9 +649,9 @@ def main() -> int:
                 if 'error' in r:
                     row('floor: ring of processes', None, r['error'])
                 else:
-                    row(f'floor: ring of {r["processes"]} processes, per hop', r['us_per_hop'],
-                        f'cpu {r["cpu_us_per_hop"]:.0f} us (all processes); round trip '
-                        f'{r["us_per_round_trip"]:.0f} us')
+                    row(f'floor: ring of {r["processes"]} processes', None,
+                        f'{r["us_per_hop"]:.0f} us per hop, cpu {r["cpu_us_per_hop"]:.0f} us '
+                        f'(all processes); round trip {r["us_per_round_trip"]:.0f} us')
             cases = PROCESS_CASES if controller == 'impedance' else PROCESS_CASES[-1:]
             for key, label, env in cases:
                 c[key] = bench_processes(controller, min(args.seconds, 1.0), env)
@@ -657,8 +661,9 @@ def main() -> int:
     if not args.skip_processes and not args.skip_realtime:
         res['processes_realtime'] = {}
         for rate in [float(r) for r in args.process_rates.split(',')]:
+            seconds = max(args.process_seconds, args.process_samples / rate)
             r = res['processes_realtime'][f'{rate:.0f}Hz'] = bench_processes_realtime(
-                rate, args.process_seconds)
+                rate, seconds)
             if 'error' in r:
                 row(f'processes realtime {rate:.0f} Hz', None, r['error'])
                 continue
