@@ -7,8 +7,8 @@ sample itself: every loop node already subscribes to ``joint_states``, whose sta
 time t_k (the device's clock), so :func:`attach_stamp_clock` sets the node's ROS clock to that
 stamp right before the node's own ``joint_states`` callback runs, and removes the node's
 ``/clock`` subscription. Per sample that saves one ``/clock`` delivery to each loop node (a wake-up
-of its process and of its DDS threads, about 17 % of the graph's time as processes on the
-development machine, docs/speed.md).
+of its process and of its DDS threads): 0.25 to 0.8 ms of the graph's 5.6 to 6.1 ms of CPU per
+sample as processes on the development machine (docs/speed.md).
 
 What a node reads is the time of the newest sample it received, the same as over ``/clock``
 when its computation for sample k runs (every loop node computes only once the sample's
