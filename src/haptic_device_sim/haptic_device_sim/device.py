@@ -12,6 +12,15 @@ Usage::
     s = sim.reset()                       # the sample at t0
     for _ in range(1000):
         s = sim.update(tau_cmd, 1e-3)     # next sample; s.position, s.volts, s.tool_position, ...
+
+What the integration can take at a sample period (:meth:`DeviceSimulator.check_step`): the
+viscous friction enters the RK4 stages, which are stable for ``h rho(M^-1 B) <= 2.785`` on every
+configuration (``h`` the substep); the hand's force is evaluated at the start of a substep and
+held over it, which on the tool's mass ``m`` (the arm's smallest Cartesian inertia plus the
+hand's) is the map ``x' = (1 - a/2) x + h (1 - c/2) v, v' = -(a/h) x + (1 - c) v`` with
+``a = k_h h^2 / m`` and ``c = b_h h / m``, stable (Jury) for ``a / 2 <= c < 2``, i.e.
+``k_h h / 2 <= b_h < 2 m / h``. A state that diverges anyway (a sequence of changes, a value
+set past the checks) restarts at rest at the initial configuration (``restarts``).
 """
 
 from __future__ import annotations
@@ -50,6 +59,17 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 # Largest extra operator force accepted [N]: far above what a hand exerts on a handle (and above
 # the force sensor's range), far below what would overflow the integration.
 MAX_OPERATOR_FORCE_N = 1000.0
+# Classical RK4 is stable on the negative real axis for h |lambda| <= 2.78529 (the real root
+# of |R(z)| = 1 for its stability function R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24),
+# rounded down.
+RK4_REAL_STABILITY = 2.7852
+# Joint speed beyond which the integration is taken to have diverged [rad/s]: the motors at their
+# peak torque against the default viscous friction end below 2000 rad/s (88.2 / 0.05 and
+# 9.8 / 0.005); a simulated arm far beyond that has left the physics, and its next sample would
+# leave the finite numbers.
+MAX_JOINT_SPEED = 1e4
+# Elbow angles over which the smallest inertias of the arm are taken (M depends on q2 only).
+_ELBOW_GRID = np.linspace(-math.pi, math.pi, 721)
 
 
 @dataclass
@@ -189,6 +209,9 @@ class DeviceSimulator:
         self.config = dataclasses.replace(config) if config is not None else DeviceConfig()
         c = self.config
         self.arm = ArmModel(c.urdf_path or None)
+        self._inertia_grid()  # before any payload
+        self.max_joint_speed = MAX_JOINT_SPEED
+        self.restarts = 0
         limits = c.torque_limits if len(c.torque_limits) else self.arm.torque_limits
         self.motor = MotorModel(limits, c.dac_bits, c.motor_bandwidth_hz)
         self.friction = JointFriction(c.viscous_friction, c.coulomb_friction)
@@ -269,6 +292,72 @@ class DeviceSimulator:
             )
         return new, friction, probe, hand, profile
 
+    def _inertia_grid(self) -> None:
+        """M^-1 over the elbow angles and the arm's smallest Cartesian inertia (no payload)."""
+        model, data, tool = self.arm.model, self.arm.model.createData(), self.arm.tool_id
+        minv, cart = [], []
+        for q2 in _ELBOW_GRID:
+            q = np.array((0.0, q2))
+            m_inv = pin.computeMinverse(model, data, q)
+            m_inv = np.triu(m_inv) + np.triu(m_inv, 1).T
+            jac = pin.computeFrameJacobian(model, data, q, tool, _LWA)[:2]
+            minv.append(m_inv)
+            # smallest eigenvalue of Lambda = (J M^-1 J^T)^-1
+            cart.append(1.0 / np.linalg.eigvalsh(jac @ m_inv @ jac.T)[-1])
+        self._minv_grid = np.array(minv)
+        self.min_cartesian_mass = float(min(cart))
+
+    def _viscous_rate(self, viscous) -> float:
+        """Largest eigenvalue of M^-1 B over the elbow angles [1/s] (real, >= 0)."""
+        a = self._minv_grid * np.asarray(viscous, dtype=float)[None, None, :]
+        tr = a[:, 0, 0] + a[:, 1, 1]
+        det = a[:, 0, 0] * a[:, 1, 1] - a[:, 0, 1] * a[:, 1, 0]
+        return float(np.max(0.5 * tr + np.sqrt(np.maximum(0.25 * tr * tr - det, 0.0))))
+
+    def max_viscous_friction(self, dt: float, substeps: int | None = None) -> float:
+        """Largest viscous friction of both joints the RK4 stages take at ``dt`` [Nm s/rad]."""
+        n = int(self.config.substeps if substeps is None else substeps)
+        return RK4_REAL_STABILITY / ((dt / n) * self._viscous_rate((1.0, 1.0)))
+
+    def check_step(self, dt: float, **changes) -> None:
+        """Raise DeviceSimError when the integration cannot take the parameters at ``dt``.
+
+        ``changes`` (DeviceConfig fields) are checked with the current values of the others;
+        nothing is applied. The bounds are those of the module docstring; the message says what
+        is allowed.
+        """
+        new = dataclasses.replace(self.config, **changes)
+        n = int(new.substeps)
+        h = dt / n
+        rate = 1.0 / dt
+        b = np.asarray(new.viscous_friction, dtype=float)
+        rho = self._viscous_rate(b)
+        if rho * h > RK4_REAL_STABILITY:
+            allowed = b * (RK4_REAL_STABILITY / (rho * h))
+            need = math.ceil(rho * dt / RK4_REAL_STABILITY)
+            raise DeviceSimError(
+                f'friction.viscous = {b.tolist()} Nm s/rad is beyond what the integration takes '
+                f'at {rate:g} Hz with {n} substeps (RK4: h rho(M^-1 B) <= {RK4_REAL_STABILITY}): '
+                f'at most {[float(f"{v:.4g}") for v in allowed]} in that ratio, or substeps '
+                f'>= {need}')
+        if not new.grip:
+            return
+        m = self.min_cartesian_mass + float(new.m_h)
+        b_max = 2.0 * m / h
+        if not new.b_h < b_max:
+            raise DeviceSimError(
+                f'operator.b_h = {new.b_h:g} N s/m is beyond what the integration takes at '
+                f'{rate:g} Hz with {n} substeps (the hand\'s force is held over a substep h: '
+                f'b_h < 2 m / h, m = {m:.3g} kg the arm\'s smallest Cartesian inertia plus '
+                f'm_h): below {b_max:.4g} N s/m, or more substeps')
+        k_max = 2.0 * float(new.b_h) / h
+        if new.k_h > k_max:
+            raise DeviceSimError(
+                f'operator.k_h = {new.k_h:g} N/m with operator.b_h = {new.b_h:g} N s/m is beyond '
+                f'what the integration takes at {rate:g} Hz with {n} substeps (the hand\'s force '
+                f'is held over a substep h: k_h <= 2 b_h / h): at most {k_max:.6g} N/m, or more '
+                f'damping (b_h >= k_h h / 2 = {new.k_h * h / 2:.4g} N s/m) or more substeps')
+
     def _resize_delay(self, steps: int) -> None:
         old = list(self._queue)
         self._queue = collections.deque(maxlen=steps + 1)
@@ -293,6 +382,16 @@ class DeviceSimulator:
         self._k = 0
         self._last = self._measure(1.0, -1)
         return self._last
+
+    def _restart(self, t: float | None, dt: float) -> None:
+        """The integration diverged: on at rest at the initial configuration, counted."""
+        self.restarts += 1
+        c = self.config
+        plant = self.plant
+        t_end = t if t is not None else self._last.time + dt
+        plant.reset(c.initial_position, (0.0, 0.0), t_end)
+        self.joints.reset()
+        self.hand.reset(self.arm.forward_kinematics(plant.q), t_end)
 
     @property
     def sample(self) -> DeviceSample:
@@ -334,7 +433,13 @@ class DeviceSimulator:
             self._queue.append((np.asarray(tau_cmd, dtype=float), origin))
         tau, k_cmd = self._queue[0]
         hand = self.hand
-        self.plant.update(tau, dt, hand.force if hand.acts else None)
+        plant = self.plant
+        with np.errstate(over='ignore', invalid='ignore'):
+            plant.update(tau, dt, hand.force if hand.acts else None)
+        if not (np.isfinite(plant.q).all() and np.isfinite(plant.a).all()
+                and np.isfinite(plant.motor.torque).all()
+                and np.all(np.abs(plant.v) <= self.max_joint_speed)):
+            self._restart(plant.time if math.isfinite(plant.time) else None, dt)
         self._k = k + 1
         self._last = self._measure(dt, k - k_cmd if k_cmd >= 0 else -1)
         return self._last

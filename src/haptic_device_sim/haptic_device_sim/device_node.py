@@ -93,6 +93,7 @@ class DeviceNode(LockstepHold, Node):
         self._check_arm(config)
         try:
             self.sim = DeviceSimulator(config)
+            self.sim.check_step(1.0 / float(self.params['sample_rate']))
         except DeviceSimError as err:
             raise DeviceSimError(f'{NODE_NAME}: bad parameters: {err}') from err
         self.clock_mode = self.params['clock_mode']
@@ -171,7 +172,9 @@ class DeviceNode(LockstepHold, Node):
         applied = self.params.values
         names = [n for n in FIELDS if not DEVICE[n].read_only
                  and (n in changes or values[n] != applied[n])]
-        sim.check_params(**self._fields(values, names))
+        fields = self._fields(values, names)
+        sim.check_params(**fields)
+        sim.check_step(1.0 / float(values['sample_rate']), **fields)  # what RK4 can take
 
     def _on_set(self, changes: dict) -> None:
         """Accepted changes go to the simulator at once: it holds them until its next step.
@@ -319,7 +322,13 @@ class DeviceNode(LockstepHold, Node):
     def _step(self, tau: np.ndarray | None, command_sample: int | None = None,
               publish: bool = True) -> None:
         # Sample k of the node is sample k - 1 of the simulator (whose reset() is sample 0).
+        restarts = self.sim.restarts
         s = self.sim.update(tau, self._period_ns * 1e-9, command_sample)
+        if self.sim.restarts != restarts:
+            self.get_logger().error(
+                f'sample {self.k + 1}: the simulated arm diverged (restarts: '
+                f'{self.sim.restarts}); it restarts at rest at its initial position',
+                throttle_duration_sec=5.0)
         self.k += 1
         self.stamp_ns += self._period_ns
         self._age = s.applied_command_age

@@ -88,3 +88,94 @@ def test_set_params_validates_and_keeps_old_values():
     assert sim.arm.tool_payload == 2.0
     sim.set_params(grip=False)
     assert sim.arm.tool_payload == 0.0
+
+
+# --- what the integration can take (docs/faults.md, gap 12) ------------------------------------
+def _runs_finite(sim, n, tau=(0.1, 0.01)):
+    for _ in range(n):
+        s = sim.update(np.array(tau), DT)
+        if not (np.isfinite(sim.plant.v).all() and np.abs(sim.plant.v).max() < 1e3):
+            return False
+    return np.isfinite(s.volts).all()
+
+
+def test_rk4_real_axis_stability_limit():
+    # Classical RK4's stability function R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24 (the Taylor
+    # polynomial of exp(z) to order 4): |R(-x)| <= 1 on the real axis up to x = 2.78529.
+    from haptic_device_sim.device import RK4_REAL_STABILITY
+
+    def r(z):
+        return 1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24
+    assert abs(r(-RK4_REAL_STABILITY)) <= 1.0 + 1e-12
+    assert abs(r(-RK4_REAL_STABILITY - 2e-4)) > 1.0
+    assert RK4_REAL_STABILITY == pytest.approx(2.78529, abs=1e-4)
+
+
+def test_viscous_friction_beyond_the_rk4_limit_is_refused_with_what_is_allowed():
+    sim = DeviceSimulator(DeviceConfig(noise_std_v=0.0, initial_velocity=(0.1, -0.2)))
+    sim.check_step(DT)  # the defaults
+    with pytest.raises(DeviceSimError, match=r'friction.viscous.*substeps') as err:
+        sim.check_step(DT, viscous_friction=(8.5e14, 8.5e14))  # the fuzzing's value
+    assert 'at most' in str(err.value)
+    # The bound is the step's: more substeps take the value the message names.
+    sim.check_step(DT, viscous_friction=(0.05, 60.0), substeps=3)
+    with pytest.raises(DeviceSimError, match='friction.viscous'):
+        sim.check_step(DT, viscous_friction=(0.05, 60.0))
+    with pytest.raises(DeviceSimError, match='friction.viscous'):
+        sim.check_step(DT / 0.02, viscous_friction=(0.05, 1.0))  # 50 Hz
+    # The bound is conservative (the smallest inertia over every elbow angle, no payload): on
+    # the edge the arm stays finite, and 4 times beyond it the integration diverges.
+    b = sim.max_viscous_friction(DT)
+    assert 20.0 < b < 40.0  # joint2: h b / I_min <= 2.785 with I_min about 0.011 kg m^2
+    edge = DeviceSimulator(DeviceConfig(noise_std_v=0.0, initial_velocity=(0.1, -0.2),
+                                        viscous_friction=(b, b), coulomb_friction=(0.0, 0.0)))
+    assert _runs_finite(edge, 500)
+    beyond = DeviceSimulator(DeviceConfig(noise_std_v=0.0, initial_velocity=(0.1, -0.2),
+                                          viscous_friction=(0.05, 4 * b),
+                                          coulomb_friction=(0.0, 0.0)))
+    beyond.max_joint_speed = np.inf  # the divergence itself, without the restart
+    assert not _runs_finite(beyond, 500)
+
+
+def test_a_hand_the_held_force_cannot_integrate_is_refused():
+    # The hand's force is held over a substep h: on the tool's mass m that is stable for
+    # k_h h / 2 <= b_h < 2 m / h (module docstring); the fuzzing's k_h = 1e6 with b_h = 10.
+    sim = DeviceSimulator(DeviceConfig(noise_std_v=0.0))
+    with pytest.raises(DeviceSimError, match=r'operator.k_h.*at most 20000 N/m'):
+        sim.check_step(DT, k_h=1e6)
+    with pytest.raises(DeviceSimError, match='operator.b_h'):
+        sim.check_step(DT, b_h=9000.0, k_h=300.0)
+    sim.check_step(DT, k_h=1e6, b_h=600.0)
+    sim.check_step(DT, k_h=1e6, grip=False)  # a released hand is no coupling
+    sim.check_step(DT, k_h=0.0, b_h=0.0)
+
+    def run(**kw):
+        s = DeviceSimulator(DeviceConfig(noise_std_v=0.0, initial_position=(0.3, 1.2),
+                                         initial_velocity=(0.1, -0.2), **kw))
+        s.max_joint_speed = np.inf
+        return _runs_finite(s, 2000)
+    assert not run(k_h=1e6, b_h=10.0)  # refused above: it diverges
+    assert run(k_h=1e6, b_h=600.0)  # accepted: it does not
+    assert not run(k_h=1e4, b_h=9000.0)
+
+
+def test_a_diverging_state_restarts_at_rest_at_the_start_instead_of_producing_nan():
+    # What the fuzzing met (gap 12): an integration that left the finite numbers ended the node
+    # in the A/D conversion (ValueError: cannot convert float NaN to integer). A value the
+    # checks refuse is forced here, past check_step, as a sequence of changes could leave it.
+    config = DeviceConfig(noise_std_v=0.0, initial_velocity=(0.1, -0.2))
+    sim = DeviceSimulator(config)
+    for _ in range(5):
+        sim.update(np.array((0.1, 0.01)), DT)
+    sim.set_params(viscous_friction=(8.5e14, 8.5e14))
+    restarted = sim.update(np.array((0.1, 0.01)), DT)
+    assert sim.restarts == 1
+    samples = [restarted] + [sim.update(np.array((0.1, 0.01)), DT) for _ in range(3)]
+    for s in samples:
+        for name in ('position', 'velocity', 'effort', 'volts', 'true_acceleration',
+                     'tool_position', 'interaction_force'):
+            assert np.isfinite(getattr(s, name)).all(), name
+    np.testing.assert_allclose(restarted.true_position, config.initial_position, atol=1e-12)
+    np.testing.assert_array_equal(restarted.true_velocity, [0.0, 0.0])
+    np.testing.assert_array_equal(restarted.effort, [0.0, 0.0])
+    assert restarted.time == pytest.approx(6 * DT)  # the clock goes on

@@ -375,3 +375,53 @@ def test_the_device_node_is_a_lockstep_device(ctx):
             assert graph.device is device
     finally:
         device.destroy_node()
+
+
+def test_a_sequence_of_changes_never_ends_the_node_in_its_sample_callback(ctx):
+    # docs/faults.md, gap 12: the node fuzzing met a state that had become non-finite through
+    # earlier accepted changes (then the A/D conversion raised in the sample callback, which ends
+    # the node); the shrunk case's last change, command_delay_steps = 12, was innocent. The
+    # change that drove it, a viscous friction of 8.5e14 Nm s/rad, is refused with what the
+    # integration takes; a hand too stiff for its damping too; a lower rate with either as well.
+    device = DeviceNode(context=ctx, parameter_overrides=params(initial_velocity=[0.1, -0.2]))
+    try:
+        device.start()
+
+        def sample():
+            cmd = JointState(name=['joint1', 'joint2'], effort=[0.1, 0.01])
+            cmd.header.stamp.sec, cmd.header.stamp.nanosec = divmod(device.stamp_ns, 10**9)
+            k = device.k
+            device._on_command(cmd)
+            assert device.k == k + 1
+            s = device.sim.sample
+            assert np.isfinite(s.position).all() and np.isfinite(s.volts).all()
+
+        def change(name, value):
+            result = device.set_parameters([Parameter(name, value=value)])[0]
+            sample()
+            return result
+
+        sample()
+        refused = change('friction.viscous', [8.5e14, 8.5e14])
+        assert not refused.successful and 'substeps' in refused.reason
+        assert 'at most' in refused.reason
+        assert device.sim.config.viscous_friction == (0.05, 0.005)
+        refused = change('operator.k_h', 1e6)
+        assert not refused.successful and 'operator.k_h' in refused.reason
+        assert change('friction.viscous', [0.05, 25.0]).successful
+        refused = change('sample_rate', 50.0)
+        assert not refused.successful and 'friction.viscous' in refused.reason
+        assert change('substeps', 30).successful and change('sample_rate', 50.0).successful
+        assert change('command_delay_steps', 12).successful
+        # A divergence anyway (a value forced past the checks) restarts the arm, counted.
+        device.sim.set_params(viscous_friction=(8.5e14, 8.5e14))
+        sample()
+        sample()
+        assert device.sim.restarts >= 1
+    finally:
+        device.destroy_node()
+
+
+def test_parameters_the_integration_cannot_take_fail_at_start(ctx):
+    with pytest.raises(DeviceSimError, match='operator.b_h'):
+        DeviceNode(context=ctx, parameter_overrides=params(operator__b_h=9000.0))
