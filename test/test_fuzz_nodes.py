@@ -376,9 +376,15 @@ class _Now:
     now_ns = 0
 
 
+# Stamps "anywhere" end at 2^60 ns (36 years): builtin_interfaces/Time's sec is an int32 (up to
+# 2^31 s, 68 years). The Python message holds a larger one, but its CDR (what DDS, and the raw
+# subscriptions of haptic_common.intra, deliver) wraps it, so the node saw another stamp than
+# the case meant (a later valid sample, beyond 2^31 s, wrapped to one older than a stamp fed
+# before: dropped, no output). The margin keeps every later valid sample below 2^31 s.
+FAR_STAMP_NS = 2**60
 # stamps around the current sample (old, duplicated, ahead), anywhere, and the node's own time
 STAMPS = st.one_of(st.integers(-3, 3).map(lambda i: (_Now.k + i) * MS),
-                   st.integers(0, 2**62), st.just(0).map(lambda _: _Now.now_ns))
+                   st.integers(0, FAR_STAMP_NS), st.just(0).map(lambda _: _Now.now_ns))
 _MESSAGES: dict[type, st.SearchStrategy] = {}
 
 

@@ -74,6 +74,14 @@ TERM_NAMES = ('proportional', 'integral', 'derivative', 'feedforward', 'force_ga
 # Smallest singular value of J below which the damped inverse is used [m], and its damping [m].
 DEFAULT_SIGMA_MIN = 0.02
 DEFAULT_DAMPING = 0.02
+# Smallest virtual inertia accepted [kg]: a milligram, far below any admittance a hand can feel
+# (Keemink et al. 2018 go down to 0.05 kg), far above the 1e-300 kg whose T / m_v = 1e297 s/kg
+# sent the velocity reference beyond the floating-point range (docs/faults.md, gap 13).
+MIN_VIRTUAL_MASS = 1e-6
+# Largest b_v T / m_v and k_v T^2 / m_v accepted: far beyond any physical virtual dynamics
+# (a time constant of 1e-30 samples), within what the exact discretisation computes (expm of
+# the sampled system matrix overflows from about 1e40).
+MAX_DISCRETE_RATIO = 1e30
 
 
 class AdmittanceError(HapticControllerError):
@@ -139,10 +147,24 @@ class AdmittanceParams:
         m_v = _axis_array(self.m_v, n_axes, 'm_v')
         if np.any(m_v <= 0.0):
             raise AdmittanceError(f'm_v must be > 0 kg on every axis, got {m_v.tolist()}')
+        if np.any(m_v < MIN_VIRTUAL_MASS):
+            raise AdmittanceError(f'm_v must be >= {MIN_VIRTUAL_MASS:g} kg on every axis, got '
+                                  f'{m_v.tolist()}')
         for name in ('b_v', 'k_v', 'mu_ff', 'beta_ff', 'mu_c'):
             a = _axis_array(getattr(self, name), n_axes, name)
             if np.any(a < 0.0):
                 raise AdmittanceError(f'{name} must be >= 0 on every axis, got {a.tolist()}')
+        if sample_rate is not None:
+            t = 1.0 / float(sample_rate)
+            for name, power in (('b_v', 1), ('k_v', 2)):
+                ratio = _axis_array(getattr(self, name), n_axes, name) * t**power / m_v
+                if np.any(ratio > MAX_DISCRETE_RATIO):
+                    most = [float(f'{v:.3g}') for v in MAX_DISCRETE_RATIO * m_v / t**power]
+                    raise AdmittanceError(
+                        f'{name} = {_axis_array(getattr(self, name), n_axes, name).tolist()} '
+                        f'with m_v = {m_v.tolist()} at {float(sample_rate):g} Hz is beyond what '
+                        f'the exact discretisation computes: {name} T^{power} / m_v at most '
+                        f'{MAX_DISCRETE_RATIO:g}, i.e. {name} <= {most}')
         for name in ('k_p', 'k_i', 'k_d', 'tau_d', 'G_f', 'tau_c', 'k_a'):
             v = float(getattr(self, name))
             if not np.isfinite(v) or v < 0.0:
@@ -491,6 +513,7 @@ class AdmittanceController:
         self.tau_i = np.zeros(2)
         self.x_rest: np.ndarray | None = None
         self.started = False
+        self.restarts = 0
 
     def reset(self) -> None:
         """Forget the state: the next update starts at rest at the tool's position."""
@@ -534,6 +557,11 @@ class AdmittanceController:
     ) -> ControllerOutput:
         """One sample of the law.
 
+        A sample whose output or state leaves the finite numbers (a state driven far by earlier
+        parameters and inputs, whose products with the gains overflow: inf - inf is NaN, and a
+        clip keeps NaN) restarts the law at rest at the tool, counted in ``restarts``, and is
+        computed again from there.
+
         Args:
             q: joint angles [rad].
             dq: measured joint velocities [rad/s].
@@ -541,7 +569,40 @@ class AdmittanceController:
             dt: sample period [s].
             external: virtual object position [m] and velocity [m/s] in base_link from the
                 virtual environment, used instead of this controller's virtual dynamics.
+
+        Raises:
+            AdmittanceError: for an invalid input, and when even the sample from rest is not
+                finite (an input far beyond the floats' range for the gains); the law is then
+                at rest.
         """
+        with np.errstate(over='ignore', invalid='ignore'):
+            out = self._update(q, dq, f_hand, dt, external)
+            if self._finite(out):
+                return out
+            self.restarts += 1
+            self.reset()
+            out = self._update(q, dq, f_hand, dt, external)
+            if self._finite(out):
+                return out
+        self.reset()
+        raise AdmittanceError(
+            'the law is not finite for this sample even from rest (input '
+            f'f_hand = {np.asarray(f_hand).tolist()} N, external = {external}): no torque')
+
+    def _finite(self, out: ControllerOutput) -> bool:
+        ref = self.reference
+        return bool(all(np.isfinite(a).all() for a in (
+            out.torque_computed, out.terms, out.v_ref, out.v, out.x_v, out.f_m,
+            out.force_command, out.dq_d, self.tau_i, ref.virtual.x, ref.virtual.v)))
+
+    def _update(
+        self,
+        q: np.ndarray,
+        dq: np.ndarray,
+        f_hand: np.ndarray,
+        dt: float,
+        external: tuple[np.ndarray, np.ndarray] | None,
+    ) -> ControllerOutput:
         if not dt > 0.0:
             raise AdmittanceError(f'dt must be > 0 s, got {dt}')
         q = np.asarray(q, dtype=float)

@@ -268,13 +268,21 @@ class AdmittanceNode(Node):
             if VE_STATE in msgs:
                 ve = msgs[VE_STATE]
                 external = (np.array([ve.position.x, ve.position.y]), _vec2(ve.velocity))
+            restarts = self.core.restarts
             out = self.core.update(q, dq, f_hand, 1.0 / self.values['sample_rate'], external)
         except (AdmittanceError, ValueError, IndexError) as exc:
             self.get_logger().error(f'sample {stamp_ns} ns: {exc}; zero torque sent')
             self._publish_torque(stamp_ns, np.zeros(2))
             return
+        if self.core.restarts != restarts:
+            self._warn('restart', f'sample {stamp_ns} ns: the law left the finite numbers '
+                       f'(restarts: {self.core.restarts}); it restarts at rest at the tool')
         torque, passive = self.passivity.apply(msgs[JOINT_STATES], q, dq, out.torque,
                                                1.0 / self.values['sample_rate'])
+        if not np.isfinite(torque).all():  # never sent: the guard would refuse it anyway
+            self.get_logger().error(f'sample {stamp_ns} ns: torque {torque.tolist()} not '
+                                    'finite; zero torque sent')
+            torque = np.zeros(2)
         self._publish_torque(stamp_ns, torque)
         latency = time.perf_counter() - self._newest_arrival
         first = self._q is None

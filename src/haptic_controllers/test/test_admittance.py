@@ -125,3 +125,77 @@ def test_non_finite_inputs_are_refused():
     ctrl = AdmittanceController(AdmittanceParams())
     with pytest.raises(AdmittanceError, match='f_hand must be 2 finite values'):
         ctrl.update(Q, np.zeros(2), np.array([np.nan, 0.0]), DT)
+
+
+# --- a law that cannot leave the finite numbers (docs/faults.md, gap 13) -----------------------
+@pytest.mark.parametrize(
+    ('changes', 'message'),
+    [
+        # T / m_v = 1e297 s/kg: one sample of 1 N sends v_d to 1e297 m/s
+        ({'m_v': [1e-300, 2.0]}, r'm_v must be >= 1e-06 kg'),
+        ({'m_v': 5e-324}, r'm_v must be >= 1e-06 kg'),
+        # expm of the sampled system matrix overflows: Phi and Gamma are NaN
+        ({'b_v': [0.0, 1e300]}, r'b_v T\^1 / m_v at most 1e\+30, i.e. b_v <= \[2e\+33, 2e\+33\]'),
+        ({'k_v': 1e100}, r'k_v T\^2 / m_v at most 1e\+30, i.e. k_v <= \[2e\+36, 2e\+36\]'),
+    ],
+)
+def test_virtual_dynamics_the_floats_cannot_hold_are_refused(changes, message):
+    params = AdmittanceParams(**{'m_v': 2.0, **changes})
+    with pytest.raises(AdmittanceError, match=message):
+        params.validate(2, 1000.0)
+    # on the edge of what is allowed, the exact discretisation is finite
+    edge = AdmittanceParams(m_v=2.0, b_v=2e33, k_v=2e36)
+    edge.validate(2, 1000.0)
+    vd = VirtualDynamics(np.full(2, 2.0), np.full(2, 2e33), np.full(2, 2e36), DT)
+    assert np.isfinite(vd.phi).all() and np.isfinite(vd.gamma).all()
+    tiny = VirtualDynamics(np.full(2, 1e-6), np.zeros(2), np.zeros(2), DT)
+    assert np.isfinite(tiny.phi).all() and np.isfinite(tiny.gamma).all()
+
+
+def _law_sequence(ctrl, steps, restarts=None):
+    """(parameter changes, f_hand) per sample -> the outputs (the node fuzzing's sample)."""
+    dq = np.array([0.1, -0.2])
+    out = []
+    for changes, f_hand in steps:
+        if changes:
+            ctrl.set_params(AdmittanceParams(**{**ctrl.params.__dict__, **changes}))
+        out.append(ctrl.update(Q, dq, np.asarray(f_hand, float), DT))
+        if restarts is not None:
+            restarts.append(ctrl.restarts)
+    return out
+
+
+def test_a_state_driven_beyond_the_floats_restarts_at_rest_instead_of_nan():
+    # What the node fuzzing met (gap 13): accepted changes and inputs left the law's state far
+    # out (T / m_v times a large force), its products with the gains overflowed, and inf - inf
+    # is NaN, which the torque clip keeps: a NaN torque (there at the sample after G_f = 1.0).
+    # Here with values that are still accepted: m_v at its smallest with a reading of 1e300 N
+    # (v_d = 1e303 m/s, the torque clipped), then k_p = 1e300 (before: torque_computed -inf
+    # and force_command [nan, nan] on ~/state; later terms NaN).
+    ctrl = AdmittanceController(AdmittanceParams())
+    f, huge = [1.0, -0.5], [1e300, -1e300]
+    restarts = []
+    out = _law_sequence(ctrl, [({}, f), ({'m_v': [1e-6, 1e-6]}, huge), ({'m_v': [2.0, 2.0]}, f),
+                               ({'k_p': 1e300}, f), ({'G_f': 1.0}, f)], restarts)
+    for o in out:
+        for name in ('torque', 'torque_computed', 'terms', 'force_command', 'v_ref', 'x_v'):
+            assert np.isfinite(getattr(o, name)).all(), name
+    assert restarts == [0, 0, 0, 1, 1]
+    # The restarted sample is the law's first sample from rest at the tool: what a fresh
+    # controller with the same parameters gives for the same input.
+    fresh = AdmittanceController(AdmittanceParams(k_p=1e300))
+    first = fresh.update(Q, np.array([0.1, -0.2]), np.asarray(f, float), DT)
+    np.testing.assert_array_equal(out[3].torque_computed, first.torque_computed)
+    np.testing.assert_array_equal(out[3].x_v, first.x_v)
+
+
+def test_a_sample_not_finite_even_from_rest_is_an_error_and_the_law_rests():
+    # A reading of 1e300 N through a force gain of 1e300: no torque can be computed; the node
+    # then sends zero torque (AdmittanceError) and the law starts again at the next sample.
+    ctrl = AdmittanceController(AdmittanceParams(G_f=1e300, k_d=1e300))
+    _law_sequence(ctrl, [({}, [1.0, -0.5])])
+    with pytest.raises(AdmittanceError, match='not finite .* even from rest'):
+        _law_sequence(ctrl, [({}, [1e300, -1e300])])
+    assert not ctrl.started
+    out = _law_sequence(ctrl, [({}, [1.0, -0.5])])
+    assert np.isfinite(out[0].torque_computed).all()

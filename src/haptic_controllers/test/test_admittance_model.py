@@ -122,8 +122,9 @@ def test_pure_virtual_stiffness_gives_the_series_springs():
 
 
 def test_parameters_that_overflow_the_exact_model_are_refused_with_a_reason():
-    # b_v = 6.8e41 overflows the closed loop's coefficients to nan: a clear AdmittanceError,
-    # not "cannot convert NaN to integer ratio".
+    # b_v = 6.8e41 overflowed the closed loop's coefficients to nan ("cannot convert NaN to
+    # integer ratio"); it is now beyond what the law accepts (b_v T / m_v <= 1e30): a clear
+    # AdmittanceError saying what is allowed.
     params = AdmittanceParams(m_v=1.0, b_v=6.8e41, k_v=0.0)
-    with pytest.raises(AdmittanceError, match='overflow'):
+    with pytest.raises(AdmittanceError, match=r'b_v <= \[1e\+33\]'):
         is_discrete_stable(params, SingleDofPlant(m_r=1.0, m_ps=0.1, b_r=0.1), 0.001)

@@ -179,11 +179,11 @@ def test_discrete_instability_is_reported(harness):
     assert not conds['x.discrete_stable'] and not conds['y.discrete_stable']
 
 
-def test_damping_that_overflows_the_exact_model_is_accepted_not_raised(harness):
-    # Found by the node fuzz test: b_v = 6.8e41 is a finite number >= 0 that the loop accepts,
-    # but the closed loop's exact polynomial overflows while the conditions are evaluated; the
-    # set must neither raise nor stop the loop.
+def test_damping_that_overflows_the_exact_model_is_refused_not_raised(harness):
+    # Found by the node fuzz test: b_v = 6.8e41 overflowed the closed loop's exact polynomial
+    # while the conditions were evaluated; it is now refused with what is allowed (b_v T / m_v
+    # <= 1e30), without raising or stopping the loop.
     result = harness.node.set_parameters([Parameter('b_v', value=[0.0, 6.8e41])])[0]
-    assert result.successful, result.reason
+    assert not result.successful and 'b_v <= [2e+33, 2e+33]' in result.reason  # m_v = 2 kg
     torque, state = harness.step(1)
     assert np.all(np.isfinite(state.terms))
