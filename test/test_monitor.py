@@ -48,7 +48,7 @@ def test_monitor_on_a_running_graph():
         with LockstepGraph(nodes, context=ctx) as graph:
             graph.wait_for_matched(timeout=30.0)
             node = Node('haptic_monitor', context=ctx, start_parameter_services=False)
-            monitor = MonitorNode(node)
+            monitor = MonitorNode(node, graph.spin_for)
             graph.add(node)
             graph.run(300, timeout=60.0)
             view = monitor.view
@@ -91,10 +91,78 @@ def test_monitor_on_a_running_graph():
                 monitor.key(ch)
             assert 'does not answer' in view.message
 
-            # s on a running loop: the device's answer is shown.
+            # s on a running loop: the graph is ready, the device's answer is shown.
             monitor.key('s')
             assert _spin_until(graph, lambda: view.message.startswith('start'))
+            assert view.message == 'start refused: already started', view.message
             assert not monitor.key('q')
+
+
+def test_start_waits_for_every_node_to_answer_ready(monkeypatch):
+    # As haptic_ctl start: s asks every node's ~/ready first and starts only a ready graph;
+    # --no-wait-ready (wait_ready=False) starts at once.
+    from rclpy.executors import SingleThreadedExecutor
+
+    from haptic_common.readiness import add_ready_service
+    from haptic_device_sim.device_node import DeviceNode
+    from hil_bridge import monitor as monitor_module
+
+    monkeypatch.setattr(monitor_module, 'READY_TIMEOUT_S', 1.0)
+    with isolated_context() as ctx:
+        device = DeviceNode(context=ctx)
+        blocker = Node('rig_check', context=ctx)
+        waiting = ['the rig is not armed']
+        add_ready_service(blocker, extra=lambda expected: list(waiting))
+        node = Node('haptic_monitor', context=ctx, start_parameter_services=False)
+        executor = SingleThreadedExecutor(context=ctx)
+        for n in (device, blocker, node):
+            executor.add_node(n)
+
+        def spin_for(seconds):
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.02)
+
+        def spin_until(condition, timeout=10.0):
+            end = time.monotonic() + timeout
+            while time.monotonic() < end and not condition():
+                spin_for(0.05)
+            return condition()
+
+        try:
+            monitor = MonitorNode(node, spin_for)
+            view = monitor.view
+            assert spin_until(lambda: view.device == '/haptic_device')
+            assert spin_until(lambda: len([n for n, _ in node.get_service_names_and_types()
+                                           if n.endswith('/ready')]) == 2)
+            monitor.key('s')
+            assert view.message.startswith('start refused, graph not ready: '), view.message
+            assert '/rig_check: the rig is not armed' in view.message
+            spin_for(0.2)
+            assert not device.started
+            waiting.clear()  # ready now
+            view.message = ''
+            monitor.key('s')
+            assert spin_until(lambda: view.message.startswith('start'))
+            assert view.message == 'start: lockstep loop started at 1000 Hz', view.message
+            assert device.started
+            # The opt-out: a graph that is not ready is started anyway.
+            other = DeviceNode(context=ctx, namespace='/arm2')
+            executor.add_node(other)
+            waiting.append('the rig is not armed')
+            node2 = Node('haptic_monitor', namespace='/arm2', context=ctx,
+                         start_parameter_services=False)
+            executor.add_node(node2)
+            quick = MonitorNode(node2, spin_for, wait_ready=False)
+            quick.view.message = ''
+            assert spin_until(lambda: quick.view.device == '/arm2/haptic_device')
+            quick.key('s')
+            assert spin_until(lambda: quick.view.message.startswith('start'))
+            assert other.started
+        finally:
+            executor.shutdown()
+            for n in list(executor.get_nodes()):
+                n.destroy_node()
 
 
 def test_render_of_a_silent_graph_and_of_the_prompt():

@@ -10,7 +10,9 @@ controller); the rendered (VE) against the measured force and their difference.
 It only subscribes, best effort, to what the loop already publishes, so the loop does not wait
 for it and publishes nothing for it; it works with any graph of the workstation's nodes (one
 process, one process per node, ``udp_rig`` on a rig). Keys: ``s`` start the loop (``~/start`` of
-``haptic_device`` or ``udp_rig``), ``e`` e-stop (``torque_guard ~/enable false``), ``n`` enable
+``haptic_device`` or ``udp_rig``, once every node with ``~/ready`` answers ready, as
+``haptic_ctl start``: the view waits for it, at most ``READY_TIMEOUT_S``; ``--no-wait-ready``
+starts at once), ``e`` e-stop (``torque_guard ~/enable false``), ``n`` enable
 again, ``p`` set a parameter (``NODE NAME VALUE``, e.g. ``virtual_env K 300``), ``q`` quit. A
 refusal is shown with the node's reason.
 
@@ -46,6 +48,8 @@ VE_PARAMS = ('model', 'M', 'B', 'K')
 CONTROLLER_PARAMS = {'impedance_controller': ('variant', 'K_F'),
                      'admittance_controller': ('variant',)}
 COUNTERS = ('clip', 'nan', 'inf', 'names', 'length', 'stale', 'disabled', 'startup', 'shutdown')
+# Longest wait for the graph's readiness before a start [s] (haptic_common.readiness).
+READY_TIMEOUT_S = 10.0
 
 
 @dataclass
@@ -243,9 +247,12 @@ class MonitorNode:
 
     Args:
         node: an rclpy node to put the subscriptions and clients on (spun by the caller).
+        spin_once: ``spin_once(timeout_s)`` of the caller's executor, for the readiness wait
+            before a start (the wait spins the node while it asks the nodes' ``~/ready``).
+        wait_ready: wait for the graph's readiness before a start (False: start at once).
     """
 
-    def __init__(self, node):
+    def __init__(self, node, spin_once=None, wait_ready: bool = True):
         from geometry_msgs.msg import WrenchStamped
         from haptic_msgs.msg import ControllerState, GuardStatus, LoopTiming, VirtualEnvState
         from rcl_interfaces.msg import ParameterEvent
@@ -255,7 +262,10 @@ class MonitorNode:
         from hil_bridge import graph_client
 
         self._device_nodes = graph_client.DEVICE_NODES
+        self._ready_type = graph_client.READY_TYPE
         self.node = node
+        self._spin_once = spin_once
+        self.wait_ready = wait_ready
         self._namespace = node.get_namespace()
         self.view = LoopView()
         self._param_clients: dict = {}
@@ -357,9 +367,37 @@ class MonitorNode:
         if not self.view.device:
             self.view.message = 'no haptic_device or udp_rig node found: nothing to start'
             return
+        if self.wait_ready:
+            refused = self._wait_ready()
+            if refused:
+                self.view.message = f'start refused, graph not ready: {refused}'
+                return
         self._service(f'{self.view.device}/start', Trigger, Trigger.Request(),
                       lambda r: f'start: {r.message}' if r.success
                       else f'start refused: {r.message}')
+
+    def _wait_ready(self) -> str:
+        """Wait until every node of the namespace with ``~/ready`` answers ready ('' then).
+
+        Returns why not, otherwise (no such node, not ready within ``READY_TIMEOUT_S``).
+        """
+        from haptic_common.readiness import ReadinessError, wait_until_ready
+
+        namespace = self._namespace.rstrip('/')
+        names = sorted(owner for name, types in self.node.get_service_names_and_types()
+                       for owner, _, leaf in [name.rpartition('/')]
+                       if leaf == 'ready' and self._ready_type in types
+                       and owner.rpartition('/')[0] == namespace)
+        if not names:
+            return 'no node with a ~/ready service found (haptic_monitor --no-wait-ready ' \
+                   'starts without)'
+        if self._spin_once is None:
+            return 'no executor to wait with (MonitorNode(spin_once=...))'
+        try:
+            wait_until_ready(self.node, names, self._spin_once, READY_TIMEOUT_S)
+        except ReadinessError as exc:
+            return str(exc)
+        return ''
 
     def enable(self, on: bool) -> None:
         """``torque_guard/enable`` of the monitor's namespace: false is the e-stop."""
@@ -489,6 +527,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--width', type=int, default=160, help='columns of a --once frame')
     parser.add_argument('--namespace', default='/',
                         help='namespace of the graph to watch (default /)')
+    parser.add_argument('--no-wait-ready', action='store_true',
+                        help="s calls ~/start without asking the nodes' ~/ready first")
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -496,8 +536,9 @@ def main(argv: list[str] | None = None) -> int:
 
     rclpy.init()
     node = Node('haptic_monitor', namespace=args.namespace, start_parameter_services=False)
-    monitor = MonitorNode(node)
     executor = SingleThreadedExecutor()
+    monitor = MonitorNode(node, lambda t: executor.spin_once(timeout_sec=t),
+                          wait_ready=not args.no_wait_ready)
     executor.add_node(node)
     try:
         if args.once is not None:
