@@ -20,8 +20,9 @@ file every ``chunk_period_s`` (0.25 s), so a recorder killed with SIGKILL (no ``
 no MCAP summary) leaves every message but those of the last ``chunk_period_s`` and of the queue in
 complete chunks, which :func:`hil_bridge.workbench.bag_recovery.recover_bag` (``haptic_experiment
 recover BAG``) writes into a readable bag. A write that fails for lack of space (or any other
-``OSError``) stops the recording: :attr:`BagRecorder.failed` says why, every later message is
-dropped and counted, and the loop is not affected.
+``OSError``) stops the recording: :attr:`BagRecorder.failed` says what happened ("disk full",
+"file size limit reached", ...), the bag and the messages kept; every later message is dropped
+and counted, and the loop is not affected.
 
 Usage::
 
@@ -63,6 +64,10 @@ __all__ = [
     'parameter_event_cdr',
 ]
 
+# What a failed write says, by errno (the process fault suite's file limit, set with prlimit, is
+# EFBIG); any other OSError is "write failed".
+WRITE_FAILURES = {errno.ENOSPC: 'disk full', errno.EFBIG: 'file size limit reached',
+                  errno.EDQUOT: 'disk quota exceeded'}
 # rosbag2 metadata version written (Jazzy's rosbag2 reads 1..9).
 BAG_VERSION = 9
 # Period at which the writer thread empties the queue [s]. Polling (instead of a condition
@@ -297,6 +302,7 @@ class BagRecorder:
         self.failed: str = ''
         self.chunk_period_s = float(chunk_period_s)
         self.chunks_flushed = 0
+        self.kept = 0  # messages in the chunks flushed to the file
         self.closed = False
         self._pending_topics = dict(topics)
 
@@ -389,9 +395,15 @@ class BagRecorder:
         self._custom[str(key)] = str(value)
 
     def _fail(self, exc: OSError) -> None:
-        """Stop the recording after a failed write: drop (and count) what is queued."""
-        reason = 'disk full' if exc.errno == errno.ENOSPC else 'write failed'
-        self.failed = f'{reason}: {exc.strerror or exc} ({self.path})'
+        """Stop the recording after a failed write: drop (and count) what is queued.
+
+        :attr:`failed` says what happened (``WRITE_FAILURES``: a full disk, a file size limit,
+        a quota), the bag, and how many messages are kept: those in the chunks flushed to the
+        file so far, which ``haptic_experiment recover`` reads back (it may find a few more).
+        """
+        reason = WRITE_FAILURES.get(exc.errno, 'write failed')
+        self.failed = (f'{reason}: {exc.strerror or exc} ({self.path}); {self.kept} messages kept '
+                       f'in complete chunks (haptic_experiment recover {self.path})')
         self.write_error = f'{type(exc).__name__}: {exc}'
         while self._queue:
             topic, _, _ = self._queue.popleft()
@@ -407,6 +419,7 @@ class BagRecorder:
                 storage.close_chunk()
                 self.chunks_flushed += 1
             storage.bio.flush()
+            self.kept = sum(self.written.values())  # every closed chunk is in the file
 
     def _run(self) -> None:
         pop = self._queue.popleft
@@ -466,6 +479,7 @@ class BagRecorder:
             'total_dropped': sum(self.dropped.values()),
             'write_error': self.write_error,
             'failed': self.failed,
+            'kept': self.kept,
         }
 
     def close(self) -> dict:

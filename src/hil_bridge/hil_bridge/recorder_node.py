@@ -218,7 +218,7 @@ class RecorderNode(Node):
             self._failure_logged = True
             self.get_logger().error(
                 f'recording stopped, {self.bag.failed}; the loop goes on unrecorded (messages '
-                'counted as dropped); the chunks written so far: haptic_experiment recover BAG')
+                'counted as dropped)')
         dropped = self.bag.stats()['total_dropped']
         if dropped > self._last_dropped and not self.bag.failed:
             self.get_logger().warning(

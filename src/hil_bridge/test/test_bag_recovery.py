@@ -1,6 +1,7 @@
 """A recording survives its recorder: SIGKILL, then `haptic_experiment recover`; a full disk."""
 
 import errno
+import re
 import signal
 import subprocess
 import time
@@ -97,7 +98,9 @@ def test_full_disk_stops_the_recording_with_a_clear_error(tmp_path):
     deadline = time.monotonic() + 5.0
     while not rec.failed and time.monotonic() < deadline:
         time.sleep(0.01)
-    assert rec.failed.startswith('disk full') and str(bag) in rec.failed
+    assert rec.failed.startswith('disk full: No space left on device (') and str(bag) in rec.failed
+    kept = int(re.search(r'(\d+) messages kept', rec.failed).group(1))
+    assert kept >= 100 and f'haptic_experiment recover {bag}' in rec.failed
     assert not rec.put('/joint_states', 301 * MS, _cdr(store, 301))  # dropped, counted
     stats = rec.close()  # no exception: the loop never sees the disk
     assert stats['failed'] == rec.failed
@@ -107,9 +110,57 @@ def test_full_disk_stops_the_recording_with_a_clear_error(tmp_path):
     bio.write = real_write
     # what reached the file before the disk filled up is recoverable
     report = recover_bag(bag)
-    assert report.messages['/joint_states'] >= 100
+    assert report.messages['/joint_states'] >= kept >= 100
     got = load_bag(report.output).topics['/joint_states']['position'][:, 0].astype(int)
     np.testing.assert_array_equal(got, np.arange(1, got.size + 1))
+
+
+_LIMITED = '''
+import json, resource, sys, time
+import numpy as np
+from hil_bridge.recorder import BagRecorder, haptic_typestore
+store = haptic_typestore()
+js, header, time_ = (store.types[t] for t in ('sensor_msgs/msg/JointState', 'std_msgs/msg/Header',
+                                              'builtin_interfaces/msg/Time'))
+def cdr(k):
+    msg = js(header=header(stamp=time_(sec=k // 1000, nanosec=(k % 1000) * 1000000), frame_id=''),
+             name=['joint1', 'joint2'], position=np.array([float(k), 0.0]),
+             velocity=np.zeros(2), effort=np.zeros(2))
+    return bytes(store.serialize_cdr(msg, 'sensor_msgs/msg/JointState'))
+rec = BagRecorder(sys.argv[1], {'/joint_states': 'sensor_msgs/msg/JointState'}, store,
+                  chunk_period_s=0.02)
+rec.open()
+# what prlimit does to the recorder process in the process fault suite: a file cannot grow
+resource.setrlimit(resource.RLIMIT_FSIZE, (60_000, resource.RLIM_INFINITY))
+for k in range(1, 3001):
+    rec.put('/joint_states', k * 1000000, cdr(k))
+    time.sleep(0.0002)
+    if rec.failed:
+        break
+assert not rec.put('/joint_states', 3001 * 1000000, cdr(3001))  # dropped from now on
+rec.flush()
+print(json.dumps(rec.close()))
+'''
+
+
+def test_a_file_size_limit_stops_the_recording_with_what_happened(tmp_path):
+    # EFBIG (RLIMIT_FSIZE, as prlimit sets it in the process fault suite), in a process of its
+    # own: "file size limit reached", the bag, and the messages kept, not "write failed".
+    import json
+    import sys
+
+    bag = tmp_path / 'limited'
+    done = subprocess.run([sys.executable, '-c', _LIMITED, str(bag)], capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    stats = json.loads(done.stdout.splitlines()[-1])
+    failed = stats['failed']
+    assert failed.startswith(f'file size limit reached: File too large ({bag}); '), failed
+    kept = int(re.search(r'(\d+) messages kept', failed).group(1))
+    assert 0 < kept <= stats['total_written'] and stats['total_dropped'] > 0
+    assert stats['kept'] == kept
+    report = recover_bag(bag)
+    assert report.messages['/joint_states'] >= kept
 
 
 def test_recover_refuses_what_is_not_a_bag(tmp_path):
