@@ -10,6 +10,7 @@ link a silent target zeroes its D/A on its own.
 import json
 import signal
 
+import numpy as np
 import pytest
 
 from hil_bridge.workbench.faults_modes import (
@@ -29,6 +30,33 @@ def realtime(tmp_path_factory):
     return out, {r['fault']: r for r in res}
 
 
+def test_recovery_is_judged_once_the_loop_is_back_within_a_grace(monkeypatch):
+    # A loaded machine may stall in the last samples of the planned run: the run goes on until
+    # the same criterion holds over its newest samples, at most RECOVERY_GRACE_S.
+    from hil_bridge.workbench import faults_modes as fm
+
+    monkeypatch.setattr(fm, 'RECOVERY_GRACE_S', 0.3)
+    spun = []
+
+    class Graph:
+        def spin_for(self, seconds):
+            spun.append(seconds)
+
+    tau = {k: np.array([1.0, 0.5]) for k in range(1, 100)}
+    for k in range(71, 100):  # a stall: zero torque on the last 29 samples
+        tau[k] = np.zeros(2)
+    assert fm._recovered(tau, list(range(50, 100)), 1.0) == (pytest.approx(1 / 30), False)
+    assert fm._recovered(tau, list(range(50, 71)), 1.0) == (1.0, False)  # fewer than 30
+    assert fm._recovered(tau, list(range(40, 71)), 1.0) == (1.0, True)
+    assert fm._recovered(tau, list(range(40, 71)), 0.5) == (1.0, False)  # guard not passing
+    calls = iter([False, False, True])
+    extra = fm._spin_until_recovered(Graph(), 1.5, lambda: next(calls))
+    assert spun == [1.5, 0.05, 0.05] and extra < 0.3
+    spun.clear()
+    extra = fm._spin_until_recovered(Graph(), 1.5, lambda: False)  # never back: the whole grace
+    assert extra >= 0.3 and spun[0] == 1.5
+
+
 def test_realtime_report_written(realtime):
     out, res = realtime
     data = json.loads((out / 'metrics_realtime.json').read_text())
@@ -44,8 +72,10 @@ def test_realtime_report_written(realtime):
 def test_realtime_faults_safe_within_limits_and_recovered(realtime):
     _, res = realtime
     # "Recovered" asks for torque on 80 % of the last samples: on the wall clock that needs a
-    # machine that keeps up with the loop. When the runs without fault do not (a shared machine
-    # at a high load), only the safety properties and the torque coming back are required.
+    # machine that keeps up with the loop; each run goes on (RECOVERY_GRACE_S at most) until it
+    # does, so that a stall in the tail is not taken for a loop that did not recover. When even
+    # the runs without fault do not (a shared machine at a high load), only the safety
+    # properties and the torque coming back are required.
     keeps_up = res['baseline']['recovered'] and res['udp_baseline']['recovered']
     for name, r in res.items():
         assert r['within_limits'], name

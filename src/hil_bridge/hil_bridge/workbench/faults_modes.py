@@ -90,6 +90,11 @@ SAFE_TORQUE_NM = 1e-2
 # last statuses) that must carry torque (pass commands).
 RECOVERY_SAMPLES = 30
 RECOVERED_FRACTION = 0.8
+# Realtime: once the planned run is over, it goes on (at most this much wall time [s]) until the
+# loop has recovered by the same criterion over its last samples, so that a stall of a loaded
+# machine in the tail is not taken for a loop that did not recover (the run's extra wall time:
+# ``recovery_wait_s``). A loop that does not recover is judged after the whole grace.
+RECOVERY_GRACE_S = 5.0
 _KILL = {'kill_controller': 'controller', 'kill_virtual_env': 'virtual_env',
          'kill_force_sensor': 'force_sensor', 'kill_guard': 'torque_guard'}
 
@@ -120,17 +125,36 @@ def _judge(r: dict[str, Any], tau: dict[int, np.ndarray], limits: np.ndarray, k_
     after = [k for k in ks if k >= k_end]
     again = next((k for k in after if np.any(np.abs(tau[k]) > SAFE_TORQUE_NM)), None)
     r['samples_to_torque_again'] = None if again is None else int(again - k_end)
-    tail = after[-RECOVERY_SAMPLES:]
-    # Recovered: torque again on at least RECOVERED_FRACTION of the last samples, and the guard
-    # passing commands (intervention none or clip) on as many of its last statuses. A fraction,
-    # not every sample: on the wall clock a stall of the machine may zero a few of them.
-    with_torque = [np.any(np.abs(tau[k]) > SAFE_TORQUE_NM) for k in tail]
-    r['tail_with_torque'] = float(np.mean(with_torque)) if tail else 0.0
-    r['recovered'] = bool(tail and r['tail_with_torque'] >= RECOVERED_FRACTION
-                          and r.get('guard_tail_passing', 0.0) >= RECOVERED_FRACTION)
+    r['tail_with_torque'], r['recovered'] = _recovered(tau, after,
+                                                       r.get('guard_tail_passing', 0.0))
     steps = [np.abs(tau[b] - tau[a]) for a, b in zip(after, after[1:], strict=False)]
     r['max_step_after'] = np.max(steps, axis=0).tolist() if steps else [0.0, 0.0]
     r['step_within_limits'] = bool(all(np.all(s <= limits + 1e-9) for s in steps))
+
+
+def _recovered(tau: dict[int, np.ndarray], after: list[int], passing: float
+               ) -> tuple[float, bool]:
+    """(fraction of the last samples with torque, recovered) over the samples ``after`` a fault.
+
+    Recovered: torque again on at least RECOVERED_FRACTION of the last RECOVERY_SAMPLES samples,
+    and the guard passing commands (intervention none or clip) on as many of its last statuses
+    (``passing``). A fraction, not every sample: on the wall clock a stall of the machine may
+    zero a few of them.
+    """
+    tail = after[-RECOVERY_SAMPLES:]
+    with_torque = float(np.mean([np.any(np.abs(tau[k]) > SAFE_TORQUE_NM) for k in tail])
+                        ) if tail else 0.0
+    return with_torque, bool(len(tail) == RECOVERY_SAMPLES and with_torque >= RECOVERED_FRACTION
+                             and passing >= RECOVERED_FRACTION)
+
+
+def _spin_until_recovered(graph, seconds: float, recovered) -> float:
+    """Spin ``seconds``, then on until ``recovered()`` (at most RECOVERY_GRACE_S); the extra s."""
+    graph.spin_for(seconds)
+    t0 = time.monotonic()
+    while not recovered() and time.monotonic() - t0 < RECOVERY_GRACE_S:
+        graph.spin_for(0.05)
+    return time.monotonic() - t0
 
 
 def _passing(status: list[tuple[int, Any]]) -> float:
@@ -250,7 +274,13 @@ def run_realtime_fault(fault: str | None, duration_s: float = 3.0, t_fault_s: fl
             elif fault in kills:
                 i_restart = len(rec['status'])
                 nodes[kills[fault]] = graph.add(make(kills[fault], ctx))
-            graph.spin_for(max(0.5, duration_s - t_fault_s - length_s))
+
+            def back() -> bool:  # the criterion of _judge on the newest samples
+                tau = _series(rec['joints'][-2 * RECOVERY_SAMPLES:], s1, period_ns)
+                return _recovered(tau, [k for k in sorted(tau) if k >= k_end],
+                                  _passing(rec['status']))[1]
+            r['recovery_wait_s'] = _spin_until_recovered(
+                graph, max(0.5, duration_s - t_fault_s - length_s), back)
             end = _counts(device)
             r['samples_stepped'] = int(device.k)
             stats = nodes['recorder'].close_bag()
@@ -358,7 +388,16 @@ def run_realtime_udp_fault(fault: str | None, duration_s: float = 3.0, t_fault_s
                 target.faults = LinkFaults()
                 if fault == 'udp_silence':
                     rig.start()  # ~/start after the silence: the loop goes on
-                graph.spin_for(max(0.5, duration_s - t_fault_s - length_s))
+
+                def back() -> bool:  # the criterion of _judge on the newest steps
+                    n = len(model.applied)
+                    first = max(k_end - 1, n - RECOVERY_SAMPLES)  # index k is sample k + 1
+                    tau = {k + 1: (np.zeros(2) if c is None else np.asarray(c, float) * lsb)
+                           for k, c in zip(range(first, n),
+                                           list(model.applied)[first:n], strict=False)}
+                    return _recovered(tau, sorted(tau), _passing(rec['status']))[1]
+                r['recovery_wait_s'] = _spin_until_recovered(
+                    graph, max(0.5, duration_s - t_fault_s - length_s), back)
                 n_run = len(model.applied)  # the steps after this are the rig's stop (disabled)
                 r['samples_reached'] = n_run
                 r['link'] = rig.link_counts()
