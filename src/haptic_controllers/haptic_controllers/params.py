@@ -131,9 +131,11 @@ IMPEDANCE = NodeParams('impedance_controller', IMPEDANCE_LAW + (_SYNC_QUEUE,) + 
 # The fields of AdmittanceParams (Keemink et al. 2018): per-axis values are [x, y] of base_link.
 ADMITTANCE_LAW = (
     _pair('m_v', [2.0, 2.0], 'kg', 'virtual inertia per axis, Keemink et al. 2018, eq 4',
-          constraint='> 0', axes='x, y'),
-    _pair('b_v', [0.0, 0.0], 'Ns/m', 'virtual damping per axis, guideline 4', axes='x, y'),
-    _pair('k_v', [0.0, 0.0], 'N/m', 'virtual stiffness per axis, section 5.4', axes='x, y'),
+          constraint='>= 1e-6', axes='x, y'),
+    _pair('b_v', [0.0, 0.0], 'Ns/m', 'virtual damping per axis, guideline 4', axes='x, y',
+          constraint='>= 0, b_v T / m_v <= 1e30'),
+    _pair('k_v', [0.0, 0.0], 'N/m', 'virtual stiffness per axis, section 5.4', axes='x, y',
+          constraint='>= 0, k_v T^2 / m_v <= 1e30'),
     ParamSpec('k_p', DOUBLE, 100.0, unit='Ns/m', constraint=_NONNEG,
               description='proportional velocity gain, eq 6'),
     ParamSpec('k_i', DOUBLE, 2000.0, unit='N/m', constraint=_NONNEG,
