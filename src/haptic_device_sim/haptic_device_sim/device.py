@@ -68,6 +68,8 @@ RK4_REAL_STABILITY = 2.7852
 # 9.8 / 0.005); a simulated arm far beyond that has left the physics, and its next sample would
 # leave the finite numbers.
 MAX_JOINT_SPEED = 1e4
+# Most integration substeps per sample (the node's declared maximum).
+MAX_SUBSTEPS = 1000
 # Elbow angles over which the smallest inertias of the arm are taken (M depends on q2 only).
 _ELBOW_GRID = np.linspace(-math.pi, math.pi, 721)
 
@@ -331,15 +333,18 @@ class DeviceSimulator:
         h = dt / n
         rate = 1.0 / dt
         b = np.asarray(new.viscous_friction, dtype=float)
-        rho = self._viscous_rate(b)
-        if rho * h > RK4_REAL_STABILITY:
-            allowed = b * (RK4_REAL_STABILITY / (rho * h))
-            need = math.ceil(rho * dt / RK4_REAL_STABILITY)
+        scale = float(np.max(b))
+        # rho is linear in B: taken for B / max(B), so that a huge B cannot overflow it
+        unit = self._viscous_rate(b / scale) if scale > 0.0 else 0.0
+        if scale > 0.0 and unit * h * scale > RK4_REAL_STABILITY:  # inf beyond the floats
+            allowed = (b / scale) * (RK4_REAL_STABILITY / (unit * h))
+            need = unit * scale * dt / RK4_REAL_STABILITY  # substeps that would take it
+            more = (f'or substeps >= {math.ceil(need)}' if need <= MAX_SUBSTEPS
+                    else f'more than the {MAX_SUBSTEPS} substeps allowed would be needed')
             raise DeviceSimError(
                 f'friction.viscous = {b.tolist()} Nm s/rad is beyond what the integration takes '
                 f'at {rate:g} Hz with {n} substeps (RK4: h rho(M^-1 B) <= {RK4_REAL_STABILITY}): '
-                f'at most {[float(f"{v:.4g}") for v in allowed]} in that ratio, or substeps '
-                f'>= {need}')
+                f'at most {[float(f"{v:.4g}") for v in allowed]} in that ratio, {more}')
         if not new.grip:
             return
         m = self.min_cartesian_mass + float(new.m_h)

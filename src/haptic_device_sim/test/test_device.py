@@ -117,6 +117,14 @@ def test_viscous_friction_beyond_the_rk4_limit_is_refused_with_what_is_allowed()
     with pytest.raises(DeviceSimError, match=r'friction.viscous.*substeps') as err:
         sim.check_step(DT, viscous_friction=(8.5e14, 8.5e14))  # the fuzzing's value
     assert 'at most' in str(err.value)
+    assert 'more than the 1000 substeps allowed' in str(err.value)
+    with pytest.raises(DeviceSimError, match='friction.viscous'):  # huge: rho would overflow
+        sim.check_step(DT, viscous_friction=(0.0, 3.1210589033873074e+152))
+    with pytest.raises(DeviceSimError, match='friction.viscous'):
+        sim.check_step(DT, viscous_friction=(1e308, 1e308))
+    with pytest.raises(DeviceSimError, match=r'or substeps >= 2'):
+        sim.check_step(DT, viscous_friction=(0.05, 60.0))
+    sim.check_step(DT, viscous_friction=(0.05, 60.0), substeps=2)
     # The bound is the step's: more substeps take the value the message names.
     sim.check_step(DT, viscous_friction=(0.05, 60.0), substeps=3)
     with pytest.raises(DeviceSimError, match='friction.viscous'):
