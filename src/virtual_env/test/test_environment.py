@@ -247,3 +247,21 @@ def test_bad_inputs_raise_instead_of_producing_nan():
         ve.update(np.zeros(2), np.zeros(2), np.zeros(2), 0.0)
     with pytest.raises(VirtualEnvError):
         ve.set_params({'model': 'mbk'})
+
+
+def test_an_object_whose_energy_overflows_restarts_and_publishes_finite():
+    """Found by the node fuzzing (docs/faults.md, gap 15): earlier cases left the object at
+    x = 5.2e295 m, v = -4.5e296 m/s, still finite numbers, whose kinetic and potential energies
+    (m v^2 / 2, K x^2 / 2) overflow to infinity on /virtual_env/state. Set here as those cases
+    left it; the object restarts at the tool at rest, as for a diverging integration."""
+    ve = VirtualEnvironment(VirtualEnvParams(model='mbk', M=2.0, K=100.0, B=1.0,
+                                             x0=(0.30, 0.0)))
+    tool = np.array([0.31, 0.0])
+    ve.update(tool, np.zeros(2), np.zeros(2), DT)
+    ve._object_x = np.array([5.17101953497145e+295, 804852323753.4312])
+    ve._object_v = np.array([-4.457282408294991e+296, -6937614680584.108])
+    s = ve.update(tool, np.zeros(2), np.array([0.4, 0.8]), DT)
+    assert np.isfinite(s.kinetic_energy) and np.isfinite(s.potential_energy)
+    assert ve.object_restarts == 1
+    np.testing.assert_array_equal(s.position, tool)
+    np.testing.assert_array_equal(s.velocity, [0.0, 0.0])

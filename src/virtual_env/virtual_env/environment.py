@@ -288,15 +288,20 @@ class VirtualEnvironment:
         with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
             x, v = self._step_object(model, self._object_x, self._object_v, drive, m, dt)
             acceleration = (f_hand + tool.force) / m
+            kinetic = float(0.5 * (m * v * v).sum())
+            potential = model.potential_energy(x)
         if not (np.isfinite(x).all() and np.isfinite(v).all()
-                and np.isfinite(acceleration).all()):
+                and np.isfinite(acceleration).all() and np.isfinite(kinetic)
+                and np.isfinite(potential)):
             # Only reachable with extreme parameters (e.g. a block far too light for its springs
-            # at this rate, or a mass of 1e-311 kg, whose F / M overflows); restart at rest at
-            # the tool rather than publish NaN or infinity.
+            # at this rate, or a mass of 1e-311 kg, whose F / M overflows) or a state earlier
+            # ones left far out (1e296 m/s, whose energy overflows); restart at rest at the tool
+            # rather than publish NaN or infinity.
             self.object_restarts += 1
             x, v = np.array(tool.position, dtype=float), np.zeros(2)
             acceleration = np.zeros(2)
             self._object_d_prev = None
+            kinetic, potential = 0.0, model.potential_energy(x)
         self._object_x, self._object_v = x, v
         return VirtualEnvState(
             model=self._params.model,
@@ -304,8 +309,8 @@ class VirtualEnvironment:
             velocity=v.copy(),
             desired_acceleration=acceleration,
             force=np.array(tool.force),
-            kinetic_energy=float(0.5 * (m * v * v).sum()),
-            potential_energy=model.potential_energy(x),
+            kinetic_energy=kinetic,
+            potential_energy=potential,
             contact=tool.contact,
             penetration=tool.penetration,
         )
