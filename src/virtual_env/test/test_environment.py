@@ -265,3 +265,13 @@ def test_an_object_whose_energy_overflows_restarts_and_publishes_finite():
     assert ve.object_restarts == 1
     np.testing.assert_array_equal(s.position, tool)
     np.testing.assert_array_equal(s.velocity, [0.0, 0.0])
+
+
+def test_a_spring_rest_beyond_the_floats_energy_is_refused():
+    """x0 = [0, 9.5e152] m was accepted (finite); K (x - x0)^2 / 2 is beyond the floats even with
+    the object at rest at the tool (found by the node fuzzing): refused with what is allowed."""
+    with pytest.raises(VirtualEnvParameterError, match='within 10 m of the base'):
+        VirtualEnvParams(model='mbk', x0=(0.0, 9.481438755327995e+152))
+    with pytest.raises(VirtualEnvParameterError, match='within 10 m of the base'):
+        VirtualEnvParams(model='wall', wall_position=(11.0, 0.0))
+    VirtualEnvParams(model='mbk', x0=(0.30, 0.0))

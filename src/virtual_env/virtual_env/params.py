@@ -101,13 +101,20 @@ def as_axis_pair(name: str, value: Any, *, minimum: float | None = None,
     return pair
 
 
+# Farthest point (x0, wall_position) from the base accepted [m]: the arm reaches 0.38 m; a spring
+# rest 9.5e152 m away (accepted before, found by the node fuzzing) has an energy beyond the floats.
+MAX_POINT_DISTANCE_M = 10.0
+
+
 def _point(name: str, value: Any, unit: str) -> tuple[float, float]:
-    allowed = f'a list of 2 finite numbers [x, y] {unit}'
+    allowed = (f'a list of 2 finite numbers [x, y] {unit}, within {MAX_POINT_DISTANCE_M:g} m '
+               'of the base')
     if (
         not isinstance(value, Sequence | np.ndarray)
         or isinstance(value, str | bytes)
         or len(value) != N_AXES
         or not all(_is_number(v) and math.isfinite(float(v)) for v in value)
+        or math.hypot(float(value[0]), float(value[1])) > MAX_POINT_DISTANCE_M
     ):
         raise VirtualEnvParameterError(name, value, allowed)
     return (float(value[0]), float(value[1]))
