@@ -286,3 +286,26 @@ def test_wall_filtered_velocity_is_the_backward_euler_low_pass():
     assert v == pytest.approx(v_hand, rel=1e-12)
     assert f == pytest.approx([-(1000.0 * 0.002 + 20.0 * v_hand), 0.0], rel=1e-12)
     assert wall.force_filtered(np.array([0.29, 0.0]), 0.001, 0.5, T, fc)[1:] == (0.0, 0.0)
+
+
+def test_two_spring_in_plain_floats_is_the_vectorised_form_to_the_last_bit():
+    # Wen, thesis eqs 5.1-5.6 as numpy writes them on arrays: r_i = x - A_i, |r_i|,
+    # f_i = -k (|r_i| - L) r_i / |r_i|, F = f_1 + f_2 - B x_d, U = k sum (|r_i| - L)^2 / 2
+    rng = np.random.default_rng(7)
+    model = TwoSpring(k=200.0, rest_length=0.1, angle_deg=60.0, start=np.array([0.411, 0.0597]),
+                      B=np.array([3.0, 5.0]))
+    points = model.start + rng.normal(scale=[0.05, 0.05], size=(2000, 2))
+    points[:3] = model.anchors[0], model.anchors[1], model.start  # a spring of zero length
+    for x in points:
+        xd = rng.normal(size=2)
+        r = x[None, :] - model.anchors
+        length = np.linalg.norm(r, axis=1)
+        forces = np.zeros((2, 2))
+        ok = length > 1e-12
+        forces[ok] = (-model.k * (length[ok] - model.rest_length) / length[ok])[:, None] * r[ok]
+        np.testing.assert_array_equal(model.spring_forces(x), forces)
+        np.testing.assert_array_equal(model.force(x, xd), forces.sum(axis=0) - model.B * xd)
+        np.testing.assert_array_equal(model.force(x), forces.sum(axis=0))
+        dl = length - model.rest_length
+        np.testing.assert_array_equal(model.elongations(x), dl)
+        assert model.potential_energy(x) == float(0.5 * model.k * np.sum(dl * dl))

@@ -200,32 +200,51 @@ class TwoSpring:
             self.start + self.rest_length * np.array([c, s]),
             self.start + self.rest_length * np.array([c, -s]),
         ])
+        self._anchor_xy = [(float(p[0]), float(p[1])) for p in self.anchors]
+
+    def _springs(self, x: np.ndarray) -> list[tuple[float, float, float]]:
+        """``(r_x, r_y, |r|)`` of each spring at ``x``, in plain floats.
+
+        The same operations as the vectorised form (``r = x - A_i``, ``sqrt(r_x^2 + r_y^2)``), in
+        the same order: the same numbers, without numpy's overhead on 2-vectors (the RK4 of the
+        block evaluates the force four times per substep).
+        """
+        x0, x1 = float(x[0]), float(x[1])
+        out = []
+        for a0, a1 in self._anchor_xy:
+            r0, r1 = x0 - a0, x1 - a1
+            out.append((r0, r1, math.sqrt(r0 * r0 + r1 * r1)))
+        return out
+
+    def _spring_force(self, r0: float, r1: float, length: float) -> tuple[float, float]:
+        if not length > MIN_SPRING_LENGTH:
+            return 0.0, 0.0
+        c = -self.k * (length - self.rest_length) / length
+        return c * r0, c * r1
 
     def spring_forces(self, x: np.ndarray) -> np.ndarray:
         """Force of each spring on the block at ``x`` [m], shape (2, 2) [N] (eqs 5.1-5.4)."""
-        r = np.asarray(x, dtype=float)[None, :] - self.anchors
-        length = np.linalg.norm(r, axis=1)
-        out = np.zeros((2, 2))
-        ok = length > MIN_SPRING_LENGTH
-        out[ok] = (-self.k * (length[ok] - self.rest_length) / length[ok])[:, None] * r[ok]
-        return out
+        return np.array([self._spring_force(*spring) for spring in self._springs(x)])
 
     def elongations(self, x: np.ndarray) -> np.ndarray:
         """Length change ``|r_i| - L`` of each spring [m] (the thesis' ``Delta L_i``)."""
-        r = np.asarray(x, dtype=float)[None, :] - self.anchors
-        return np.linalg.norm(r, axis=1) - self.rest_length
+        return np.array([length - self.rest_length for _, _, length in self._springs(x)])
 
     def force(self, x: np.ndarray, xd: np.ndarray | None = None) -> np.ndarray:
         """Environment force ``f_1 + f_2 - B x_d`` [N] (eqs 5.5, 5.6 plus damping)."""
-        f = self.spring_forces(x).sum(axis=0)
+        (r0, r1, l1), (s0, s1, l2) = self._springs(x)
+        f10, f11 = self._spring_force(r0, r1, l1)
+        f20, f21 = self._spring_force(s0, s1, l2)
+        f = np.array([f10 + f20, f11 + f21])
         if xd is not None:
             f = f - self.B * np.asarray(xd, dtype=float)
         return f
 
     def potential_energy(self, x: np.ndarray) -> float:
         """Energy stored in the two springs [J]."""
-        dl = self.elongations(x)
-        return float(0.5 * self.k * np.sum(dl * dl))
+        (_, _, l1), (_, _, l2) = self._springs(x)
+        d1, d2 = l1 - self.rest_length, l2 - self.rest_length
+        return float(0.5 * self.k * (d1 * d1 + d2 * d2))
 
 
 class Wall:
