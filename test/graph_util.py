@@ -12,6 +12,7 @@ import importlib.util
 from pathlib import Path
 from types import ModuleType
 
+import yaml
 from rclpy.parameter import Parameter
 
 from haptic_common.lockstep import LockstepGraph
@@ -84,3 +85,14 @@ def lockstep_reference_maker() -> ModuleType:
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+def lockstep_workstation_params(tmp_path: Path) -> Path:
+    """The shipped realtime workstation file switched to lockstep (device started by ~/start)."""
+    config = Path(__file__).resolve().parents[1] / 'src' / 'hil_bridge' / 'config'
+    data = yaml.safe_load((config / 'workstation_realtime.yaml').read_text())
+    data['/**/haptic_device']['ros__parameters'].update(clock_mode='lockstep', autostart=False)
+    data['/**']['ros__parameters']['use_sim_time'] = True
+    path = tmp_path / 'workstation.yaml'
+    path.write_text(yaml.safe_dump(data))
+    return path

@@ -7,16 +7,14 @@ only once all answer ready; without a graph it refuses, saying that no node answ
 from __future__ import annotations
 
 import subprocess
-from pathlib import Path
 
 import pytest
-import yaml
+from graph_util import lockstep_workstation_params
 from sensor_msgs.msg import JointState
 
 from haptic_common.isolation import process_environ, reserve_domain
 from haptic_common.testing import NodeHarness, RosProcess, installed
 
-CONFIG = Path(__file__).resolve().parents[1] / 'src' / 'hil_bridge' / 'config'
 LOOP = ['/force_sensor', '/haptic_device', '/impedance_controller', '/torque_guard',
         '/virtual_env']
 
@@ -37,11 +35,7 @@ def test_ready_without_a_graph_refuses_and_names_why():
 
 def test_start_waits_for_every_node_ready_then_starts(tmp_path):
     (exe,) = installed('hil_bridge', 'workstation', on_missing=pytest.skip)
-    data = yaml.safe_load((CONFIG / 'workstation_realtime.yaml').read_text())
-    data['/**/haptic_device']['ros__parameters'].update(clock_mode='lockstep', autostart=False)
-    data['/**']['ros__parameters']['use_sim_time'] = True
-    params = tmp_path / 'workstation.yaml'
-    params.write_text(yaml.safe_dump(data))
+    params = lockstep_workstation_params(tmp_path)
     with NodeHarness() as h, RosProcess(exe, params_file=params) as proc:
         states = h.record(JointState, '/joint_states')
         ready = _ctl('--timeout', '30', 'ready')

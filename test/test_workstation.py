@@ -17,9 +17,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 from geometry_msgs.msg import WrenchStamped
-from graph_util import lockstep_reference_maker
+from graph_util import lockstep_reference_maker, lockstep_workstation_params
 from haptic_msgs.msg import LoopTiming
 from rclpy.exceptions import ParameterException
 from sensor_msgs.msg import JointState
@@ -181,11 +180,7 @@ def test_realtime_workstation_answers_every_published_sample_and_counts_add_up()
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_executable_runs_and_ends_with_zero_torque_acknowledged(tmp_path, sig):
     (exe,) = installed('hil_bridge', 'workstation', on_missing=pytest.skip)
-    data = yaml.safe_load((CONFIG / 'workstation_realtime.yaml').read_text())
-    data['/**/haptic_device']['ros__parameters'].update(clock_mode='lockstep', autostart=False)
-    data['/**']['ros__parameters']['use_sim_time'] = True
-    params = tmp_path / 'workstation.yaml'
-    params.write_text(yaml.safe_dump(data))
+    params = lockstep_workstation_params(tmp_path)
     with NodeHarness() as h, RosProcess(exe, params_file=params) as proc:
         states = h.record(JointState, '/joint_states')
         h.spin_until(lambda: h.matched(states), timeout=30.0, process=proc)

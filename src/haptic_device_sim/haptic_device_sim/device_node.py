@@ -71,6 +71,12 @@ STAMP_MEMORY = 1000
 WATCHDOG_CHECKS_PER_TIMEOUT = 4
 
 
+def _planar(v, kind=Point):
+    """A Point (or Vector3) in the base_link plane from a 2-vector."""
+    x, y = v.tolist()
+    return kind(x=x, y=y, z=0.0)
+
+
 class DeviceNode(LockstepHold, Node):
     """The ``haptic_device`` node (module docstring); keyword arguments go to ``Node``."""
 
@@ -251,19 +257,15 @@ class DeviceNode(LockstepHold, Node):
         self._grip_sent = grip
 
     def _publish_truth(self, s, ns: int) -> None:
-        def point(v, kind=Point):
-            x, y = v.tolist()
-            return kind(x=x, y=y, z=0.0)
-
         self._pub_truth.publish(build(
             DeviceGroundTruth, header=header(ns, 'base_link'), joint_names=self._joint_names,
             position=s.true_position.tolist(), velocity=s.true_velocity.tolist(),
             acceleration=s.true_acceleration.tolist(), motor_torque=s.effort.tolist(),
-            friction_torque=s.friction_torque.tolist(), tool_position=point(s.tool_position),
-            tool_velocity=point(s.tool_velocity, Vector3),
-            tool_acceleration=point(s.tool_acceleration, Vector3),
-            interaction_force=point(s.interaction_force, Vector3),
-            hand_target=point(s.hand_target), grip=bool(s.grip)))
+            friction_torque=s.friction_torque.tolist(), tool_position=_planar(s.tool_position),
+            tool_velocity=_planar(s.tool_velocity, Vector3),
+            tool_acceleration=_planar(s.tool_acceleration, Vector3),
+            interaction_force=_planar(s.interaction_force, Vector3),
+            hand_target=_planar(s.hand_target), grip=bool(s.grip)))
 
     # --- loop ------------------------------------------------------------------------------------
     def start(self) -> bool:

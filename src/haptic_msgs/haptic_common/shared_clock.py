@@ -19,7 +19,32 @@ from __future__ import annotations
 from rclpy.node import Node
 from rclpy.time import Time
 
-__all__ = ['SharedSimClock']
+__all__ = ['SharedSimClock', 'set_sim_time', 'take_sim_time_source']
+
+
+def take_sim_time_source(node: Node):
+    """``node``'s rclpy ``TimeSource`` when it uses sim time, its ``/clock`` subscription removed.
+
+    None when the node does not use sim time (its clock is left as it is). The caller then sets
+    the time with :func:`set_sim_time`.
+    """
+    source = getattr(node, '_time_source', None)
+    if source is None or not source.ros_time_is_active:
+        return None
+    sub = source._clock_sub
+    if sub is not None:
+        node.destroy_subscription(sub)
+        source._clock_sub = None
+    return source
+
+
+def set_sim_time(sources, stamp_ns: int) -> None:
+    """Set the clocks of ``sources`` to ``stamp_ns`` [ns], as ``TimeSource.clock_callback``."""
+    t = Time(nanoseconds=stamp_ns)
+    for source in sources:
+        source._last_time_set = t
+        for clock in source._associated_clocks:
+            clock.set_ros_time_override(t)
 
 
 class SharedSimClock:
@@ -31,12 +56,11 @@ class SharedSimClock:
     def attach(self, node: Node) -> bool:
         """Drive ``node``'s clock from here if it uses sim time; True if attached."""
         source = getattr(node, '_time_source', None)
-        if source is None or not source.ros_time_is_active or source in self._sources:
+        if source is None or source in self._sources:
             return False
-        sub = source._clock_sub
-        if sub is not None:
-            node.destroy_subscription(sub)
-            source._clock_sub = None
+        source = take_sim_time_source(node)
+        if source is None:
+            return False
         self._sources.append(source)
         return True
 
@@ -45,11 +69,6 @@ class SharedSimClock:
         self._sources = []
 
     def __call__(self, stamp_ns: int) -> None:
-        """Set every attached clock to ``stamp_ns`` [ns], as ``TimeSource.clock_callback`` does."""
-        if not self._sources:
-            return
-        t = Time(nanoseconds=stamp_ns)
-        for source in self._sources:
-            source._last_time_set = t
-            for clock in source._associated_clocks:
-                clock.set_ros_time_override(t)
+        """Set every attached clock to ``stamp_ns`` [ns]."""
+        if self._sources:
+            set_sim_time(self._sources, stamp_ns)

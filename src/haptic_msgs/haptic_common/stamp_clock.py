@@ -28,9 +28,9 @@ from __future__ import annotations
 import os
 
 from rclpy.node import Node
-from rclpy.time import Time
 
 from haptic_common.ros_util import stamp_to_ns
+from haptic_common.shared_clock import set_sim_time, take_sim_time_source
 from haptic_common.timing import cdr_stamp_ns
 
 __all__ = ['STAMP_CLOCK_ENV', 'attach_stamp_clock', 'stamp_clock_enabled']
@@ -49,30 +49,23 @@ def attach_stamp_clock(node: Node, topic: str = 'joint_states') -> bool:
     Applies when the node uses sim time and has a subscription on ``topic`` (raw or not); the
     node's ``/clock`` subscription is then removed. True if attached.
     """
-    source = getattr(node, '_time_source', None)
-    if source is None or not source.ros_time_is_active:
+    if not getattr(getattr(node, '_time_source', None), 'ros_time_is_active', False):
         return False
     name = node.resolve_topic_name(topic)
     subs = [s for s in node.subscriptions if s.topic_name == name]
     if not subs:
         return False
+    sources = [take_sim_time_source(node)]
     last = [-1]
 
     def set_clock(ns: int) -> None:
         if ns <= last[0]:
             return
         last[0] = ns
-        t = Time(nanoseconds=ns)
-        source._last_time_set = t
-        for clock in source._associated_clocks:
-            clock.set_ros_time_override(t)
+        set_sim_time(sources, ns)
 
     for sub in subs:
         sub.callback = _wrapped(sub.callback, set_clock, bool(getattr(sub, 'raw', False)))
-    clock_sub = source._clock_sub
-    if clock_sub is not None:
-        node.destroy_subscription(clock_sub)
-        source._clock_sub = None
     return True
 
 
