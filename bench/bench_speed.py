@@ -18,11 +18,16 @@ One run prints a table and writes ``bench/results.json`` (docs/speed.md explains
   and p99, samples published / stepped) at 1 kHz and 2 kHz;
 - the ratios graph / (floor + cores).
 
+The in-process graph and the workstation cases run ``--repeats`` times each, interleaved (the
+shared machine's speed varies from one minute to the next); the table gives the run of the median
+(per sample for the graph, deadline misses for the workstation) and the range of the runs.
+
 Both controllers: impedance (open loop on M-B-K) and admittance (VE object driven by the force).
 
-    python bench/bench_speed.py [--seconds 3] [--realtime-seconds 10] [--skip-processes]
-                                [--skip-realtime] [--process-rates 100,250,500,1000]
-                                [--process-seconds 3] [--process-samples 1000]
+    python bench/bench_speed.py [--seconds 3] [--realtime-seconds 10] [--repeats 3]
+                                [--skip-processes] [--skip-realtime]
+                                [--process-rates 100,250,500,1000] [--process-seconds 3]
+                                [--process-samples 1000]
                                 [--out bench/results.json]
 """
 
@@ -47,6 +52,29 @@ ROOT = Path(__file__).resolve().parents[1]
 # /device/torque_cmd (1).
 LOOP_DELIVERIES = 11
 WARMUP_SAMPLES = 100
+
+
+def median_run(runs: list[dict], key: str) -> dict:
+    """The run whose ``key`` is the median of ``runs`` (the lower one of an even count).
+
+    Every run's ``key`` is kept as ``<key>_runs``, the errors of failed runs as ``failed_runs``.
+    """
+    ok = [r for r in runs if key in r]
+    if not ok:
+        return runs[-1]
+    chosen = dict(sorted(ok, key=lambda r: r[key])[(len(ok) - 1) // 2])
+    chosen[f'{key}_runs'] = [r[key] for r in ok]
+    if len(ok) < len(runs):  # a failed run is said, not hidden behind the others
+        chosen['failed_runs'] = [r.get('error', 'failed') for r in runs if key not in r]
+    return chosen
+
+
+def spread(r: dict, key: str, fmt: str = '{:.0f}') -> str:
+    """`` (runs a-b)`` from a :func:`median_run` result, empty for a single run."""
+    runs = r.get(f'{key}_runs', [])
+    if len(runs) < 2:
+        return ''
+    return f' (runs {fmt.format(min(runs))}-{fmt.format(max(runs))})'
 
 
 def _context():
@@ -585,6 +613,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--seconds', type=float, default=3.0, help='simulated s per lockstep case')
     ap.add_argument('--realtime-seconds', type=float, default=10.0)
+    ap.add_argument('--repeats', type=int, default=3,
+                    help='runs of each in-process graph and workstation case (median reported)')
     ap.add_argument('--skip-processes', action='store_true')
     ap.add_argument('--skip-realtime', action='store_true')
     ap.add_argument('--rates', default='1000,2000', help='workstation sample rates [Hz]')
@@ -620,13 +650,23 @@ def main() -> int:
         c['cores_us'], c['cores_cpu_us'] = bench_cores(controller, n)
         row(f'{controller}: cores as plain functions', c['cores_us'],
             f'cpu {c["cores_cpu_us"]:.0f} us')
-        for intra, record in ((False, False), (False, True), (True, False), (True, True)):
+        cases = ((False, False), (False, True), (True, False), (True, True))
+        graph_runs: dict = {case: [] for case in cases}
+        for i in range(max(1, args.repeats)):  # interleaved; DDS only once (the before)
+            for intra, record in cases:
+                if intra or i == 0:
+                    graph_runs[(intra, record)].append(
+                        bench_graph(controller, n, record, intra=intra))
+        for intra, record in cases:
             key = ('graph_recorder_on' if record else 'graph_recorder_off') + (
                 '' if intra else '_dds')
-            c[key] = bench_graph(controller, n, record, intra=intra)
-            extra = f'cpu {c[key]["cpu_us_per_sample"]:.0f} us'
+            c[key] = median_run(graph_runs[(intra, record)], 'us_per_sample')
+            extra = (f'cpu {c[key]["cpu_us_per_sample"]:.0f} us'
+                     + spread(c[key], 'us_per_sample'))
             if record:
-                extra += f', recorder drops {c[key]["recorder_dropped"]}'
+                drops = [r['recorder_dropped'] for r in graph_runs[(intra, record)]]
+                extra += f', recorder drops {max(drops)}' + (
+                    ' (most of any run)' if len(drops) > 1 else '')
             row(f'{controller}: graph in process, {"in-process" if intra else "DDS only"}, '
                 f'recorder {"on" if record else "off"}', c[key]['us_per_sample'], extra)
         c['ratio_graph_to_floor_plus_cores'] = (
@@ -686,20 +726,27 @@ def main() -> int:
                 for prio in sorted({0, args.realtime_priority})
                 for case in ('open_loop_two_springs', 'model_based_mbk')
                 for rate in args.rates.split(',')]
+        results: dict = {run: [] for run in runs}
+        for _ in range(max(1, args.repeats)):  # interleaved
+            for run in runs:
+                results[run].append(bench_workstation(run[0], run[1], args.realtime_seconds,
+                                                      run[2]))
         for case, rate, prio in runs:
             key = f'{case}@{rate:.0f}Hz' + (f', SCHED_FIFO {prio}' if prio else '')
-            r = res['workstation'][key] = bench_workstation(case, rate,
-                                                            args.realtime_seconds, prio)
+            r = res['workstation'][key] = median_run(results[(case, rate, prio)],
+                                                     'deadline_miss_percent')
             if 'error' in r:
                 row(f'workstation realtime {key}', None, r['error'])
                 continue
             row(f'workstation realtime {key}', None,
-                f'misses {r["deadline_miss_percent"]:.1f} %, age median '
+                f'misses {r["deadline_miss_percent"]:.1f} %'
+                f'{spread(r, "deadline_miss_percent", "{:.1f}")}, age median '
                 f'{r["command_age_median"]:.0f} p99 {r["command_age_p99"]:.0f}, published '
                 f'{r["samples_published"]}/{r["samples_stepped"]}, late '
                 f'{r["late_commands"]}, lateness p99 {r["lateness_us_p99"]:.0f} max '
                 f'{r["lateness_us_max"]:.0f} us, zero acked {r["zero_torque_acknowledged"]}'
-                + ('' if not prio else f'; {r["scheduling"]}'))
+                + ('' if not prio else f'; {r["scheduling"]}')
+                + (f'; {len(r["failed_runs"])} run(s) failed' if 'failed_runs' in r else ''))
     res['machine']['load_average_end'] = os.getloadavg()
     res['table'] = rows
     Path(args.out).write_text(json.dumps(res, indent=2, default=float) + '\n')

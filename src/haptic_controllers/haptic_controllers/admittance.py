@@ -48,7 +48,7 @@ import scipy.linalg
 import scipy.signal
 
 from haptic_common.filters import ButterworthLowPass, design_butterworth
-from haptic_common.linalg import damped_pseudo_inverse, smallest_singular_value
+from haptic_common.linalg import all_finite, damped_pseudo_inverse, smallest_singular_value
 from haptic_controllers.estimators import HapticControllerError
 from haptic_device_sim.arm import ArmModel, urdf_torque_limits
 
@@ -591,9 +591,9 @@ class AdmittanceController:
 
     def _finite(self, out: ControllerOutput) -> bool:
         ref = self.reference
-        return bool(all(np.isfinite(a).all() for a in (
+        return all_finite(
             out.torque_computed, out.terms, out.v_ref, out.v, out.x_v, out.f_m,
-            out.force_command, out.dq_d, self.tau_i, ref.virtual.x, ref.virtual.v)))
+            out.force_command, out.dq_d, self.tau_i, ref.virtual.x, ref.virtual.v)
 
     def _update(
         self,
@@ -609,7 +609,7 @@ class AdmittanceController:
         dq = np.asarray(dq, dtype=float)
         f_hand = np.asarray(f_hand, dtype=float)
         for name, value in (('q', q), ('dq', dq), ('f_hand', f_hand)):
-            if value.shape != (2,) or not np.isfinite(value).all():
+            if value.shape != (2,) or not all_finite(value):
                 raise AdmittanceError(f'{name} must be 2 finite values, got {value.tolist()}')
         if self._pending or self._dt is None or abs(dt - self._dt) > 1e-12:
             self._rebuild(dt)

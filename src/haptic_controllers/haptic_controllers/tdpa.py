@@ -38,6 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from haptic_common.linalg import all_finite
 from haptic_controllers.estimators import HapticControllerError
 
 __all__ = ['DEFAULT_DAMPING_MAX', 'PassivityState', 'PortPassivity', 'TdpaError']
@@ -116,7 +117,7 @@ class PortPassivity:
         dq = np.asarray(dq, dtype=float)
         tau = None if effort is None or len(effort) == 0 else np.asarray(effort, float)[:len(q)]
         for name, v in (('q', q), ('dq', dq)) + ((('effort', tau),) if tau is not None else ()):
-            if not np.isfinite(v).all() or v.shape != q.shape:
+            if v.shape != q.shape or not all_finite(v):
                 raise TdpaError(f'{name} must be {len(q)} finite values, got {v}')
         if self._q is not None:
             dqk = q - self._q

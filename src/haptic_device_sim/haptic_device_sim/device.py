@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from haptic_common.linalg import all_finite
 from haptic_device_sim.arm import ArmModel
 from haptic_device_sim.errors import DeviceSimError
 from haptic_device_sim.operator import (
@@ -441,9 +442,9 @@ class DeviceSimulator:
         plant = self.plant
         with np.errstate(over='ignore', invalid='ignore'):
             plant.update(tau, dt, hand.force if hand.acts else None)
-        if not (np.isfinite(plant.q).all() and np.isfinite(plant.a).all()
-                and np.isfinite(plant.motor.torque).all()
-                and np.all(np.abs(plant.v) <= self.max_joint_speed)):
+        vmax = self.max_joint_speed
+        if not (all_finite(plant.q, plant.a, plant.motor.torque)
+                and all(abs(v) <= vmax for v in plant.v.tolist())):
             self._restart(plant.time if math.isfinite(plant.time) else None, dt)
         self._k = k + 1
         self._last = self._measure(dt, k - k_cmd if k_cmd >= 0 else -1)

@@ -41,6 +41,7 @@ from std_srvs.srv import Trigger
 
 from haptic_common import intra
 from haptic_common.joints import JointOrderError, joint_state_by_name
+from haptic_common.linalg import all_finite
 from haptic_common.lockstep import LockstepHold
 from haptic_common.messages import build, header
 from haptic_common.messages import time as time_msg
@@ -345,7 +346,7 @@ class DeviceNode(LockstepHold, Node):
         except JointOrderError:
             self.refused_commands += 1
             return None
-        if not np.isfinite(effort).all():
+        if not all_finite(effort):
             self.refused_commands += 1  # a NaN or an infinity would poison the arm's state
             return None
         return effort

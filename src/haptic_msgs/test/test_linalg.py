@@ -1,4 +1,5 @@
-"""Tests of the damped Jacobian inverse (Nakamura and Hanafusa 1986, damped least squares)."""
+"""Tests of the damped Jacobian inverse (Nakamura and Hanafusa 1986, damped least squares)
+and of the finiteness check of the cores."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from haptic_common.linalg import damped_pseudo_inverse, smallest_singular_value
+from haptic_common.linalg import all_finite, damped_pseudo_inverse, smallest_singular_value
 
 
 def test_plain_inverse_away_from_the_singularity() -> None:
@@ -65,3 +66,26 @@ def test_a_given_sigma_is_used_instead_of_computing_it() -> None:
                                rtol=1e-12)
     np.testing.assert_array_equal(damped_pseudo_inverse(jac.T, 0.01, 0.01, s)[0],
                                   damped_pseudo_inverse(jac.T, 0.01, 0.01)[0])
+
+
+@given(st.lists(st.lists(st.floats(width=64) | st.sampled_from([np.nan, np.inf, -np.inf]),
+                         min_size=0, max_size=4), min_size=0, max_size=4),
+       st.sampled_from(['array', 'list', 'matrix']))
+def test_all_finite_answers_as_numpy(vectors, form) -> None:
+    # The same answer as np.isfinite(v).all() over every vector, in every form it takes.
+    expected = all(bool(np.isfinite(np.asarray(v, dtype=float)).all()) for v in vectors)
+    if form == 'array':
+        args = [np.asarray(v, dtype=float) for v in vectors]
+    elif form == 'matrix':  # 2-D arrays (a stack of torque terms) are checked element-wise too
+        args = [np.asarray(v, dtype=float).reshape(-1, 1) for v in vectors]
+    else:
+        args = vectors
+    assert all_finite(*args) is expected
+
+
+def test_all_finite_cases() -> None:
+    assert all_finite()
+    assert all_finite(np.zeros(2), [1.0, -2.0], np.ones((5, 2)))
+    assert not all_finite(np.zeros(2), np.array([0.0, np.nan]))
+    assert not all_finite(np.array([[0.0, 0.0], [np.inf, 0.0]]))
+    assert not all_finite([1e308, -np.inf])

@@ -40,6 +40,7 @@ from haptic_common.filters import (
     validate_filter_params,
 )
 from haptic_common.joints import JointOrderError, joint_state_by_name
+from haptic_common.linalg import all_finite
 from haptic_common.messages import build, header
 from haptic_common.readiness import add_ready_service
 from haptic_common.ros_params import NodeParameters
@@ -157,7 +158,7 @@ class ForceSensorNode(Node):
         volts = np.asarray(raw.voltage, dtype=float)
         q = self._joint_angles(inputs['joint_states'])
         cal = self._calibration
-        if q is None or volts.size != cal.n_channels or not np.isfinite(volts).all():
+        if q is None or volts.size != cal.n_channels or not all_finite(volts):
             self.dropped += 1
             self.get_logger().error(
                 f'sample {stamp_ns} ns dropped: {volts.size} channels for a calibration of '

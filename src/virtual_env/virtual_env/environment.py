@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from haptic_common.linalg import all_finite
 from virtual_env.models import MBK, Multisine, TwoSpring, Wall
 from virtual_env.params import VirtualEnvError, VirtualEnvParams
 
@@ -60,7 +61,7 @@ def _vec2(name: str, v: np.ndarray) -> np.ndarray:
     a = np.asarray(v, dtype=float)
     if a.shape != (2,):
         raise VirtualEnvInputError(f'{name} must have shape (2,), got {a.shape}')
-    if not np.isfinite(a).all():
+    if not all_finite(a):
         raise VirtualEnvInputError(f'{name} must be finite, got {a.tolist()}')
     return a
 
@@ -290,9 +291,8 @@ class VirtualEnvironment:
             acceleration = (f_hand + tool.force) / m
             kinetic = float(0.5 * (m * v * v).sum())
             potential = model.potential_energy(x)
-        if not (np.isfinite(x).all() and np.isfinite(v).all()
-                and np.isfinite(acceleration).all() and np.isfinite(kinetic)
-                and np.isfinite(potential)):
+        if not (all_finite(x, v, acceleration) and math.isfinite(kinetic)
+                and math.isfinite(potential)):
             # Only reachable with extreme parameters (e.g. a block far too light for its springs
             # at this rate, or a mass of 1e-311 kg, whose F / M overflows) or a state earlier
             # ones left far out (1e296 m/s, whose energy overflows); restart at rest at the tool
