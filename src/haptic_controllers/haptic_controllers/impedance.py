@@ -473,6 +473,7 @@ class ImpedanceController:
         ddq_hat = np.asarray(self._acc.update(dq), dtype=float)
         terms: dict[str, np.ndarray] = {}
         force_command: np.ndarray | None = None
+        jinv = None
         guard = False
         conditions: dict[str, bool] = {}
         v = p.variant
@@ -538,10 +539,10 @@ class ImpedanceController:
         for term in values:
             torque += term
         if force_command is None:
-            jinv, guard_f = damped_pseudo_inverse(
-                jac, p.singularity_sigma_min, p.singularity_damping, sigma_min
-            )
-            guard = guard or guard_f
+            if jinv is None:  # (model_based has it already: the same arguments)
+                jinv, guard = damped_pseudo_inverse(
+                    jac, p.singularity_sigma_min, p.singularity_damping, sigma_min
+                )
             force_command = jinv.T @ torque
         return ImpedanceOutput(
             torque=torque,

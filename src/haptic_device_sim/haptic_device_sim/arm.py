@@ -176,8 +176,10 @@ class ArmModel:
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """Joint-space inertia matrix ``I(theta)`` [kg m^2] (eq 4.5, symmetric form)."""
         q = self._vec(q, 'q')
-        m = pin.crba(self.model, self.data, q)
-        return np.triu(m) + np.triu(m, 1).T
+        # crba fills the upper triangle; mirrored as np.triu(m) + np.triu(m, 1).T, whose sums
+        # with 0.0 are kept (a -0.0 becomes 0.0 there too), without its temporaries.
+        (a, b), (_, d) = pin.crba(self.model, self.data, q).tolist()
+        return np.array(((a + 0.0, b + 0.0), (0.0 + b, d + 0.0)))
 
     def nonlinear_effects(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Coriolis and centrifugal torques ``N(theta, theta_d)`` [Nm] (eq 4.6; no gravity)."""
