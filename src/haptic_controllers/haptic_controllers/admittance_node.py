@@ -20,14 +20,14 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from geometry_msgs.msg import Vector3, WrenchStamped
+from geometry_msgs.msg import WrenchStamped
 from haptic_msgs.msg import ControllerState, VirtualEnvState
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from haptic_common import intra
 from haptic_common.joints import joint_state_by_name
-from haptic_common.messages import build, header
+from haptic_common.messages import build, header, vector3
 from haptic_common.readiness import add_ready_service
 from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
@@ -307,8 +307,7 @@ class AdmittanceNode(Node):
             joint_names=list(JOINT_NAMES), torque_computed=out.torque_computed.tolist(),
             torque_sent=torque.tolist(), term_names=list(TERM_NAMES),
             terms=out.terms.reshape(-1).tolist(),
-            force_command=Vector3(x=float(out.force_command[0]),
-                                  y=float(out.force_command[1])),
+            force_command=vector3(float(out.force_command[0]), float(out.force_command[1])),
             saturation_predicted=[bool(s) for s in out.saturated], loop_latency=latency,
             input_age_samples=int(round((now_ns - stamp_ns) * 1e-9
                                         * self.values['sample_rate'])),

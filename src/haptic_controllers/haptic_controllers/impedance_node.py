@@ -21,14 +21,14 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from geometry_msgs.msg import Vector3, WrenchStamped
+from geometry_msgs.msg import WrenchStamped
 from haptic_msgs.msg import ControllerState, Grip, VirtualEnvState
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from haptic_common import intra
 from haptic_common.joints import JointOrderError, joint_state_by_name
-from haptic_common.messages import build, header
+from haptic_common.messages import build, header, vector3
 from haptic_common.readiness import add_ready_service
 from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
@@ -223,8 +223,7 @@ class ImpedanceNode(Node):
             joint_names=list(JOINT_NAMES), torque_computed=out.torque.tolist(),
             torque_sent=torque.tolist(), term_names=list(out.terms),
             terms=np.concatenate(list(out.terms.values())).tolist(),
-            force_command=Vector3(x=float(out.force_command[0]),
-                                  y=float(out.force_command[1])),
+            force_command=vector3(float(out.force_command[0]), float(out.force_command[1])),
             saturation_predicted=[bool(s) for s in out.saturation], loop_latency=latency,
             input_age_samples=int(round((now_ns - stamp_ns) * 1e-9 * core.params.sample_rate)),
             jacobian_sigma_min=out.sigma_min, singularity_guard_active=out.singularity_guard,

@@ -24,9 +24,10 @@ import os
 from typing import Any
 
 from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Point, Vector3
 from std_msgs.msg import Header
 
-__all__ = ['build', 'header', 'time']
+__all__ = ['build', 'header', 'point', 'time', 'vector3']
 
 _CHECK_FIELDS = os.environ.get('ROS_PYTHON_CHECK_FIELDS', '') == '1'
 # (type, field names) whose completeness was checked.
@@ -75,3 +76,22 @@ def header(ns: int, frame_id: str = '') -> Header:
     h.stamp = time(ns)
     h.frame_id = frame_id
     return h
+
+
+def _xyz(cls: type, x: float, y: float, z: float) -> Any:
+    if _CHECK_FIELDS:
+        return cls(x=x, y=y, z=z)
+    v = cls.__new__(cls)
+    v._check_fields = False
+    v.x, v.y, v.z = x, y, z
+    return v
+
+
+def vector3(x: float = 0.0, y: float = 0.0, z: float = 0.0) -> Vector3:
+    """``geometry_msgs/Vector3`` (as ``Vector3(x=x, y=y, z=z)``, a third of its cost)."""
+    return _xyz(Vector3, x, y, z)
+
+
+def point(x: float = 0.0, y: float = 0.0, z: float = 0.0) -> Point:
+    """``geometry_msgs/Point`` (as ``Point(x=x, y=y, z=z)``)."""
+    return _xyz(Point, x, y, z)

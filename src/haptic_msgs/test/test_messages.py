@@ -12,7 +12,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from haptic_common import messages
-from haptic_common.messages import build, header, time
+from haptic_common.messages import build, header, point, time, vector3
 
 NS = 12_345_678_901
 
@@ -67,6 +67,21 @@ def test_time_and_header():
     assert time(NS) == type(time(0))(sec=12, nanosec=345_678_901)
     h = header(NS, 'base_link')
     assert (h.stamp.sec, h.stamp.nanosec, h.frame_id) == (12, 345_678_901, 'base_link')
+
+
+@pytest.mark.parametrize('make, cls', [(vector3, Vector3), (point, Point)])
+def test_vector3_and_point_equal_the_constructor(make, cls, monkeypatch):
+    for args in ((), (1.5,), (1.5, -2.25), (1.5, -2.25, 1e300)):
+        fields = dict(zip('xyz'[:len(args)], args, strict=True))
+        built = make(*args)
+        assert built == cls(**fields)
+        assert serialize_message(built) == serialize_message(cls(**fields))
+    calls = []  # ROS_PYTHON_CHECK_FIELDS=1: the (checking) constructor
+    init = cls.__init__
+    monkeypatch.setattr(cls, '__init__', lambda self, **kw: calls.append(kw) or init(self, **kw))
+    monkeypatch.setattr(messages, '_CHECK_FIELDS', True)
+    assert make(1.0, 2.0) == cls(x=1.0, y=2.0)
+    assert calls[0] == {'x': 1.0, 'y': 2.0, 'z': 0.0}
 
 
 def test_a_missing_or_unknown_field_is_refused():

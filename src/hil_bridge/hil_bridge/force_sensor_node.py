@@ -25,7 +25,7 @@ import math
 from collections import deque
 
 import numpy as np
-from geometry_msgs.msg import Vector3, Wrench, WrenchStamped
+from geometry_msgs.msg import Wrench, WrenchStamped
 from haptic_msgs.msg import AnalogReading
 from haptic_msgs.srv import Calibrate
 from rclpy.node import Node
@@ -41,7 +41,7 @@ from haptic_common.filters import (
 )
 from haptic_common.joints import JointOrderError, joint_state_by_name
 from haptic_common.linalg import all_finite
-from haptic_common.messages import build, header
+from haptic_common.messages import build, header, vector3
 from haptic_common.readiness import add_ready_service
 from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
@@ -176,10 +176,10 @@ class ForceSensorNode(Node):
         f = self._filter.update(force_tool)
         phi = float(q[0] + q[1])
         c, s = math.cos(phi), math.sin(phi)
-        force = Vector3(x=c * f[0] - s * f[1],  # eq 5.7
-                        y=s * f[0] + c * f[1])  # eq 5.8 (erratum: sin with F_mx, cos with F_my)
+        force = vector3(c * f[0] - s * f[1],  # eq 5.7
+                        s * f[0] + c * f[1])  # eq 5.8 (erratum: sin with F_mx, cos with F_my)
         self._pub.publish(build(WrenchStamped, header=header(stamp_ns, BASE_FRAME),
-                                wrench=build(Wrench, force=force, torque=Vector3())))
+                                wrench=build(Wrench, force=force, torque=vector3())))
         self.samples += 1
 
     # -- services ------------------------------------------------------------------------------

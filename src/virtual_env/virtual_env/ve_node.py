@@ -26,7 +26,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from geometry_msgs.msg import Point, Vector3, Wrench, WrenchStamped
+from geometry_msgs.msg import Vector3, Wrench, WrenchStamped
 from haptic_msgs.msg import VirtualEnvState
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -34,7 +34,7 @@ from std_srvs.srv import Trigger
 
 from haptic_common import intra
 from haptic_common.joints import JointOrderError, joint_state_by_name
-from haptic_common.messages import build, header
+from haptic_common.messages import build, header, point, vector3
 from haptic_common.readiness import add_ready_service
 from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
@@ -63,7 +63,7 @@ WARN_PERIOD_S = 2.0
 
 
 def _vec3(v: Sequence[float]) -> Vector3:
-    return Vector3(x=float(v[0]), y=float(v[1]), z=0.0)
+    return vector3(float(v[0]), float(v[1]))
 
 
 class VirtualEnvNode(Node):
@@ -174,9 +174,10 @@ class VirtualEnvNode(Node):
                                      f'{self.sample_rate:g} Hz: the VE integrates with '
                                      f'{dt * 1e3:.3f} ms')
         self._last_joint_stamp = stamp
-        force = Vector3(x=float(tool.force[0]), y=float(tool.force[1]))
+        fx, fy = tool.force.tolist()
         self.pub_wrench.publish(build(WrenchStamped, header=header(stamp, BASE_FRAME),
-                                      wrench=build(Wrench, force=force, torque=Vector3())))
+                                      wrench=build(Wrench, force=vector3(fx, fy),
+                                                   torque=vector3())))
         self._sync.add(JOINT_STATES, stamp, tool)
 
     def _on_sensor_wrench(self, msg: WrenchStamped) -> None:
@@ -206,7 +207,7 @@ class VirtualEnvNode(Node):
             return  # the state is built only when someone subscribes to it
         self.pub_state.publish(build(
             VirtualEnvState, header=header(stamp_ns, BASE_FRAME), model=s.model,
-            position=Point(x=float(s.position[0]), y=float(s.position[1]), z=0.0),
+            position=point(float(s.position[0]), float(s.position[1])),
             velocity=_vec3(s.velocity), desired_acceleration=_vec3(s.desired_acceleration),
             force=_vec3(s.force), kinetic_energy=float(s.kinetic_energy),
             potential_energy=float(s.potential_energy), contact=bool(s.contact),
