@@ -39,12 +39,19 @@ def take_sim_time_source(node: Node):
 
 
 def set_sim_time(sources, stamp_ns: int) -> None:
-    """Set the clocks of ``sources`` to ``stamp_ns`` [ns], as ``TimeSource.clock_callback``."""
+    """Set the clocks of ``sources`` to ``stamp_ns`` [ns], as ``TimeSource.clock_callback``.
+
+    Each clock's handle is called as ``ROSClock.set_ros_time_override`` calls it, without that
+    wrapper's type check of the time (made here), which was half the cost per clock.
+    """
     t = Time(nanoseconds=stamp_ns)
+    point = t._time_handle
     for source in sources:
         source._last_time_set = t
         for clock in source._associated_clocks:
-            clock.set_ros_time_override(t)
+            handle = clock.handle
+            with handle:
+                handle.set_ros_time_override(point)
 
 
 class SharedSimClock:

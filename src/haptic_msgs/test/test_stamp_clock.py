@@ -120,3 +120,31 @@ def test_node_executor_choice(ctx, monkeypatch):
     monkeypatch.setenv('HAPTIC_EXECUTOR', 'multi')
     with pytest.raises(ValueError, match='allowed events, single'):
         node_executor(context=ctx)
+
+
+def test_shared_sim_clock_sets_every_attached_clock_and_fires_their_timers(ctx):
+    # SharedSimClock (the in-process graph's clock): the node's /clock subscription taken away,
+    # its clock set to each stamp given, and a timer on that clock fires on the sim time.
+    from haptic_common.shared_clock import SharedSimClock
+
+    sim = [Parameter('use_sim_time', value=True)]
+    node = rclpy.create_node('listener', context=ctx, parameter_overrides=sim)
+    plain = rclpy.create_node('wall', context=ctx)  # no sim time: left alone
+    fired = []
+    node.create_timer(0.5, lambda: fired.append(node.get_clock().now().nanoseconds))
+    shared = SharedSimClock()
+    assert shared.attach(node) and not shared.attach(node)  # once
+    assert not shared.attach(plain)
+    assert _clock_subs(node) == []
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    for ns in (1_000_000_000, 1_250_000_000, 1_500_000_000, 1_750_000_000):
+        shared(ns)
+        assert node.get_clock().now().nanoseconds == ns
+        executor.spin_once(timeout_sec=0.05)
+    # created at time 0: due at the first time set, then 0.5 s of sim time after its last call
+    assert fired == [1_000_000_000, 1_500_000_000]
+    assert plain.get_clock().now().nanoseconds > 1_000_000_000_000_000_000  # wall time
+    executor.shutdown()
+    node.destroy_node()
+    plain.destroy_node()
