@@ -31,7 +31,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from geometry_msgs.msg import Point, PointStamped, Vector3, WrenchStamped
+from geometry_msgs.msg import PointStamped, WrenchStamped
 from haptic_msgs.msg import AnalogReading, DeviceGroundTruth, Grip, LoopTiming
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -43,7 +43,7 @@ from haptic_common import intra
 from haptic_common.joints import JointOrderError, joint_state_by_name
 from haptic_common.linalg import all_finite
 from haptic_common.lockstep import LockstepHold
-from haptic_common.messages import build, header
+from haptic_common.messages import build, header, point, vector3
 from haptic_common.messages import time as time_msg
 from haptic_common.params import ParameterError
 from haptic_common.readiness import add_ready_service
@@ -72,10 +72,10 @@ STAMP_MEMORY = 1000
 WATCHDOG_CHECKS_PER_TIMEOUT = 4
 
 
-def _planar(v, kind=Point):
-    """A Point (or Vector3) in the base_link plane from a 2-vector."""
+def _planar(v, kind=point):
+    """A Point (or, with ``kind=vector3``, a Vector3) in the base_link plane from a 2-vector."""
     x, y = v.tolist()
-    return kind(x=x, y=y, z=0.0)
+    return kind(x, y)
 
 
 class DeviceNode(LockstepHold, Node):
@@ -263,9 +263,9 @@ class DeviceNode(LockstepHold, Node):
             position=s.true_position.tolist(), velocity=s.true_velocity.tolist(),
             acceleration=s.true_acceleration.tolist(), motor_torque=s.effort.tolist(),
             friction_torque=s.friction_torque.tolist(), tool_position=_planar(s.tool_position),
-            tool_velocity=_planar(s.tool_velocity, Vector3),
-            tool_acceleration=_planar(s.tool_acceleration, Vector3),
-            interaction_force=_planar(s.interaction_force, Vector3),
+            tool_velocity=_planar(s.tool_velocity, vector3),
+            tool_acceleration=_planar(s.tool_acceleration, vector3),
+            interaction_force=_planar(s.interaction_force, vector3),
             hand_target=_planar(s.hand_target), grip=bool(s.grip)))
 
     # --- loop ------------------------------------------------------------------------------------
