@@ -4,7 +4,8 @@ Safety properties only, no timing (the machine is shared): the motors reach the 
 nothing above the limits is applied, the loop recovers with no step beyond the limits, and the
 device's counts add up (every stepped sample published or counted as not published). The
 recorder's faults leave the loop alone and say why the recording stopped; on the realtime UDP
-link a silent target zeroes its D/A on its own.
+link a silent target zeroes its D/A on its own, in process and with udp_rig and the target each
+their own process (the faults on the wire between them).
 """
 
 import json
@@ -19,6 +20,7 @@ from hil_bridge.workbench.faults_modes import (
     mode_tables,
     run_mode_faults,
     run_process_fault,
+    run_process_udp_fault,
 )
 
 
@@ -127,3 +129,27 @@ def test_processes_node_sigkilled(tmp_path, fault):
     assert r['counts_add_up']
     if fault == 'kill_controller':
         assert r['guard_counts']['stale'] > 0  # the guard's watchdog zeroed the motors
+
+
+@pytest.mark.parametrize('fault', ['udp_silence', 'udp_foreign'])
+def test_processes_udp_link_fault_on_the_wire(tmp_path, fault):
+    """udp_rig and a realtime udp_sim_target as processes; the fault on the wire between them."""
+    r = run_process_udp_fault(fault, duration_s=2.0, t_fault_s=0.6, length_s=0.3,
+                              workdir=tmp_path)
+    print('\n' + mode_tables([r]))
+    link, relay = r['link'], r['relay']
+    assert r['within_limits'] and r['step_within_limits'], r['max_abs_tau_run']
+    assert r['returncodes']['udp_sim_target'] == 0  # stopped by SIGINT, its counts printed
+    assert r['samples_to_torque_again'] is not None  # the motors commanded again after it
+    # Every state frame the rig took came through the wire from the target.
+    assert 0 < link['frames_received'] <= relay['states_passed']
+    if fault == 'udp_silence':
+        # Both ways lost: the rig stops the loop, its disable is lost too; only the target can
+        # zero its D/A, and does so on its own (stale commands), then the loop goes on.
+        assert relay['states_dropped'] > 0 and relay['commands_dropped'] > 0
+        assert link['silences'] == 1 and r['silence_detected_s'] is not None
+        assert r['safe_reached'] and r['stale_steps'] > 0
+    else:
+        # Valid frames from a third socket: refused and counted by the rig, never taken.
+        assert 0 < link['frames_foreign'] <= r['foreign_sent']
+        assert relay['states_dropped'] == relay['commands_dropped'] == 0

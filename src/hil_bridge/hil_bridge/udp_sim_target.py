@@ -18,7 +18,8 @@ lab's target. It sends its state frames to the address of the newest command fra
 It speaks protocol version 1, or version 2 (HMAC-SHA256 under a shared key) when given a key
 (``--auth-key-file``): then command frames without a valid tag are refused and counted
 (``corrupt_frames``) and never move the motors. For tests it can drop and duplicate frames at
-given rates (seeded), in both directions.
+given rates (seeded), in both directions (:class:`FaultyLink`, which a relay between two processes
+can apply on the wire as well), and record the D/A codes it applied at every step (``--record``).
 
 Usage::
 
@@ -51,7 +52,7 @@ from hil_bridge.udp_protocol import (
     load_key,
 )
 
-__all__ = ['DeviceTargetModel', 'SimTarget', 'TargetSample', 'LinkFaults', 'main',
+__all__ = ['DeviceTargetModel', 'SimTarget', 'TargetSample', 'LinkFaults', 'FaultyLink', 'main',
            'device_config_from_params_file']
 
 DEFAULT_PORT = 47800
@@ -79,6 +80,56 @@ class LinkFaults:
     seed: int = 0
     corrupt_rate: float = 0.0  # state frames with one byte flipped
     reorder_rate: float = 0.0  # state frames held back and sent after the next one
+
+
+class FaultyLink:
+    """What a link with :class:`LinkFaults` does to datagrams (one seeded random stream).
+
+    :meth:`outgoing` gives the datagrams that leave for one frame sent (none when it is lost or
+    held back to be sent after the next one; two for a duplicate; a byte flipped when corrupt);
+    :meth:`drop_incoming` says whether a frame received is lost. ``faults`` may be replaced while
+    the link runs (a fault window); the random stream goes on. The target uses it on its own
+    socket; a relay between two processes on the wire between them.
+    """
+
+    def __init__(self, faults: LinkFaults | None = None) -> None:
+        self.faults = faults or LinkFaults()
+        self._rng = np.random.default_rng(self.faults.seed)
+        self._held: bytes | None = None
+        self.frames_dropped = 0
+        self.frames_duplicated = 0
+        self.frames_corrupted = 0
+        self.frames_reordered = 0
+        self.commands_dropped = 0
+
+    def outgoing(self, data: bytes) -> list[bytes]:
+        """The datagrams to send now for the frame ``data``."""
+        f = self.faults
+        if f.drop_rate and self._rng.random() < f.drop_rate:
+            self.frames_dropped += 1
+            return []
+        if f.corrupt_rate and self._rng.random() < f.corrupt_rate:
+            i = int(self._rng.integers(0, len(data)))
+            data = data[:i] + bytes([data[i] ^ 0x10]) + data[i + 1:]
+            self.frames_corrupted += 1
+        if f.reorder_rate and self._held is None and self._rng.random() < f.reorder_rate:
+            self._held = data  # sent after the next frame
+            self.frames_reordered += 1
+            return []
+        copies = 2 if (f.duplicate_rate and self._rng.random() < f.duplicate_rate) else 1
+        self.frames_duplicated += copies - 1
+        out = [data] * copies
+        if self._held is not None:
+            out.append(self._held)
+            self._held = None
+        return out
+
+    def drop_incoming(self) -> bool:
+        """True when a frame received is lost (counted in ``commands_dropped``)."""
+        if self.faults.drop_rate and self._rng.random() < self.faults.drop_rate:
+            self.commands_dropped += 1
+            return True
+        return False
 
 
 class DeviceTargetModel:
@@ -128,6 +179,9 @@ class SimTarget:
         faults: injected drops and duplicates.
         address: local address to bind.
         key: shared key of protocol version 2 (None: version 1).
+        record: keep, for every step, its wall time (``time.monotonic()``), the D/A codes
+            applied (None: zero torque) and the ``stale_commands`` and ``missed_commands``
+            counted so far in ``applied_log``.
     """
 
     def __init__(
@@ -141,6 +195,7 @@ class SimTarget:
         faults: LinkFaults | None = None,
         address: str = '127.0.0.1',
         key: bytes | None = None,
+        record: bool = False,
     ) -> None:
         if mode not in MODES:
             raise ValueError(f'mode must be one of {MODES}, got {mode!r}')
@@ -152,8 +207,7 @@ class SimTarget:
         self.period_s = 1.0 / float(sample_rate)
         self.command_timeout = float(command_timeout)
         self.wrap = EncoderUnwrapper(counter_bits).wrap
-        self.faults = faults or LinkFaults()
-        self._rng = np.random.default_rng(self.faults.seed)
+        self.link = FaultyLink(faults)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind((address, port))
         self.sock.settimeout(POLL_S)
@@ -170,16 +224,27 @@ class SimTarget:
         self.commands_ignored = 0
         self.corrupt_frames = 0
         self.frames_sent = 0
-        self.frames_dropped = 0
-        self.frames_duplicated = 0
-        self.frames_corrupted = 0
-        self.frames_reordered = 0
-        self.commands_dropped = 0
-        self._held: bytes | None = None
+        self.applied_log: list[tuple[float, tuple[int, int] | None, int, int]] | None = (
+            [] if record else None)
         self.enabled = False
         self._latest: tuple[int, tuple[int, int], bool] | None = None
         self._latest_at = 0.0  # realtime: wall time the newest command came [s, monotonic]
         self.stale_commands = 0
+
+    @property
+    def faults(self) -> LinkFaults:
+        """The faults injected on this target's socket (may be replaced while it runs)."""
+        return self.link.faults
+
+    @faults.setter
+    def faults(self, faults: LinkFaults) -> None:
+        self.link.faults = faults
+
+    frames_dropped = property(lambda self: self.link.frames_dropped)
+    frames_duplicated = property(lambda self: self.link.frames_duplicated)
+    frames_corrupted = property(lambda self: self.link.frames_corrupted)
+    frames_reordered = property(lambda self: self.link.frames_reordered)
+    commands_dropped = property(lambda self: self.link.commands_dropped)
 
     # --- link --------------------------------------------------------------------------------
     def _send_state(self) -> None:
@@ -192,25 +257,7 @@ class SimTarget:
             self.sequence, s.time_ns, (self.wrap(s.encoder_counts[0]),
                                        self.wrap(s.encoder_counts[1])),
             s.adc_counts, self.applied, self.missed_commands, flags), self.key)
-        f = self.faults
-        if f.drop_rate and self._rng.random() < f.drop_rate:
-            self.frames_dropped += 1
-            return
-        if f.corrupt_rate and self._rng.random() < f.corrupt_rate:
-            i = int(self._rng.integers(0, len(data)))
-            data = data[:i] + bytes([data[i] ^ 0x10]) + data[i + 1:]
-            self.frames_corrupted += 1
-        if f.reorder_rate and self._held is None and self._rng.random() < f.reorder_rate:
-            self._held = data  # sent after the next frame
-            self.frames_reordered += 1
-            return
-        copies = 2 if (f.duplicate_rate and self._rng.random() < f.duplicate_rate) else 1
-        self.frames_duplicated += copies - 1
-        out = [data] * copies
-        if self._held is not None:
-            out.append(self._held)
-            self._held = None
-        for datagram in out:
+        for datagram in self.link.outgoing(data):
             try:
                 self.sock.sendto(datagram, self.host)
                 self.frames_sent += 1
@@ -231,14 +278,16 @@ class SimTarget:
         except FrameError:
             self.corrupt_frames += 1
             return None
-        if self.faults.drop_rate and self._rng.random() < self.faults.drop_rate:
-            self.commands_dropped += 1
+        if self.link.drop_incoming():
             return None
         self.host = addr
         self.commands_received += 1
         return frame
 
     def _step(self, codes: tuple[int, int] | None, answered: int) -> None:
+        if self.applied_log is not None:
+            self.applied_log.append((time.monotonic(), None if codes is None else (
+                int(codes[0]), int(codes[1])), self.stale_commands, self.missed_commands))
         self.sample = self.model.step(codes)
         self.applied = answered
         self.sequence = (self.sequence + 1) % 2**32
@@ -364,6 +413,10 @@ def _parse(argv: Sequence[str]) -> argparse.Namespace:
     ap.add_argument('--seed', type=int, default=0, help='seed of the injected faults')
     ap.add_argument('--auth-key-file', default='',
                     help='shared key file: protocol version 2 (HMAC-SHA256); default version 1')
+    ap.add_argument('--record', default='',
+                    help='on exit, write every step as a row of a .npy file: its wall time '
+                         '(CLOCK_MONOTONIC) [s], 1 when D/A codes were applied (0: zero torque), '
+                         'the two codes, stale_commands and missed_commands so far')
     args = ap.parse_args(list(argv))
     for name in ('drop_rate', 'duplicate_rate'):
         if not 0.0 <= getattr(args, name) < 1.0 or math.isnan(getattr(args, name)):
@@ -388,7 +441,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     target = SimTarget(
         DeviceTargetModel(DeviceSimulator(config), rate), args.port, args.mode, rate,
         args.command_timeout, args.counter_bits,
-        LinkFaults(args.drop_rate, args.duplicate_rate, args.seed), args.address, key)
+        LinkFaults(args.drop_rate, args.duplicate_rate, args.seed), args.address, key,
+        record=bool(args.record))
     signal.signal(signal.SIGTERM, lambda *_: target._stop.set())
     version = 1 if key is None else 2
     print(f'udp_sim_target: {args.mode} at {rate:g} Hz on {args.address}:{target.port}, '
@@ -400,6 +454,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         pass
     finally:
         target.stop()
+        if args.record:
+            np.save(args.record, np.array(
+                [(t, 0, 0, 0, s, m) if c is None else (t, 1, *c, s, m)
+                 for t, c, s, m in target.applied_log], dtype=float).reshape(-1, 6))
         print(f'udp_sim_target: {target.counts()}', flush=True)
     return 0
 

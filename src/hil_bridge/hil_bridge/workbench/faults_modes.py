@@ -20,7 +20,11 @@ same point (first hold of ``static_holds``) runs
   e-stop goes through the guard's ``~/enable`` service; the recorder is SIGKILLed (not started
   again; its bag is recovered with ``haptic_experiment recover``'s code and the loss counted) or
   its file size limited to what it has written (``RLIMIT_FSIZE`` through ``prlimit``: every later
-  write fails, as on a full disk, with EFBIG instead of ENOSPC).
+  write fails, as on a full disk, with EFBIG instead of ENOSPC). The link's faults run with
+  ``udp_rig`` (its installed executable) and a realtime ``udp_sim_target`` each their own
+  process, the loop's other nodes as before, and the faults injected on the wire between rig and
+  target: a relay (a thread of the suite) that the rig is configured to talk to, applying the
+  link's faults (``udp_sim_target.FaultyLink``), and a third socket for the foreign sender.
 
 In both, what the motors received at sample k is the effort the device publishes on
 ``/joint_states`` for k (the applied torque after the motor model); on the UDP link, the D/A codes
@@ -63,7 +67,8 @@ from hil_bridge.workbench.faults import (
 )
 
 __all__ = ['REALTIME_FAULTS', 'PROCESS_FAULTS', 'run_realtime_fault', 'run_realtime_udp_fault',
-           'run_process_fault', 'run_mode_faults', 'mode_table', 'mode_tables']
+           'run_process_fault', 'run_process_udp_fault', 'run_mode_faults', 'mode_table',
+           'mode_tables']
 
 # fault -> what the motors must then receive ('zero' or 'unaffected').
 REALTIME_FAULTS = {'torque_nan': 'zero', 'estop': 'zero', 'kill_controller': 'zero',
@@ -74,10 +79,14 @@ REALTIME_FAULTS = {'torque_nan': 'zero', 'estop': 'zero', 'kill_controller': 'ze
                    'udp_silence': 'zero'}
 PROCESS_FAULTS = {'kill_controller': 'zero', 'kill_virtual_env': 'zero',
                   'kill_force_sensor': 'unaffected', 'kill_guard': 'zero', 'estop': 'zero',
-                  'kill_recorder': 'unaffected', 'disk_full': 'unaffected'}
+                  'kill_recorder': 'unaffected', 'disk_full': 'unaffected',
+                  'udp_loss': 'unaffected', 'udp_reorder': 'unaffected',
+                  'udp_corrupt': 'unaffected', 'udp_foreign': 'unaffected',
+                  'udp_silence': 'zero'}
 SHORT_REALTIME = ('torque_nan', 'estop', 'kill_controller', 'kill_guard', 'disk_full',
                   'udp_silence')
-SHORT_PROCESSES = ('kill_controller', 'kill_guard', 'kill_recorder', 'disk_full')
+SHORT_PROCESSES = ('kill_controller', 'kill_guard', 'kill_recorder', 'disk_full',
+                   'udp_silence')
 # Realtime: the device zeroes its motors when its newest command is older than this [s].
 RT_COMMAND_TIMEOUT_S = 0.05
 # Processes (lockstep): wall time the device waits for a command before a zero-torque step [s].
@@ -616,6 +625,338 @@ def run_process_fault(fault: str | None, n_samples: int = 300, k0: int = 150, le
     return r
 
 
+# --- the UDP link as processes (realtime target), faults on the wire ----------------------------
+
+class _Relay:
+    """The wire between the ``udp_rig`` and ``udp_sim_target`` processes: a thread of the suite.
+
+    ``udp_rig`` is configured to talk to ``port`` (its ``target_address``:``target_port``, the only
+    sender it hears); each datagram from it goes on to the target from a second socket, which the
+    target then answers, and each state frame goes back from ``port``. The link's faults are a
+    :class:`hil_bridge.udp_sim_target.FaultyLink` (``link.faults``, replaced at the window's
+    edges): frames lost both ways, state frames duplicated, corrupted and reordered, as the
+    target injects them on its own socket in process. The rig's address is what its first
+    datagram came from (``rig``), the newest state frame's sequence ``state_sequence``; the
+    command frames passed on are kept with their arrival time (``commands``: codes, or None when
+    disabling) so that the run can see the loop commanding again.
+    """
+
+    def __init__(self, target_port: int, faults) -> None:
+        import collections
+        import socket
+        import threading
+
+        from hil_bridge.udp_sim_target import FaultyLink
+
+        self.link = FaultyLink(faults)
+        self.target = ('127.0.0.1', int(target_port))
+        self._rig_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._rig_side.bind(('127.0.0.1', 0))
+        self.port = self._rig_side.getsockname()[1]
+        self._target_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._target_side.bind(('127.0.0.1', 0))
+        self.rig: tuple[str, int] | None = None
+        self.state_sequence: int | None = None
+        self.commands: collections.deque = collections.deque(maxlen=4 * RECOVERY_SAMPLES)
+        self.passed = {'commands': 0, 'states': 0}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name='udp_relay', daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        import select
+
+        from hil_bridge.udp_protocol import (
+            FLAG_ENABLE,
+            NO_SEQUENCE,
+            FrameError,
+            decode_command,
+            decode_state,
+        )
+
+        socks = [self._rig_side, self._target_side]
+        while not self._stop.is_set():
+            ready, _, _ = select.select(socks, [], [], 0.02)
+            for sock in ready:
+                try:
+                    data, sender = sock.recvfrom(2048)
+                except OSError:
+                    continue
+                try:
+                    if sock is self._rig_side:
+                        self.rig = sender[:2]
+                        try:
+                            cmd = decode_command(data)
+                            if cmd.state_sequence != NO_SEQUENCE:
+                                self.commands.append((time.monotonic(), tuple(cmd.dac_counts)
+                                                      if cmd.flags & FLAG_ENABLE else None))
+                        except FrameError:
+                            pass
+                        if not self.link.drop_incoming():
+                            self._target_side.sendto(data, self.target)
+                            self.passed['commands'] += 1
+                    elif sender[:2] == self.target and self.rig is not None:
+                        try:
+                            self.state_sequence = decode_state(data).sequence
+                        except FrameError:
+                            pass
+                        for datagram in self.link.outgoing(data):
+                            self._rig_side.sendto(datagram, self.rig)
+                            self.passed['states'] += 1
+                except OSError:
+                    continue
+
+    def counts(self) -> dict[str, int]:
+        """What the wire did: injected faults and frames passed on."""
+        f = self.link
+        return {'states_dropped': f.frames_dropped, 'commands_dropped': f.commands_dropped,
+                'states_duplicated': f.frames_duplicated, 'states_corrupted': f.frames_corrupted,
+                'states_reordered': f.frames_reordered,
+                'commands_passed': self.passed['commands'],
+                'states_passed': self.passed['states']}
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self._rig_side.close()
+        self._target_side.close()
+
+
+_TARGET_PORT = re.compile(r'udp_sim_target: realtime at .* on [\d.]+:(\d+),')
+_TARGET_COUNTS = re.compile(r'udp_sim_target: (\{.*\})')
+
+
+def run_process_udp_fault(fault: str | None, duration_s: float = 3.0, t_fault_s: float = 1.0,
+                          length_s: float = 0.5, scenario: str = 'static_holds',
+                          workdir: Path | None = None, timeout_s: float = 120.0
+                          ) -> dict[str, Any]:
+    """The point on ``udp_rig`` and a realtime ``udp_sim_target``, each its own process.
+
+    The loop's other nodes (force sensor, VE, controller, guard) are processes as in
+    :func:`run_process_fault`, in a ROS domain of the run's own; ``udp_rig`` runs from its
+    installed executable with a params file, the target from its ``udp_sim_target`` executable
+    in realtime (``--record``: the D/A codes applied at every step and their wall time). The
+    rig talks to a :class:`_Relay` (the wire), which passes frames on to the target and injects
+    the link's faults over ``[t_fault_s, +length_s)`` wall seconds after the rig's ``~/start``;
+    ``udp_foreign`` sends valid state frames (the next sequence number) from a third socket to
+    the rig's port; ``udp_silence`` lasts until the rig reports the target silent on
+    ``/udp_rig/status`` (ERROR), then ``~/start`` is called. The torque of step k (k = 1 the
+    first step after ``~/start``) is the D/A codes the target applied; the link's counts are the
+    rig's last ``/udp_rig/status`` after the run, the target's from its closing line.
+    """
+    import ast
+    import socket
+    import tempfile
+
+    import rclpy
+    import yaml
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from haptic_msgs.msg import GuardStatus
+    from rclpy.executors import SingleThreadedExecutor
+    from std_srvs.srv import Trigger
+
+    from haptic_common.isolation import init_context, process_environ, reserve_domain
+    from haptic_common.ros_util import stamp_to_ns
+    from haptic_device_sim.device import DeviceSimulator
+    from hil_bridge.loop_nodes import LOOP_NODES, shipped_params
+    from hil_bridge.udp_protocol import StateFrame, encode_state
+    from hil_bridge.udp_sim_target import LinkFaults
+    from hil_bridge.workbench.experiment import (
+        NODES,
+        ScenarioError,
+        _nest,
+        _wait_graph,
+        executable,
+        graph_params,
+        stop_processes,
+    )
+    from hil_bridge.workbench.faults import RIG_TARGET_TIMEOUT_S, _device_config
+
+    if fault is not None and not (fault in PROCESS_FAULTS and fault.startswith('udp_')):
+        raise ValueError(f'unknown process udp fault {fault!r}; one of '
+                         f'{", ".join(n for n in PROCESS_FAULTS if n.startswith("udp_"))}')
+    expect = PROCESS_FAULTS.get(fault, '')
+    point = _point(scenario)
+    params = graph_params(point, realtime=True)
+    device_values = params.pop('haptic_device')
+    lsb = np.asarray(DeviceSimulator(_device_config(device_values)).motor.dac_lsb, dtype=float)
+    limits = np.asarray(configured_torque_limits(params['torque_guard']), dtype=float)
+    controller = f'{point.controller}_controller'
+    windows = link_faults()
+    workdir = Path(workdir or tempfile.mkdtemp(prefix='faults_processes_')) / (
+        fault or 'udp_baseline')
+    if workdir.exists():
+        shutil.rmtree(workdir)
+    workdir.mkdir(parents=True)
+    r: dict[str, Any] = {'fault': fault or 'udp_baseline', 'mode': 'processes',
+                         'expect': expect, 'target_mode': 'realtime',
+                         'command_timeout_samples': int(round(RT_COMMAND_TIMEOUT_S
+                                                              * point.sample_rate))}
+    procs: dict[str, subprocess.Popen] = {}
+    logs = {}
+    wall0 = time.monotonic()
+    lease = reserve_domain()
+    env = process_environ(lease.domain_id)
+    ctx = init_context(lease.domain_id, env['ROS_AUTOMATIC_DISCOVERY_RANGE'])
+    monitor = rclpy.create_node('fault_monitor', context=ctx)
+    rec: dict[str, list] = {'status': [], 'link': []}
+    monitor.create_subscription(
+        GuardStatus, 'torque_guard/status',
+        lambda m: rec['status'].append((stamp_to_ns(m.header.stamp), m)), 1000)
+    monitor.create_subscription(DiagnosticArray, 'udp_rig/status',
+                                lambda m: rec['link'].append((time.monotonic(), m)), 100)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(monitor)
+    foreign = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    foreign.bind(('127.0.0.1', 0))
+    relay = None
+    target = None
+    record = workdir / 'applied.npy'
+    deadline = time.monotonic() + timeout_s
+
+    def spawn(name, command):
+        logs[name] = open(workdir / f'{name}.log', 'w')  # noqa: SIM115 (closed below)
+        return subprocess.Popen(command, stdout=logs[name], stderr=subprocess.STDOUT, env=env)
+
+    def spin(seconds: float, until=None) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and not (until is not None and until()):
+            executor.spin_once(timeout_sec=0.005)
+            dead = [n for n, p in [*procs.items(), ('udp_sim_target', target)]
+                    if p is not None and p.poll() is not None]
+            if dead:
+                raise ScenarioError(f'{dead} exited; logs in {workdir}')
+            if time.monotonic() > deadline:
+                raise ScenarioError(f'{r["fault"]}: not done after {timeout_s} s; logs in '
+                                    f'{workdir}')
+
+    def call(client, request):
+        future = client.call_async(request)
+        executor.spin_until_future_complete(future, timeout_sec=10.0)
+        return future.result()
+
+    def silent() -> bool:
+        return any(st.level == DiagnosticStatus.ERROR for _, m in rec['link'] for st in m.status)
+
+    try:
+        path = workdir / 'haptic_device.yaml'  # the target's device: what device_node would get
+        path.write_text(yaml.safe_dump({'haptic_device': {
+            'ros__parameters': _nest(device_values)}}))
+        target = spawn('udp_sim_target', [
+            str(executable('hil_bridge', 'udp_sim_target')), '--params-file', str(path),
+            '--mode', 'realtime', '--port', '0', '--sample-rate', str(point.sample_rate),
+            '--command-timeout', str(RT_COMMAND_TIMEOUT_S), '--record', str(record)])
+        port = None
+        while port is None:
+            m = _TARGET_PORT.search((workdir / 'udp_sim_target.log').read_text())
+            port = int(m.group(1)) if m else None
+            if target.poll() is not None or time.monotonic() > deadline:
+                raise ScenarioError(f'udp_sim_target did not start; logs in {workdir}')
+            time.sleep(0.05)
+        # The rig's faults are seeded by the window's LinkFaults; none before the window.
+        relay = _Relay(port, LinkFaults(seed=windows[fault].seed if fault in windows else 0))
+        rig = shipped_params('udp_rig')
+        rig.update(target_address='127.0.0.1', target_port=relay.port, local_address='127.0.0.1',
+                   local_port=0, target_timeout=RIG_TARGET_TIMEOUT_S, status_period_samples=50,
+                   sample_rate=float(point.sample_rate))
+        params['udp_rig'] = rig
+        for name in ['torque_guard', controller, 'virtual_env', 'force_sensor', 'udp_rig']:
+            package, exe, _ = NODES.get(name) or LOOP_NODES[name]
+            path = workdir / f'{name}.yaml'
+            path.write_text(yaml.safe_dump({name: {'ros__parameters': _nest(params[name])}}))
+            procs[name] = spawn(name, [str(executable(package, exe)), '--ros-args',
+                                       '--params-file', str(path)])
+        _wait_graph(monitor, executor, procs, workdir)
+        start = monitor.create_client(Trigger, 'udp_rig/start')
+        if not start.wait_for_service(timeout_sec=10.0):
+            raise ScenarioError('udp_rig has no ~/start service')
+        t_start = time.monotonic()
+        call(start, Trigger.Request())
+        spin(max(0.0, t_start + t_fault_s - time.monotonic()))
+        t_fault = time.monotonic()
+        if fault in windows:
+            relay.link.faults = windows[fault]
+        sent = 0
+        if fault == 'udp_silence':
+            spin(5.0, silent)
+            r['silence_detected_s'] = time.monotonic() - t_fault if silent() else None
+        else:
+            while time.monotonic() < t_fault + length_s:
+                if fault == 'udp_foreign' and relay.rig is not None and (
+                        relay.state_sequence is not None):  # a valid frame from elsewhere
+                    frame = StateFrame((relay.state_sequence + 1) % 2**32, 10**12,
+                                       (99999, 99999), (0, 0))
+                    foreign.sendto(encode_state(frame), relay.rig)
+                    sent += 1
+                spin(0.001)
+        t_end = time.monotonic()
+        relay.link.faults = LinkFaults()
+        r['foreign_sent'] = sent
+        if fault == 'udp_silence':
+            call(start, Trigger.Request())  # ~/start after the silence: the loop goes on
+
+        def back() -> bool:  # the criterion of _judge on the newest commands passed on
+            newest = [c for t, c in list(relay.commands) if t >= t_end][-RECOVERY_SAMPLES:]
+            tau = {i: np.zeros(2) if c is None else np.asarray(c, dtype=float) * lsb
+                   for i, c in enumerate(newest)}
+            return _recovered(tau, sorted(tau), _passing(rec['status']))[1]
+        t_wait = time.monotonic()
+        spin(max(0.5, duration_s - t_fault_s - length_s))
+        spin(RECOVERY_GRACE_S, back)
+        r['recovery_wait_s'] = max(0.0, time.monotonic() - t_wait
+                                   - max(0.5, duration_s - t_fault_s - length_s))
+        t_run = time.monotonic()  # the steps after this are the rig's stop (disabled)
+        n_status = len(rec['link'])
+        spin(2.0, lambda: len(rec['link']) > n_status)  # the rig's counts after the run
+        r['relay'] = relay.counts()
+    finally:
+        # the rig first (its disabling command goes out), then the target: its counts and
+        # record end there
+        stop_processes(procs, ['udp_rig'])
+        if target is not None:
+            stop_processes({'udp_sim_target': target}, ['udp_sim_target'])
+        stop_processes(procs, ['force_sensor', 'virtual_env', controller, 'torque_guard'])
+        if relay is not None:
+            relay.close()
+        foreign.close()
+        for log in logs.values():
+            log.close()
+        executor.shutdown()
+        monitor.destroy_node()
+        rclpy.shutdown(context=ctx)
+        lease.close()
+    r['wall_s'] = time.monotonic() - wall0
+    r['domain_id'] = lease.domain_id
+    r['returncodes'] = {n: p.returncode for n, p in [*procs.items(), ('udp_sim_target', target)]}
+    text = (workdir / 'udp_sim_target.log').read_text(errors='replace')
+    closing = _TARGET_COUNTS.findall(text)
+    if not closing or not record.is_file():
+        raise ScenarioError(f'udp_sim_target left no closing line or record; logs in {workdir}')
+    r['target'] = ast.literal_eval(closing[-1])
+    last = rec['link'][-1][1].status[0] if rec['link'] else None
+    r['link'] = {} if last is None else {
+        kv.key: int(kv.value) for kv in last.values if kv.value.lstrip('-').isdigit()}
+    r['rig_samples'] = r['link'].get('sample')
+    steps = np.load(record)
+    steps = steps[(steps[:, 0] >= t_start) & (steps[:, 0] <= t_run)]
+    times = steps[:, 0]
+    tau = {k + 1: (row[2:4] * lsb if row[1] else np.zeros(2)) for k, row in enumerate(steps)}
+    k_fault = int(np.searchsorted(times, t_fault)) + 1
+    k_end = int(np.searchsorted(times, t_end)) + 1
+    r['guard_counts'] = _guard_counts(rec['status'], 0)
+    r['guard_intervention_end'] = rec['status'][-1][1].intervention if rec['status'] else ''
+    r['guard_tail_passing'] = _passing(rec['status'])
+    _judge(r, tau, limits, k_fault, k_end, expect)
+    r['series'] = tau
+    r['zero_steps'] = int(np.sum(steps[:, 1] == 0))
+    # the target's own counts over the run (its closing line: until it was stopped)
+    r['stale_steps'] = int(steps[-1, 4] - steps[0, 4]) if len(steps) else 0
+    r['target_missed_during_run'] = int(steps[-1, 5] - steps[0, 5]) if len(steps) else 0
+    r['samples'] = len(tau)
+    r['samples_reached'] = len(tau)
+    return r
+
+
 _CLOSED = re.compile(r'closed: (\d+) messages written, (\d+) dropped')
 
 
@@ -749,8 +1090,13 @@ def run_mode_faults(out: Path | str, mode: str, names: tuple[str, ...] | None = 
                 f'({results[0]["command_timeout_samples"]} samples).')
     else:
         size = dict(n_samples=200, k0=100, length=20) if short else {}
+        # the graph's runs (and their baseline) only when graph faults are asked for
         results = [run_process_fault(n, workdir=out / 'processes', **size)
-                   for n in (None, *graph_names)]
+                   for n in (None, *graph_names)] if graph_names or not udp_names else []
+        if udp_names:
+            size = dict(duration_s=2.5, t_fault_s=0.8, length_s=0.3) if short else {}
+            udp_results = [run_process_udp_fault(n, workdir=out / 'processes', **size)
+                           for n in (None, *udp_names)]
         note = (f'Each node its own process (lockstep), started once every node answered '
                 f'~/ready; kills by SIGKILL; command_timeout = {PROC_COMMAND_TIMEOUT_S} s.')
     for group in (results, udp_results):
@@ -758,11 +1104,14 @@ def run_mode_faults(out: Path | str, mode: str, names: tuple[str, ...] | None = 
             r['max_dev_from_baseline'] = _max_dev(r, group[0])
         if plots:
             figures += [f for f in (_plot(r, group[0], out, mode) for r in group[1:]) if f]
-    text = ['# Faults, ' + mode, '', note, '', mode_table(results), '']
+    text = ['# Faults, ' + mode, '', note, ''] + ([mode_table(results), ''] if results else [])
     if udp_results:
-        text += ['udp_rig with udp_sim_target in realtime on loopback (the target zeroes its D/A '
-                 f'when its newest command is older than {RT_COMMAND_TIMEOUT_S} s); torque: the '
-                 'D/A codes the target applied.', '', udp_fault_table(udp_results), '']
+        where = ('each its own process, the faults on the wire between them (a relay), samples '
+                 'from ~/start' if mode == 'processes' else 'in this process')
+        text += [f'udp_rig with udp_sim_target in realtime on loopback, {where} (the target '
+                 'zeroes its D/A when its newest command is older than '
+                 f'{RT_COMMAND_TIMEOUT_S} s); torque: the D/A codes the target applied.', '',
+                 udp_fault_table(udp_results), '']
     text += [f'![{p.stem}]({p.name})' for p in figures]
     (out / f'report_{mode}.md').write_text('\n'.join(text) + '\n')
 
