@@ -149,6 +149,7 @@ def test_processes_udp_link_fault_on_the_wire(tmp_path, fault):
         assert relay['states_dropped'] > 0 and relay['commands_dropped'] > 0
         assert link['silences'] == 1 and r['silence_detected_s'] is not None
         assert r['safe_reached'] and r['stale_steps'] > 0
+        assert r['target_zero_after_last_command_s'] is not None
     else:
         # Valid frames from a third socket: refused and counted by the rig, never taken.
         assert 0 < link['frames_foreign'] <= r['foreign_sent']

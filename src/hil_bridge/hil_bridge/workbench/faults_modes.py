@@ -659,6 +659,7 @@ class _Relay:
         self.state_sequence: int | None = None
         self.commands: collections.deque = collections.deque(maxlen=4 * RECOVERY_SAMPLES)
         self.passed = {'commands': 0, 'states': 0}
+        self.last_command_at = 0.0  # wall time the newest datagram went on to the target
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name='udp_relay', daemon=True)
         self._thread.start()
@@ -695,6 +696,7 @@ class _Relay:
                         if not self.link.drop_incoming():
                             self._target_side.sendto(data, self.target)
                             self.passed['commands'] += 1
+                            self.last_command_at = time.monotonic()
                     elif sender[:2] == self.target and self.rig is not None:
                         try:
                             self.state_sequence = decode_state(data).sequence
@@ -741,8 +743,9 @@ def run_process_udp_fault(fault: str | None, duration_s: float = 3.0, t_fault_s:
     ``udp_foreign`` sends valid state frames (the next sequence number) from a third socket to
     the rig's port; ``udp_silence`` lasts until the rig reports the target silent on
     ``/udp_rig/status`` (ERROR), then ``~/start`` is called. The torque of step k (k = 1 the
-    first step after ``~/start``) is the D/A codes the target applied; the link's counts are the
-    rig's last ``/udp_rig/status`` after the run, the target's from its closing line.
+    first step at which the target applied a command after ``~/start``) is the D/A codes the
+    target applied; the link's counts are the rig's last ``/udp_rig/status`` after the run, the
+    target's over the run from its record (``stale_steps``), and its closing line (``target``).
     """
     import ast
     import socket
@@ -890,6 +893,7 @@ def run_process_udp_fault(fault: str | None, duration_s: float = 3.0, t_fault_s:
                     sent += 1
                 spin(0.001)
         t_end = time.monotonic()
+        t_last_command = relay.last_command_at  # silence: the last command the target got
         relay.link.faults = LinkFaults()
         r['foreign_sent'] = sent
         if fault == 'udp_silence':
@@ -939,6 +943,10 @@ def run_process_udp_fault(fault: str | None, duration_s: float = 3.0, t_fault_s:
     r['rig_samples'] = r['link'].get('sample')
     steps = np.load(record)
     steps = steps[(steps[:, 0] >= t_start) & (steps[:, 0] <= t_run)]
+    # From the first command applied: the zero steps before it are the graph's start-up latency
+    # after ~/start (hello, first state, the loop's first answer), not the link's doing.
+    first = np.flatnonzero(steps[:, 1])
+    steps = steps[first[0]:] if len(first) else steps
     times = steps[:, 0]
     tau = {k + 1: (row[2:4] * lsb if row[1] else np.zeros(2)) for k, row in enumerate(steps)}
     k_fault = int(np.searchsorted(times, t_fault)) + 1
@@ -949,6 +957,11 @@ def run_process_udp_fault(fault: str | None, duration_s: float = 3.0, t_fault_s:
     _judge(r, tau, limits, k_fault, k_end, expect)
     r['series'] = tau
     r['zero_steps'] = int(np.sum(steps[:, 1] == 0))
+    r['zero_steps_during'] = int(np.sum(steps[k_fault - 1:k_end - 1, 1] == 0))
+    if fault == 'udp_silence':  # the target's own watchdog: its first zero step after that
+        zero = steps[(steps[:, 0] > t_last_command) & (steps[:, 1] == 0), 0]
+        r['target_zero_after_last_command_s'] = float(zero[0] - t_last_command) if len(
+            zero) else None
     # the target's own counts over the run (its closing line: until it was stopped)
     r['stale_steps'] = int(steps[-1, 4] - steps[0, 4]) if len(steps) else 0
     r['target_missed_during_run'] = int(steps[-1, 5] - steps[0, 5]) if len(steps) else 0
