@@ -230,6 +230,7 @@ class SimTarget:
         self._latest: tuple[int, tuple[int, int], bool] | None = None
         self._latest_at = 0.0  # realtime: wall time the newest command came [s, monotonic]
         self.stale_commands = 0
+        self._taken = NO_SEQUENCE  # realtime: the newest command at the last step [sequence]
 
     @property
     def faults(self) -> LinkFaults:
@@ -333,15 +334,18 @@ class SimTarget:
             if now < deadline:
                 continue
             deadline += self.period_s
-            if self._latest is not None and self._latest[0] == self.applied:
+            if self._latest is not None and self._latest[0] == self._taken:
                 self.missed_commands += 1
             stale = self._latest is not None and now - self._latest_at > self.command_timeout
             if stale:
                 self.stale_commands += 1
+            # A step at zero torque (no command yet, disabled, stale) reports no command applied,
+            # so that the rig's effort is what the motors got.
             if self._latest is None or not self.enabled or stale:
-                self._step(None, NO_SEQUENCE if self._latest is None else self._latest[0])
+                self._step(None, NO_SEQUENCE)
             else:
                 self._step(self._latest[1], self._latest[0])
+            self._taken = NO_SEQUENCE if self._latest is None else self._latest[0]
             if now - deadline > 10 * self.period_s:
                 deadline = now + self.period_s
 

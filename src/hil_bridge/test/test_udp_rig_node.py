@@ -1,5 +1,6 @@
 """udp_rig node against small in-test targets on loopback: conversion, losses, silence."""
 
+import contextlib
 import math
 import socket
 import time
@@ -23,6 +24,7 @@ from hil_bridge.udp_protocol import (
     RigConversion,
     StateFrame,
     decode_command,
+    decode_state,
     encode_command,
     encode_state,
 )
@@ -289,7 +291,12 @@ def test_realtime_target_zeroes_when_the_newest_command_is_older_than_its_timeou
         time.sleep(0.5)  # one command, then silence: 100 steps at 200 Hz
     finally:
         target.stop()
-        host.close()
+    host.settimeout(0.1)
+    states = []
+    with contextlib.suppress(TimeoutError):
+        while True:
+            states.append(decode_state(host.recvfrom(2048)[0]).applied_sequence)
+    host.close()
     applied = list(model.applied)
     first = next(i for i, c in enumerate(applied) if c is not None)
     held = [c for c in applied[first:] if c is not None]
@@ -297,6 +304,10 @@ def test_realtime_target_zeroes_when_the_newest_command_is_older_than_its_timeou
     # the command is applied for at most command_timeout (10 steps, 1 of margin), then zero
     assert len(held) <= 11, len(held)
     assert applied[-1] is None and target.stale_commands >= len(applied) - first - 11
+    # each state frame says which command was applied over its step: that one while it was
+    # held, then none (zero torque), so that the rig publishes as effort what the motors got
+    assert set(states) == {0, NO_SEQUENCE} and states.count(0) == len(held)
+    assert states[-1] == NO_SEQUENCE
     assert target.counts()['stale_commands'] == target.stale_commands > 0
 
 

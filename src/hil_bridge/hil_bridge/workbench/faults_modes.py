@@ -636,9 +636,11 @@ class _Relay:
     :class:`hil_bridge.udp_sim_target.FaultyLink` (``link.faults``, replaced at the window's
     edges): frames lost both ways, state frames duplicated, corrupted and reordered, as the
     target injects them on its own socket in process. The rig's address is what its first
-    datagram came from (``rig``), the newest state frame's sequence ``state_sequence``; the
-    command frames passed on are kept with their arrival time (``commands``: codes, or None when
-    disabling) so that the run can see the loop commanding again.
+    datagram came from (``rig``), the newest state frame's sequence ``state_sequence``. Every
+    state frame says which command the target applied over its step: with the commands passed
+    on, ``steps`` holds the D/A codes of the target's newest steps (None: zero torque) with the
+    time the frame came, so that the run sees the loop commanding again as the target's record
+    will show it.
     """
 
     def __init__(self, target_port: int, faults) -> None:
@@ -657,7 +659,8 @@ class _Relay:
         self._target_side.bind(('127.0.0.1', 0))
         self.rig: tuple[str, int] | None = None
         self.state_sequence: int | None = None
-        self.commands: collections.deque = collections.deque(maxlen=4 * RECOVERY_SAMPLES)
+        self.steps: collections.deque = collections.deque(maxlen=4 * RECOVERY_SAMPLES)
+        self._sent: collections.OrderedDict = collections.OrderedDict()  # state seq -> codes
         self.passed = {'commands': 0, 'states': 0}
         self.last_command_at = 0.0  # wall time the newest datagram went on to the target
         self._stop = threading.Event()
@@ -686,20 +689,26 @@ class _Relay:
                 try:
                     if sock is self._rig_side:
                         self.rig = sender[:2]
+                        if self.link.drop_incoming():
+                            continue
+                        self._target_side.sendto(data, self.target)
+                        self.passed['commands'] += 1
+                        self.last_command_at = time.monotonic()
                         try:
                             cmd = decode_command(data)
-                            if cmd.state_sequence != NO_SEQUENCE:
-                                self.commands.append((time.monotonic(), tuple(cmd.dac_counts)
-                                                      if cmd.flags & FLAG_ENABLE else None))
                         except FrameError:
-                            pass
-                        if not self.link.drop_incoming():
-                            self._target_side.sendto(data, self.target)
-                            self.passed['commands'] += 1
-                            self.last_command_at = time.monotonic()
+                            continue
+                        self._sent[cmd.state_sequence] = (tuple(cmd.dac_counts)
+                                                          if cmd.flags & FLAG_ENABLE else None)
+                        if len(self._sent) > 1000:
+                            self._sent.popitem(last=False)
                     elif sender[:2] == self.target and self.rig is not None:
                         try:
-                            self.state_sequence = decode_state(data).sequence
+                            frame = decode_state(data)
+                            self.state_sequence = frame.sequence
+                            self.steps.append((time.monotonic(), None if (
+                                frame.applied_sequence == NO_SEQUENCE) else self._sent.get(
+                                    frame.applied_sequence)))
                         except FrameError:
                             pass
                         for datagram in self.link.outgoing(data):
@@ -899,8 +908,8 @@ def run_process_udp_fault(fault: str | None, duration_s: float = 3.0, t_fault_s:
         if fault == 'udp_silence':
             call(start, Trigger.Request())  # ~/start after the silence: the loop goes on
 
-        def back() -> bool:  # the criterion of _judge on the newest commands passed on
-            newest = [c for t, c in list(relay.commands) if t >= t_end][-RECOVERY_SAMPLES:]
+        def back() -> bool:  # the criterion of _judge on the target's newest steps
+            newest = [c for t, c in list(relay.steps) if t >= t_end][-RECOVERY_SAMPLES:]
             tau = {i: np.zeros(2) if c is None else np.asarray(c, dtype=float) * lsb
                    for i, c in enumerate(newest)}
             return _recovered(tau, sorted(tau), _passing(rec['status']))[1]
