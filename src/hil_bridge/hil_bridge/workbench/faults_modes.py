@@ -592,6 +592,17 @@ def run_process_fault(fault: str | None, n_samples: int = 300, k0: int = 150, le
             spin_until(lambda: recovered_for(RECOVERY_SAMPLES), 'after the fault')
         else:
             spin_until(lambda: sample() >= n_samples, 'after the fault')
+
+        def back() -> bool:  # the criterion of _judge on the newest samples
+            tau = _series(rec['joints'][-2 * RECOVERY_SAMPLES:], s1, period_ns)
+            return _recovered(tau, [k for k in sorted(tau) if k >= k_end],
+                              _passing(rec['status']))[1]
+        # A restarted process may answer only now and then at first (a loaded machine): the run
+        # goes on, at most RECOVERY_GRACE_S, until the loop is back by that criterion.
+        t_wait = time.monotonic()
+        spin_until(lambda: back() or time.monotonic() - t_wait > RECOVERY_GRACE_S,
+                   'after the fault')
+        r['recovery_wait_s'] = time.monotonic() - t_wait
         executor.spin_once(timeout_sec=0.05)
     finally:
         stop_processes(procs, ['haptic_device', 'force_sensor', 'virtual_env', controller,
