@@ -822,10 +822,12 @@ def run_process_udp_fault(fault: str | None, duration_s: float = 3.0, t_fault_s:
     env = process_environ(lease.domain_id)
     ctx = init_context(lease.domain_id, env['ROS_AUTOMATIC_DISCOVERY_RANGE'])
     monitor = rclpy.create_node('fault_monitor', context=ctx)
-    rec: dict[str, list] = {'status': [], 'link': []}
-    monitor.create_subscription(
-        GuardStatus, 'torque_guard/status',
-        lambda m: rec['status'].append((stamp_to_ns(m.header.stamp), m)), 1000)
+    rec: dict[str, list] = {'status': [], 'status_t': [], 'link': []}
+
+    def on_status(m) -> None:
+        rec['status'].append((stamp_to_ns(m.header.stamp), m))
+        rec['status_t'].append(time.monotonic())
+    monitor.create_subscription(GuardStatus, 'torque_guard/status', on_status, 1000)
     monitor.create_subscription(DiagnosticArray, 'udp_rig/status',
                                 lambda m: rec['link'].append((time.monotonic(), m)), 100)
     executor = SingleThreadedExecutor(context=ctx)
@@ -971,9 +973,11 @@ def run_process_udp_fault(fault: str | None, duration_s: float = 3.0, t_fault_s:
     tau = {k + 1: (row[2:4] * lsb if row[1] else np.zeros(2)) for k, row in enumerate(steps)}
     k_fault = int(np.searchsorted(times, t_fault)) + 1
     k_end = int(np.searchsorted(times, t_end)) + 1
-    r['guard_counts'] = _guard_counts(rec['status'], 0)
-    r['guard_intervention_end'] = rec['status'][-1][1].intervention if rec['status'] else ''
-    r['guard_tail_passing'] = _passing(rec['status'])
+    # the guard's statuses of the run (after it, the rig is stopped and its watchdog zeroes)
+    status = rec['status'][:int(np.searchsorted(rec['status_t'], t_run, side='right'))]
+    r['guard_counts'] = _guard_counts(status, 0)
+    r['guard_intervention_end'] = status[-1][1].intervention if status else ''
+    r['guard_tail_passing'] = _passing(status)
     _judge(r, tau, limits, k_fault, k_end, expect)
     r['series'] = tau
     r['zero_steps'] = int(np.sum(steps[:, 1] == 0))
