@@ -963,6 +963,9 @@ def run_process_udp_fault(fault: str | None, duration_s: float = 3.0, t_fault_s:
     r['link'] = {} if last is None else {
         kv.key: int(kv.value) for kv in last.values if kv.value.lstrip('-').isdigit()}
     r['rig_samples'] = r['link'].get('sample')
+    # wall times from ~/start [s]: fault, its end, the run's end; the target's last command
+    r['times_s'] = {'fault': t_fault - t_start, 'end': t_end - t_start, 'run': t_run - t_start,
+                    'last_command_before_end': t_last_command - t_start}
     steps = np.load(record)
     steps = steps[(steps[:, 0] >= t_start) & (steps[:, 0] <= t_run)]
     # From the first command applied: the zero steps before it are the graph's start-up latency
