@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 import signal
 from pathlib import Path
 
@@ -191,3 +192,7 @@ def test_executable_runs_and_ends_with_zero_torque_acknowledged(tmp_path, sig):
         code = proc.stop(sig)
     assert code == 0, proc.output
     assert 'zero torque acknowledged' in proc.output
+    # the start's objects frozen out of the cyclic garbage collector (its full collections)
+    frozen = re.search(r'(\d+) objects of the start kept out of the garbage collector',
+                       proc.output)
+    assert frozen and int(frozen.group(1)) > 10_000, proc.output

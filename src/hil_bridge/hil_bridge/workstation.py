@@ -37,6 +37,7 @@ Shipped params files: ``config/workstation_realtime.yaml`` (simulated device on 
 
 from __future__ import annotations
 
+import gc
 import signal
 import sys
 import time
@@ -186,7 +187,17 @@ def main(args: list[str] | None = None) -> int:
     code = 0
     executor = None
     try:
+        # The objects of the imports and of the nodes are kept out of the cyclic garbage
+        # collector (gc.freeze): a full collection would scan all of them, some 60 ms with the
+        # loop stopped on the development machine. The imports first, collected before the
+        # device's clock runs (autostart), then the nodes.
+        node_classes()
+        gc.collect()
+        gc.freeze()
         station = Workstation(context, params_files(argv))
+        gc.freeze()
+        station.node.get_logger().info(
+            f'{gc.get_freeze_count()} objects of the start kept out of the garbage collector')
         if station.realtime_priority or station.cpus:
             # Before the executor exists: its timer thread, which wakes the loop, inherits it
             # (the nodes' DDS threads, started already, keep the normal scheduler).
