@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import fnmatch
+import gc
 import os
 import signal
 import sys
@@ -259,8 +260,14 @@ def run_node(
     executor = None
     try:
         try:
+            # The start's objects out of the cyclic garbage collector's reach (gc.freeze): its
+            # full collections would scan them all with the loop stopped (docs/speed.md, "The
+            # garbage collector"); the imports collected once first, before the node's clock runs.
+            gc.collect()
+            gc.freeze()
             node = node_factory()
             executor = node_executor()
+            gc.freeze()
         except START_ERRORS as exc:
             failed = start_error_line(program, exc)
             return
