@@ -110,8 +110,10 @@ def _pair(value, name: str, nonnegative: bool = True) -> np.ndarray:
     return a
 
 
-# The notch stages of the force loops' compensator g (one value per notch each).
-NOTCH_FIELDS = ('force_loop_notch_hz', 'force_loop_notch_q', 'force_loop_notch_depth')
+# The notch stages of the force loops' compensator g (one value per notch each) and its
+# second-order stages (four values per stage).
+NOTCH_FIELDS = ('force_loop_notch_hz', 'force_loop_notch_q', 'force_loop_notch_depth',
+                'force_loop_sections')
 
 
 def _values(value, name: str) -> tuple[float, ...]:
@@ -161,6 +163,9 @@ class ImpedanceParams:
             the force loops' ``g`` (Lee et al. 2004, 5.3), one value per notch: frequency [Hz],
             Q (-3 dB width of a full notch = f / Q) and depth (``|g|`` at the notch, 0 = full;
             the paper's 0.3 with Q = 0.5); None or empty = none.
+        force_loop_sections: second-order stages of ``g`` of unit DC gain, four values each:
+            zero [Hz], zero damping, pole [Hz], pole damping
+            (:func:`haptic_controllers.isotropic.second_order_section`); None or empty = none.
     """
 
     variant: str = 'open_loop'
@@ -192,6 +197,7 @@ class ImpedanceParams:
     force_loop_notch_hz: tuple[float, ...] | None = None
     force_loop_notch_q: tuple[float, ...] | None = None
     force_loop_notch_depth: tuple[float, ...] | None = None
+    force_loop_sections: tuple[float, ...] | None = None
 
     def replace(self, **changes) -> ImpedanceParams:
         """Copy with some fields changed (not validated; see ImpedanceController.check)."""

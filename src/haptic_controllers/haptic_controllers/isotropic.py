@@ -60,6 +60,7 @@ __all__ = [
     'ModelSchedule',
     'ScalarCompensator',
     'notch_section',
+    'second_order_section',
     'InverseModel',
     'IsotropicForceLaw',
     'SisoForceLaw',
@@ -263,11 +264,40 @@ def notch_section(frequency_hz: float, q: float, depth: float, sample_rate: floa
     return np.roots([1.0, 2.0 * z1 * w, w * w]), np.roots([1.0, 2.0 * z2 * w, w * w])
 
 
-class ScalarCompensator:
-    """``g(s) = K (1 + s/w_z)/(1 + s/w_p) prod_i 1/(1 + s/w_i) prod_j N_j(s)``, bilinear rule.
+def second_order_section(zero_hz: float, zero_damping: float, pole_hz: float,
+                         pole_damping: float, sample_rate: float
+                         ) -> tuple[np.ndarray, np.ndarray, float]:
+    """Analog zeros, poles and gain of a second-order stage of ``g`` with unit DC gain.
 
-    Lee et al. 2004, 5.3: a gain, a lag, first-order low-pass stages and notch stages ``N_j``
-    (:func:`notch_section`).
+    ``(w_p^2 / w_z^2) (s^2 + 2 z_z w_z s + w_z^2) / (s^2 + 2 z_p w_p s + w_p^2)``, both
+    frequencies prewarped (``w = 2 fs tan(pi f / fs)``) so that the bilinear rule puts them at
+    ``f``. With the zeros at a force filter's poles (its cut-off, damping ``1/sqrt(2)`` for a
+    2nd-order Butterworth) and the poles higher, it trades the filter's phase lag below
+    ``pole_hz`` for gain above ``zero_hz`` (a lead); damping ``>= 1`` gives real roots (two
+    first-order stages at ``f (z +- sqrt(z^2 - 1))``).
+
+    Raises:
+        ForceLoopError: frequencies outside (0, Nyquist) or dampings <= 0.
+    """
+    nyq = 0.5 * sample_rate
+    for f in (zero_hz, pole_hz):
+        if not 0 < f < nyq:
+            raise ForceLoopError(f'section frequencies must lie in (0, {nyq}) Hz, got {f}')
+    for z in (zero_damping, pole_damping):
+        if not (np.isfinite(z) and z > 0):
+            raise ForceLoopError(f'section dampings must be > 0, got {z}')
+    wz = 2.0 * sample_rate * math.tan(math.pi * zero_hz / sample_rate)
+    wp = 2.0 * sample_rate * math.tan(math.pi * pole_hz / sample_rate)
+    return (np.roots([1.0, 2.0 * zero_damping * wz, wz * wz]),
+            np.roots([1.0, 2.0 * pole_damping * wp, wp * wp]), wp * wp / (wz * wz))
+
+
+class ScalarCompensator:
+    """``g(s) = K (1 + s/w_z)/(1 + s/w_p) prod_i 1/(1 + s/w_i) prod_j N_j(s) prod_k C_k(s)``.
+
+    Bilinear rule. Lee et al. 2004, 5.3: a gain, a lag, first-order low-pass stages and notch
+    stages ``N_j`` (:func:`notch_section`); and second-order stages ``C_k`` of unit DC gain
+    (:func:`second_order_section`: e.g. a lead that trades the force filter's phase lag).
 
     Args:
         gain: ``K`` [-] (> 0).
@@ -277,11 +307,14 @@ class ScalarCompensator:
         sample_rate: [Hz].
         channels: signals filtered in parallel.
         notches: ``(frequency [Hz], Q, depth)`` of each notch stage.
+        sections: ``(zero [Hz], zero damping, pole [Hz], pole damping)`` of each second-order
+            stage.
     """
 
     def __init__(self, gain: float, lag_zero_hz: float, lag_pole_hz: float,
                  lowpass_hz: Sequence[float], sample_rate: float, channels: int = 2,
-                 notches: Sequence[tuple[float, float, float]] = ()) -> None:
+                 notches: Sequence[tuple[float, float, float]] = (),
+                 sections: Sequence[tuple[float, float, float, float]] = ()) -> None:
         if not (np.isfinite(gain) and gain > 0):
             raise ForceLoopError(f'force-loop gain must be > 0, got {gain}')
         if not sample_rate > 0:
@@ -308,6 +341,13 @@ class ScalarCompensator:
             nz, npl = notch_section(float(f), float(q), float(depth), sample_rate)
             zeros.extend(nz)
             poles.extend(npl)
+        for fz, dz, fp, dp in sections:
+            sz, sp, sk = second_order_section(float(fz), float(dz), float(fp), float(dp),
+                                              sample_rate)
+            zeros.extend(sz)
+            poles.extend(sp)
+            k *= sk
+        self.sections = tuple(tuple(float(v) for v in c) for c in sections)
         self.notches = tuple((float(f), float(q), float(d)) for f, q, d in notches)
         self.gain = float(gain)
         self.lag = (float(lag_zero_hz), float(lag_pole_hz))
@@ -443,7 +483,8 @@ def build_force_loop(params) -> IsotropicForceLaw | SisoForceLaw:
     ``force_loop_gain``, ``force_loop_lag_zero_hz``, ``force_loop_lag_pole_hz``,
     ``force_loop_lowpass_hz`` with ``force_loop_lowpass_order`` stages (0 Hz = none),
     ``force_loop_notch_hz``, ``force_loop_notch_q``, ``force_loop_notch_depth`` (one per notch
-    stage), and
+    stage), ``force_loop_sections`` (four values per second-order stage: zero [Hz], zero
+    damping, pole [Hz], pole damping), and
     ``siso_gains`` (``siso_force``).
 
     Raises:
@@ -462,9 +503,15 @@ def build_force_loop(params) -> IsotropicForceLaw | SisoForceLaw:
         raise ForceLoopError(
             'force_loop_notch_hz, force_loop_notch_q and force_loop_notch_depth need one value '
             f'per notch, got {len(notch[0])}, {len(notch[1])} and {len(notch[2])}')
+    flat = tuple(getattr(params, 'force_loop_sections', ()) or ())
+    if len(flat) % 4:
+        raise ForceLoopError('force_loop_sections needs four values per section (zero [Hz], zero '
+                             f'damping, pole [Hz], pole damping), got {len(flat)} values')
+    sections = [tuple(flat[i:i + 4]) for i in range(0, len(flat), 4)]
     g = ScalarCompensator(gain, float(params.force_loop_lag_zero_hz),
                           float(params.force_loop_lag_pole_hz), lowpass,
-                          float(params.sample_rate), notches=list(zip(*notch, strict=True)))
+                          float(params.sample_rate), notches=list(zip(*notch, strict=True)),
+                          sections=sections)
     if params.variant == 'isotropic_force':
         if not params.isotropic_model_file:
             raise ForceLoopError('isotropic_force needs isotropic_model_file (the identified '

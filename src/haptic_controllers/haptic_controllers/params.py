@@ -123,6 +123,11 @@ IMPEDANCE_LAW = (
               maximum=1.0, constraint='one per notch',
               description='force loops: |g| at each notch relative to its DC gain (0 = full '
                           'notch; the paper 0.3)'),
+    ParamSpec('force_loop_sections', DOUBLE_ARRAY, None, unit='Hz, -',
+              constraint='4 per stage; Hz < sample_rate / 2, dampings > 0',
+              description='force loops: second-order stages of g of unit DC gain, four values '
+                          'each: zero Hz, zero damping, pole Hz, pole damping (e.g. a lead over '
+                          'the force filter); unset = none'),
     ParamSpec('torque_limits', DOUBLE_ARRAY, list(_TORQUE_LIMITS), unit='N m', read_only=True,
               description='motor torque limits per joint (saturation prediction)'),
 )

@@ -25,6 +25,7 @@ from haptic_controllers.isotropic import (
     notch_section,
     rotation,
     save_models,
+    second_order_section,
 )
 from haptic_device_sim.arm import ArmModel
 
@@ -166,6 +167,52 @@ def test_notches_multiply_into_g_and_are_parameters(tmp_path):
             notch_section(*bad, FS)
     with pytest.raises(ImpedanceError, match='one value per notch, got 3, 1 and 3'):
         ImpedanceController(params.replace(force_loop_notch_q=[0.5]))
+
+
+@pytest.mark.parametrize('section', [(50.0, 1 / math.sqrt(2), 200.0, 0.7), (8.0, 1.5, 40.0, 1.0),
+                                     (120.0, 0.3, 450.0, 2.0)])
+def test_second_order_section_is_the_analog_stage_at_the_prewarped_frequencies(section):
+    fz, dz, fp, dp = section
+    g = ScalarCompensator(1.0, 0.0, 0.0, [], FS, sections=[section])
+    f = np.linspace(0.0, 0.499 * FS, 1500)
+    wz, wp, s = 2 * np.pi * _warp(fz), 2 * np.pi * _warp(fp), 2j * np.pi * _warp(f)
+    # Bilinear rule, both corners prewarped: H(e^{jwT}) = H_a(j 2 fs tan(wT/2)) with
+    # H_a = (w_p^2 / w_z^2) (s^2 + 2 z_z w_z s + w_z^2) / (s^2 + 2 z_p w_p s + w_p^2).
+    analog = (wp**2 / wz**2) * (s**2 + 2 * dz * wz * s + wz**2) / (s**2 + 2 * dp * wp * s + wp**2)
+    np.testing.assert_allclose(g.response(f), analog, rtol=1e-9, atol=1e-12)
+    assert abs(g.response(np.array([0.0]))[0]) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_section_over_the_force_filter_cancels_its_poles():
+    # Zeros at the 2nd-order Butterworth's own poles (50 Hz, damping 1/sqrt(2)): the product of
+    # filter and stage is the filter's zeros over the stage's poles, the filter's poles gone.
+    b, a = signal.butter(2, 50.0, fs=FS)
+    g = ScalarCompensator(1.0, 0.0, 0.0, [], FS, sections=[(50.0, 1 / math.sqrt(2), 200.0, 0.7)])
+    np.testing.assert_allclose(np.sort_complex(np.roots(g.b)), np.sort_complex(np.roots(a)),
+                               atol=1e-9)
+    f = np.array([10.0, 50.0, 100.0])
+    hs = signal.freqz(b, a, worN=f, fs=FS)[1]
+    # Above the filter's corner the product has the phase of a 200 Hz stage, not of 50 Hz.
+    assert np.all(np.abs(np.angle(hs * g.response(f))) < np.abs(np.angle(hs)))
+
+
+def test_sections_are_a_parameter():
+    params = ImpedanceParams(variant='siso_force', force_loop_lag_zero_hz=14.0,
+                             force_loop_lag_pole_hz=2.0, force_loop_lowpass_hz=150.0,
+                             siso_gains=np.array([1.0, 1.0]),
+                             force_loop_sections=[50.0, 0.7071, 200.0, 0.7, 100.0, 1.0, 300.0,
+                                                  1.0])
+    law = ImpedanceController(params)._force_loop
+    ref = ScalarCompensator(1.0, 14.0, 2.0, [150.0], FS, sections=[(50.0, 0.7071, 200.0, 0.7),
+                                                                   (100.0, 1.0, 300.0, 1.0)])
+    f = np.array([1.0, 20.0, 80.0])
+    np.testing.assert_allclose(law.g.response(f), ref.response(f), rtol=1e-12)
+    with pytest.raises(ImpedanceError, match='four values per section'):
+        ImpedanceController(params.replace(force_loop_sections=[50.0, 0.7, 200.0]))
+    for bad, match in (((50.0, 0.0, 200.0, 0.7), 'dampings must be > 0'),
+                       ((50.0, 0.7, 500.0, 0.7), r'\(0, 500.0\)')):
+        with pytest.raises(ForceLoopError, match=match):
+            second_order_section(*bad, FS)
 
 
 def test_schedule_rotates_with_theta1_and_interpolates_theta2():
