@@ -113,7 +113,8 @@ def _pair(value, name: str, nonnegative: bool = True) -> np.ndarray:
 # The notch stages of the force loops' compensator g (one value per notch each) and its
 # second-order stages (four values per stage).
 NOTCH_FIELDS = ('force_loop_notch_hz', 'force_loop_notch_q', 'force_loop_notch_depth',
-                'force_loop_sections')
+                'force_loop_sections', 'force_loop_imc_q', 'force_loop_imc_model_b',
+                'force_loop_imc_model_a')
 
 
 def _values(value, name: str) -> tuple[float, ...]:
@@ -166,6 +167,10 @@ class ImpedanceParams:
         force_loop_sections: second-order stages of ``g`` of unit DC gain, four values each:
             zero [Hz], zero damping, pole [Hz], pole damping
             (:func:`haptic_controllers.isotropic.second_order_section`); None or empty = none.
+        force_loop_imc_q, force_loop_imc_model_b, force_loop_imc_model_a: ``isotropic_force``
+            only: ``g = Q / (1 - H Q)`` with ``Q`` these FIR taps and ``H`` this model of the
+            common lags (:class:`haptic_controllers.isotropic.InternalModelCompensator`),
+            replacing the gain, lag, low-pass, notch and section stages; None or empty = none.
     """
 
     variant: str = 'open_loop'
@@ -198,6 +203,9 @@ class ImpedanceParams:
     force_loop_notch_q: tuple[float, ...] | None = None
     force_loop_notch_depth: tuple[float, ...] | None = None
     force_loop_sections: tuple[float, ...] | None = None
+    force_loop_imc_q: tuple[float, ...] | None = None
+    force_loop_imc_model_b: tuple[float, ...] | None = None
+    force_loop_imc_model_a: tuple[float, ...] | None = None
 
     def replace(self, **changes) -> ImpedanceParams:
         """Copy with some fields changed (not validated; see ImpedanceController.check)."""

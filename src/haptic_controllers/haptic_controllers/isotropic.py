@@ -59,6 +59,7 @@ __all__ = [
     'ImpedanceModel',
     'ModelSchedule',
     'ScalarCompensator',
+    'InternalModelCompensator',
     'notch_section',
     'second_order_section',
     'InverseModel',
@@ -371,6 +372,69 @@ class ScalarCompensator:
                             fs=self.sample_rate)[1]
 
 
+class InternalModelCompensator:
+    """``g(z) = Q(z) / (1 - H(z) Q(z))`` in internal-model form: ``Q`` FIR, ``H`` a model lag.
+
+    The loop's lags common to every direction (the sample's delay, the torque loop, the force
+    filter: :func:`haptic_controllers.loop_bounds.common_lag`) are ``H``; with the plant inverted
+    by the MIMO law the predicted loop is ``L = H g`` and its sensitivity ``S = 1 - H Q``, so a
+    ``Q`` from :func:`haptic_controllers.loop_bounds.largest_bandwidth` is realised exactly. Per
+    sample: ``y_hat = H e'`` (from past outputs: ``H`` holds a sample of delay),
+    ``w = e + y_hat``, ``e' = Q w``; hence ``e' (1 - Q H) = Q e``. Realised this way (FIR plus a
+    low-order model) it stays well conditioned where the polynomial ``Q / (1 - H Q)`` would not.
+
+    Args:
+        taps: FIR coefficients of ``Q`` (``z^0, z^-1, ...``).
+        model_b, model_a: ``H(z^-1)``; ``model_b[0]`` must be 0 and ``H`` stable.
+        sample_rate: [Hz].
+        channels: signals filtered in parallel.
+    """
+
+    def __init__(self, taps: Sequence[float], model_b: Sequence[float],
+                 model_a: Sequence[float], sample_rate: float, channels: int = 2) -> None:
+        q = np.asarray(taps, dtype=float).reshape(-1)
+        b = np.asarray(model_b, dtype=float).reshape(-1)
+        a = np.asarray(model_a, dtype=float).reshape(-1)
+        if q.size == 0 or not np.all(np.isfinite(q)):
+            raise ForceLoopError('force_loop_imc_q needs finite FIR taps')
+        if b.size == 0 or a.size == 0 or not (np.all(np.isfinite(b)) and np.all(np.isfinite(a))):
+            raise ForceLoopError('force_loop_imc_model_b and _a need finite coefficients')
+        if b[0] != 0.0 or a[0] == 0.0:
+            raise ForceLoopError('the internal model H needs a sample of delay (model_b[0] = 0) '
+                                 'and model_a[0] != 0')
+        if a.size > 1 and np.any(np.abs(np.roots(a)) >= 1.0):
+            raise ForceLoopError('the internal model H must be stable')
+        if not sample_rate > 0:
+            raise ForceLoopError(f'sample_rate must be > 0 Hz, got {sample_rate}')
+        self.taps, self.model_b, self.model_a = q, b, a
+        self.gain = 1.0
+        self.sample_rate = float(sample_rate)
+        self._q = _Filter(q, [1.0], channels)
+        # H without its sample of delay, fed with the previous output: y_hat_k from e'_{k-1}...
+        self._h = _Filter(b[1:] if b.size > 1 else np.zeros(1), a, channels)
+        self._previous = np.zeros(channels)
+
+    def reset(self) -> None:
+        """Zero state."""
+        self._q.reset()
+        self._h.reset()
+        self._previous = np.zeros_like(self._previous)
+
+    def update(self, x: np.ndarray) -> np.ndarray:
+        """One sample of each channel."""
+        y_hat = self._h.update(self._previous)
+        out = self._q.update(np.asarray(x, dtype=float) + y_hat)
+        self._previous = out
+        return out
+
+    def response(self, frequencies_hz: np.ndarray) -> np.ndarray:
+        """Frequency response ``Q / (1 - H Q)`` (n_freq,)."""
+        f = np.asarray(frequencies_hz, dtype=float)
+        q = signal.freqz(self.taps, [1.0], worN=f, fs=self.sample_rate)[1]
+        h = signal.freqz(self.model_b, self.model_a, worN=f, fs=self.sample_rate)[1]
+        return q / (1.0 - h * q)
+
+
 class InverseModel:
     """``Z_T_hat Z_H_hat^-1`` in discrete time by the undelayed rule (Lee et al. 2004, 5.2).
 
@@ -476,6 +540,13 @@ class SisoForceLaw:
 FORCE_LOOP_VARIANTS = ('isotropic_force', 'siso_force')
 
 
+def _schedule(params) -> ModelSchedule:
+    if not params.isotropic_model_file:
+        raise ForceLoopError('isotropic_force needs isotropic_model_file (the identified '
+                             'models: haptic_experiment isotropic identify)')
+    return load_models(params.isotropic_model_file)
+
+
 def build_force_loop(params) -> IsotropicForceLaw | SisoForceLaw:
     """The force-loop law an :class:`~haptic_controllers.impedance.ImpedanceParams` describes.
 
@@ -484,7 +555,10 @@ def build_force_loop(params) -> IsotropicForceLaw | SisoForceLaw:
     ``force_loop_lowpass_hz`` with ``force_loop_lowpass_order`` stages (0 Hz = none),
     ``force_loop_notch_hz``, ``force_loop_notch_q``, ``force_loop_notch_depth`` (one per notch
     stage), ``force_loop_sections`` (four values per second-order stage: zero [Hz], zero
-    damping, pole [Hz], pole damping), and
+    damping, pole [Hz], pole damping), ``force_loop_imc_q`` with ``force_loop_imc_model_b``
+    and ``force_loop_imc_model_a`` (``isotropic_force``: when set, ``g`` is the
+    :class:`InternalModelCompensator`; the gain, lag, low-pass, notch and section stages are then
+    not used), and
     ``siso_gains`` (``siso_force``).
 
     Raises:
@@ -508,15 +582,18 @@ def build_force_loop(params) -> IsotropicForceLaw | SisoForceLaw:
         raise ForceLoopError('force_loop_sections needs four values per section (zero [Hz], zero '
                              f'damping, pole [Hz], pole damping), got {len(flat)} values')
     sections = [tuple(flat[i:i + 4]) for i in range(0, len(flat), 4)]
+    imc = tuple(getattr(params, 'force_loop_imc_q', ()) or ())
+    if imc and params.variant == 'isotropic_force':
+        g = InternalModelCompensator(imc, tuple(params.force_loop_imc_model_b or ()),
+                                     tuple(params.force_loop_imc_model_a or ()),
+                                     float(params.sample_rate))
+        return IsotropicForceLaw(_schedule(params), g)
     g = ScalarCompensator(gain, float(params.force_loop_lag_zero_hz),
                           float(params.force_loop_lag_pole_hz), lowpass,
                           float(params.sample_rate), notches=list(zip(*notch, strict=True)),
                           sections=sections)
     if params.variant == 'isotropic_force':
-        if not params.isotropic_model_file:
-            raise ForceLoopError('isotropic_force needs isotropic_model_file (the identified '
-                                 'models: haptic_experiment isotropic identify)')
-        return IsotropicForceLaw(load_models(params.isotropic_model_file), g)
+        return IsotropicForceLaw(_schedule(params), g)
     if params.variant == 'siso_force':
         return SisoForceLaw(params.siso_gains, g)
     raise ForceLoopError(f'{params.variant!r} is not a force-loop variant {FORCE_LOOP_VARIANTS}')

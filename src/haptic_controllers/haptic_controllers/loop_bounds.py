@@ -182,8 +182,8 @@ def largest_bandwidth(lag: tuple[np.ndarray, np.ndarray], sample_rate: float,
                       ms_max: float = 2.0, threshold: float = ISOTROPIC_THRESHOLD,
                       taps: int = 32, grid: int = 400, sides: int = 16,
                       mt_max: float | None = None,
-                      true_force_filter: tuple[np.ndarray, np.ndarray] | None = None
-                      ) -> SensitivityDesign:
+                      true_force_filter: tuple[np.ndarray, np.ndarray] | None = None,
+                      integral: bool = False) -> SensitivityDesign:
     """The largest band an FIR Youla parameter reaches (module docstring).
 
     Args:
@@ -198,6 +198,9 @@ def largest_bandwidth(lag: tuple[np.ndarray, np.ndarray], sample_rate: float,
         sides: sides of the polygon inscribed in each modulus constraint.
         mt_max: optional bound on ``|T / H_s|``: the true force's tracking peak.
         true_force_filter: ``(b, a)`` of the force filter ``H_s`` (None: 1).
+        integral: also require ``S(1) = 0`` (``T(1) = 1``: the compensator
+            ``Q / (1 - H Q)`` then has a pole at ``z = 1``, integral action, which a loop with
+            friction needs at low frequency; a linear constraint).
 
     Raises:
         BoundError: for bad arguments, or when no design meets the bounds even at DC.
@@ -246,8 +249,12 @@ def largest_bandwidth(lag: tuple[np.ndarray, np.ndarray], sample_rate: float,
                 rhs.append(np.full(grid, mt_max * shrink))
         cost = np.zeros(taps + 1)
         cost[-1] = 1.0
+        eq = {}
+        if integral:  # T(1) = H(1) sum(q) = 1
+            eq = {'A_eq': np.concatenate([E[0].real, [0.0]])[None], 'b_eq': [1.0]}
         res = optimize.linprog(cost, A_ub=np.vstack(rows), b_ub=np.concatenate(rhs),
-                               bounds=[(None, None)] * taps + [(0.0, None)], method='highs')
+                               bounds=[(None, None)] * taps + [(0.0, None)], method='highs',
+                               **eq)
         if res.status != 0 or res.x[-1] > threshold:
             return None
         return res.x[:taps]

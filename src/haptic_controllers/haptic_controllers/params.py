@@ -128,6 +128,16 @@ IMPEDANCE_LAW = (
               description='force loops: second-order stages of g of unit DC gain, four values '
                           'each: zero Hz, zero damping, pole Hz, pole damping (e.g. a lead over '
                           'the force filter); unset = none'),
+    ParamSpec('force_loop_imc_q', DOUBLE_ARRAY, None, unit='-',
+              description='isotropic_force: FIR taps of Q; when set g = Q / (1 - H Q) (internal '
+                          'model) replaces the gain, lag, low-pass, notch and section stages; '
+                          'unset = none'),
+    ParamSpec('force_loop_imc_model_b', DOUBLE_ARRAY, None, unit='-',
+              constraint='first value 0 (a sample of delay)',
+              description='isotropic_force: numerator of the internal model H(z^-1) of the '
+                          'common lags (delay, torque loop, force filter)'),
+    ParamSpec('force_loop_imc_model_a', DOUBLE_ARRAY, None, unit='-', constraint='stable',
+              description='isotropic_force: denominator of the internal model H(z^-1)'),
     ParamSpec('torque_limits', DOUBLE_ARRAY, list(_TORQUE_LIMITS), unit='N m', read_only=True,
               description='motor torque limits per joint (saturation prediction)'),
 )

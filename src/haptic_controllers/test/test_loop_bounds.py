@@ -106,3 +106,35 @@ def test_common_lag_is_the_sampled_torque_loop_and_the_filter():
         largest_bandwidth(([0.0, 1.0], [1.0, -1.5]), FS)
     with pytest.raises(BoundError, match='delay_samples'):
         common_lag(FS, delay_samples=-1)
+
+
+def test_internal_model_compensator_realises_the_youla_parameter():
+    # g = Q / (1 - H Q) around the loop H itself: the closed loop from r to y is H Q, sample for
+    # sample (the Youla parametrisation), and g's response is that ratio.
+    from haptic_controllers.isotropic import ForceLoopError, InternalModelCompensator
+
+    lag = common_lag(FS, filter_order=2, cutoff_hz=50.0, motor_bandwidth_hz=200.0)
+    q = largest_bandwidth(lag, FS, taps=8, grid=100, integral=True).taps
+    g = InternalModelCompensator(q, *lag, FS, channels=1)
+    b, a = lag
+    rng = np.random.default_rng(4)
+    r = rng.standard_normal(400)
+    u_hist, y_hist, y = np.zeros(len(b)), np.zeros(len(a)), np.zeros(len(r))
+    for k in range(len(r)):
+        # y_k = (sum b_i u_{k-i} - sum_{i>0} a_i y_{k-i}) / a_0, with b_0 = 0: past u only.
+        y[k] = (b[1:] @ u_hist[:-1] - a[1:] @ y_hist[:-1]) / a[0]
+        u = g.update(np.array([r[k] - y[k]]))[0]
+        u_hist = np.concatenate([[u], u_hist[:-1]])
+        y_hist = np.concatenate([[y[k]], y_hist[:-1]])
+    expected = signal.lfilter(np.convolve(b, q), a, r)
+    np.testing.assert_allclose(y, expected, atol=1e-9)
+    f = np.array([1.0, 20.0, 80.0])
+    h = signal.freqz(b, a, worN=f, fs=FS)[1]
+    qf = signal.freqz(q, [1.0], worN=f, fs=FS)[1]
+    np.testing.assert_allclose(g.response(f), qf / (1 - h * qf), rtol=1e-12)
+    # Integral action: T(1) = 1, so g has a pole at DC.
+    assert abs(g.response(np.array([1e-4]))[0]) > 1e3
+    with pytest.raises(ForceLoopError, match='a sample of delay'):
+        InternalModelCompensator(q, [1.0, 0.5], [1.0], FS)
+    with pytest.raises(ForceLoopError, match='stable'):
+        InternalModelCompensator(q, [0.0, 1.0], [1.0, -1.2], FS)

@@ -317,7 +317,8 @@ def predicted(law: str, G: np.ndarray, P: np.ndarray, lags: dict) -> dict[str, n
 def design_gain(law: str, hand: ImpedanceModel, totals: list[ImpedanceModel],
                 sample_rate: float, lags_dense: dict, f_dense: np.ndarray, f_metric: np.ndarray,
                 lags_metric: dict, notches: tuple = (),
-                stages: tuple | None = None) -> dict[str, Any]:
+                stages: tuple | None = None, sections: tuple = (),
+                lowpass_hz: float = LOWPASS_HZ, mt_max: float | None = None) -> dict[str, Any]:
     """Choose the lag stage and gain(s) of ``law`` for all poses at once (module docstring).
 
     A candidate must keep the predicted sensitivity peak at or below :data:`MS_MAX` at every
@@ -327,7 +328,11 @@ def design_gain(law: str, hand: ImpedanceModel, totals: list[ImpedanceModel],
     2 % of them, as far as the coupled loops meet the same bound. Every scan of a gain goes
     upwards and stops at the first violation: past it, a small peak can hide an encirclement.
     ``notches``: notch stages ``(f [Hz], Q, depth)`` of ``g`` in every candidate (none by
-    default); ``stages``: the lag stages tried (default :data:`LAG_STAGES_HZ`).
+    default); ``stages``: the lag stages tried (default :data:`LAG_STAGES_HZ`); ``sections``:
+    second-order stages ``(zero [Hz], zero damping, pole [Hz], pole damping)`` of ``g`` (none by
+    default); ``lowpass_hz``: the low-pass corner (default :data:`LOWPASS_HZ`); ``mt_max``:
+    also bound the predicted true force's tracking peak ``max sigma_max(T_true)`` (none by
+    default).
     """
     eye = np.eye(2)
     P = [_plant(hand, t, f_dense) for t in totals]
@@ -337,8 +342,11 @@ def design_gain(law: str, hand: ImpedanceModel, totals: list[ImpedanceModel],
 
     def ok(Gs):
         for Pk, G in zip(P, Gs, strict=True):
-            S = predicted('mimo', G, Pk, lags_dense)['S']
-            if float(np.max(np.linalg.svd(S, compute_uv=False)[:, 0])) > MS_MAX:
+            pr = predicted('mimo', G, Pk, lags_dense)
+            if float(np.max(np.linalg.svd(pr['S'], compute_uv=False)[:, 0])) > MS_MAX:
+                return False
+            if mt_max is not None and float(np.max(np.linalg.svd(
+                    pr['T_true'], compute_uv=False)[:, 0])) > mt_max:
                 return False
         return True
 
@@ -351,7 +359,8 @@ def design_gain(law: str, hand: ImpedanceModel, totals: list[ImpedanceModel],
             shape = np.ones(len(f_dense), complex)
             shape_m = np.ones(len(f_metric), complex)
         else:
-            g0 = ScalarCompensator(1.0, fz, fp, [LOWPASS_HZ], sample_rate, notches=notches)
+            g0 = ScalarCompensator(1.0, fz, fp, [lowpass_hz], sample_rate, notches=notches,
+                                   sections=sections)
             shape, shape_m = g0.response(f_dense), g0.response(f_metric)
         if law == 'isotropic_force':
             inv = [t.response(f_dense) @ np.linalg.inv(hand.response(f_dense)) for t in totals]
@@ -403,6 +412,10 @@ def design_gain(law: str, hand: ImpedanceModel, totals: list[ImpedanceModel],
                         'gain': np.atleast_1d(k).tolist(), 'lag_zero_hz': fz, 'lag_pole_hz': fp}
                 if notches:
                     best['notches'] = [list(n) for n in notches]
+                if sections:
+                    best['sections'] = [list(c) for c in sections]
+                if lowpass_hz != LOWPASS_HZ:
+                    best['lowpass_hz'] = lowpass_hz
     best['predicted_bandwidth_hz'] = best.pop('per_pose')
     best.pop('bandwidth_hz')
     return best
@@ -418,8 +431,12 @@ def _params(law: str, design: dict, sample_rate: float, model_file: Path) -> Imp
     elif law in ('isotropic_force', 'siso_force'):
         p = p.replace(force_loop_lag_zero_hz=design['lag_zero_hz'],
                       force_loop_lag_pole_hz=design['lag_pole_hz'],
-                      force_loop_lowpass_hz=LOWPASS_HZ, force_loop_lowpass_order=1,
-                      isotropic_model_file=str(model_file))
+                      force_loop_lowpass_hz=design.get('lowpass_hz', LOWPASS_HZ),
+                      force_loop_lowpass_order=1, isotropic_model_file=str(model_file),
+                      force_loop_sections=[v for c in design.get('sections', ()) for v in c],
+                      force_loop_notch_hz=[n[0] for n in design.get('notches', ())],
+                      force_loop_notch_q=[n[1] for n in design.get('notches', ())],
+                      force_loop_notch_depth=[n[2] for n in design.get('notches', ())])
         if law == 'isotropic_force':
             p = p.replace(force_loop_gain=float(design['gain'][0]))
         else:
@@ -823,10 +840,15 @@ def main(argv: list[str] | None = None) -> int:
         from hil_bridge.workbench.isotropic_notch import main as notch_main
 
         return notch_main(argv[1:])
+    if argv[:1] == ['bound']:
+        from hil_bridge.workbench.isotropic_bound import main as bound_main
+
+        return bound_main(argv[1:])
     parser = argparse.ArgumentParser(prog='haptic_experiment isotropic',
                                      epilog='haptic_experiment isotropic graph --help: the same '
                                      'identification and metric through the ROS graph; '
-                                     'isotropic notch --help: notch stages in g')
+                                     'isotropic notch --help: notch stages in g; '
+                                     'isotropic bound --help: what no compensator passes')
     parser.add_argument('--short', action='store_true', help='the short form (test suite)')
     parser.add_argument('--out', default='results/isotropic')
     parser.add_argument('--no-plots', action='store_true')
