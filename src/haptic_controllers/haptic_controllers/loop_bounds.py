@@ -12,8 +12,8 @@ the torque loop)?
   least one sample of delay (the force of sample ``k`` gives the torque held over
   ``[t_k, t_k+1)``, which the sensor sees at ``k + 1``), so ``S(z -> inf) = I``. For a stable
   open loop every scalar ``s(z) = u^T S(z) u`` (``u`` a real unit vector) is analytic outside the
-  unit circle with ``s(inf) = 1``, and Jensen's formula (the discrete Bode sensitivity integral,
-  Sung and Hara 1988) gives ``(1/pi) int_0^pi ln|s(e^{jt})| dt >= sum ln|p_u| >= 0``. With
+  unit circle with ``s(inf) = 1``, and Jensen's formula (the discrete-time Bode sensitivity
+  integral) gives ``(1/pi) int_0^pi ln|s(e^{jt})| dt >= sum ln|p_u| >= 0``. With
   ``|s| <= eps`` on ``[0, t_b]`` and ``|s| <= M_S`` elsewhere (``|s| <= sigma_max(S)``):
   ``t_b ln eps + (pi - t_b) ln M_S >= 0``, i.e. ``f_b <= (f_s / 2) ln M_S / ln(M_S / eps)``.
   Extra delay or lag cannot raise it; it holds for MIMO and diagonal (SISO) compensators alike.

@@ -29,7 +29,7 @@ def test_bode_bound_closed_form():
     assert bode_bandwidth_bound(FS) == pytest.approx(
         0.5 * FS * math.log(2.0) / math.log(2.0 / EPS), rel=1e-12)
     assert bode_bandwidth_bound(FS) == pytest.approx(180.404, abs=1e-3)
-    # An unstable open-loop pole p raises the integral by ln|p| (Sung and Hara 1988).
+    # An unstable open-loop pole p raises the integral by ln|p| (Jensen's formula).
     p = 1.2
     assert bode_bandwidth_bound(FS, unstable_poles=(p,)) == pytest.approx(
         0.5 * FS * (math.log(2.0) - math.log(p)) / math.log(2.0 / EPS), rel=1e-12)
