@@ -110,8 +110,8 @@ def _pair(value, name: str, nonnegative: bool = True) -> np.ndarray:
     return a
 
 
-# The notch stages of the force loops' compensator g (one value per notch each) and its
-# second-order stages (four values per stage).
+# The list-valued stages of the force loops' compensator g: notches (one value per notch
+# each), second-order stages (four values per stage), the internal-model g's taps and model.
 NOTCH_FIELDS = ('force_loop_notch_hz', 'force_loop_notch_q', 'force_loop_notch_depth',
                 'force_loop_sections', 'force_loop_imc_q', 'force_loop_imc_model_b',
                 'force_loop_imc_model_a')

@@ -583,7 +583,10 @@ def build_force_loop(params) -> IsotropicForceLaw | SisoForceLaw:
                              f'damping, pole [Hz], pole damping), got {len(flat)} values')
     sections = [tuple(flat[i:i + 4]) for i in range(0, len(flat), 4)]
     imc = tuple(getattr(params, 'force_loop_imc_q', ()) or ())
-    if imc and params.variant == 'isotropic_force':
+    if imc and params.variant != 'isotropic_force':
+        raise ForceLoopError('force_loop_imc_q (the internal-model g) needs the plant inverted: '
+                             f'it applies to isotropic_force only, not {params.variant}')
+    if imc:
         g = InternalModelCompensator(imc, tuple(params.force_loop_imc_model_b or ()),
                                      tuple(params.force_loop_imc_model_a or ()),
                                      float(params.sample_rate))

@@ -138,3 +138,11 @@ def test_internal_model_compensator_realises_the_youla_parameter():
         InternalModelCompensator(q, [1.0, 0.5], [1.0], FS)
     with pytest.raises(ForceLoopError, match='stable'):
         InternalModelCompensator(q, [0.0, 1.0], [1.0, -1.2], FS)
+    # Only the MIMO law inverts the plant: the per-axis law refuses the internal-model g.
+    from haptic_controllers.impedance import ImpedanceController, ImpedanceError, ImpedanceParams
+
+    with pytest.raises(ImpedanceError, match='isotropic_force only'):
+        ImpedanceController(ImpedanceParams(variant='siso_force', siso_gains=np.ones(2),
+                                            force_loop_imc_q=tuple(q),
+                                            force_loop_imc_model_b=tuple(b),
+                                            force_loop_imc_model_a=tuple(a)))
