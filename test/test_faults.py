@@ -67,11 +67,29 @@ def test_counted_where_refused(results):
     assert res['torque_nan']['recorder']['dropped'] == 0
 
 
+def test_every_bag_reads_completely(results):
+    # 0 corrupted bags: every run's bag opens and reads completely with rosbags; the one a full
+    # disk stopped after `haptic_experiment recover`, with at least what the recorder kept.
+    out, res = results
+    graph = [r for r in res.values() if r['fault'] in FAULT_NAMES]
+    for r in graph:
+        assert r['bag_ok'], (r['fault'], r['bag_error'])
+        assert r['bag_recovered'] == bool(r['recorder']['failed']), r['fault']
+    assert res['torque_nan']['bag_read'] == res['torque_nan']['recorder']['written']
+    assert res['disk_full']['bag_recovered'] and res['disk_full']['bag_read'] > 0
+    assert ', 0 corrupted.' in (out / 'report.md').read_text()
+
+
 def test_link_faults_counted_and_silence_stops_the_loop(results):
     _, res = results
     loss = res['udp_loss']
     assert loss['link']['frames_lost'] + loss['link']['frames_duplicated'] > 0
     assert loss['link']['frames_lost'] <= loss['target']['frames_dropped']
+    # the judge of the graph's faults on the target's steps: the silence gives the target's
+    # zero, the loss expects no safe torque; nothing beyond the limits, during or after
+    assert loss['samples_to_safe'] is None and loss['step_within_limits']
     silence = res['udp_silence']
+    assert silence['samples_to_safe'] is not None and silence['zero_steps_during'] > 0
+    assert silence['max_abs_tau_during'] is not None and silence['step_within_limits']
     assert silence['link']['silences'] == 1
     assert RIG_TARGET_TIMEOUT_S <= silence['silence_detected_s'] < RIG_TARGET_TIMEOUT_S + 1.0

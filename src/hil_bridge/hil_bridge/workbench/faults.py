@@ -284,6 +284,8 @@ def run_fault(fault: str | None, out: Path | None = None, n_samples: int = 400,
             result['recorder'] = {'written': rstats['total_written'],
                                   'dropped': rstats['total_dropped'],
                                   'failed': rstats.get('failed', '')}
+            result.update(check_bag(bag, rstats['total_written'], bool(rstats.get('failed')),
+                                    rstats.get('kept')))
         finally:
             graph.close()
             for node in [*nodes.values(), injector]:
@@ -362,6 +364,80 @@ def _configure(fault, window: _Window, nodes, burst, limits) -> None:
         window.per_sample = per_sample
 
 
+def check_bag(bag: Path | str, written: int | None = None, recover: bool = False,
+              kept: int | None = None) -> dict[str, Any]:
+    """Whether the bag of a run opens and reads completely with rosbags.
+
+    The bag is read with the analysis' reader (:func:`hil_bridge.workbench.analysis.load_bag`
+    with ``keep_messages``: ``rosbags``' ``AnyReader``, every message deserialized). A bag whose
+    recorder was killed or stopped by a failed write (``recover``) is first made readable by
+    its documented recovery (:func:`hil_bridge.workbench.bag_recovery.recover_bag`, what
+    ``haptic_experiment recover BAG`` runs) into ``<bag>.recovered``, which is then read.
+
+    Ok: read without error, every message deserialized, as many as the recorder says it wrote
+    (``written``, for a closed bag), as the recovery wrote (a recovered one) and at least the
+    ``kept`` messages the recorder reported in complete chunks when its write failed.
+
+    Returns:
+        ``bag_ok``, ``bag_read`` (messages read), ``bag_recovered`` and ``bag_error`` (why not ok).
+    """
+    from hil_bridge.workbench.analysis import load_bag
+    from hil_bridge.workbench.bag_recovery import recover_bag
+    from hil_bridge.workbench.errors import WorkbenchError
+
+    path = Path(bag)
+    out: dict[str, Any] = {'bag_ok': False, 'bag_read': 0, 'bag_recovered': bool(recover),
+                           'bag_error': ''}
+    expected = written
+    try:
+        if recover:
+            target = path.with_name(path.name + '.recovered')
+            if target.exists():
+                import shutil
+
+                shutil.rmtree(target)
+            report = recover_bag(path, target)
+            expected = report.total_messages
+            path = target
+        rec = load_bag(path, keep_messages=True)
+    except (WorkbenchError, OSError) as exc:
+        out['bag_error'] = f'{type(exc).__name__}: {exc}'
+        return out
+    except Exception as exc:  # noqa: BLE001 (a damaged bag fails the writer of its copy too)
+        out['bag_error'] = f'{type(exc).__name__}: {exc}'
+        return out
+    read = sum(rec.counts.values())
+    decoded = sum(len(v) for v in rec.messages.values())
+    out['bag_read'] = read
+    if decoded != read:
+        out['bag_error'] = f'{decoded} of {read} messages deserialized'
+    elif expected is not None and read != expected:
+        out['bag_error'] = f'{read} messages read, {expected} written'
+    elif kept is not None and read < kept:
+        out['bag_error'] = f'{read} messages read, {kept} kept in complete chunks'
+    out['bag_ok'] = not out['bag_error']
+    return out
+
+
+def bag_cell(r: dict[str, Any]) -> str:
+    """The "bag ok" cell of a run: yes, yes (recovered), NO (why) or - (nothing recorded)."""
+    if 'bag_ok' not in r:
+        return '-'
+    if not r['bag_ok']:
+        return f"NO ({r.get('bag_error')})"
+    return 'yes (recovered)' if r.get('bag_recovered') else 'yes'
+
+
+def bag_summary(results: list[dict[str, Any]]) -> str:
+    """The suite's line on its recordings: bags read completely, recovered, corrupted."""
+    bags = [r for r in results if 'bag_ok' in r]
+    bad = [r['fault'] for r in bags if not r['bag_ok']]
+    recovered = sum(bool(r.get('bag_recovered')) for r in bags)
+    return (f'Bags: {len(bags)} recorded, {len(bags) - len(bad)} read completely with rosbags '
+            f'({recovered} after `haptic_experiment recover`), {len(bad)} corrupted'
+            + (f" ({', '.join(bad)})" if bad else '') + '.')
+
+
 def _fill_disk(recorder) -> None:
     storage = getattr(recorder.bag._writer, 'storage', None)
     if storage is None:
@@ -423,8 +499,8 @@ def fault_table(results: list[dict[str, Any]]) -> str:
     """Markdown table of the faults' figures."""
     head = ('| fault | expect | samples to safe | max abs tau during [Nm] | within limits | '
             'recovered | max step after [Nm] | max dev. from no fault [Nm] | guard counts | '
-            'device missed/refused | recorder written/dropped |')
-    rows = [head, '|' + '---|' * 11]
+            'device missed/refused | recorder written/dropped | bag ok |')
+    rows = [head, '|' + '---|' * 12]
     for r in results:
         counts = ', '.join(f'{k} {v}' for k, v in (r.get('guard_counts') or {}).items()
                            if v and k != 'valid')
@@ -438,7 +514,8 @@ def fault_table(results: list[dict[str, Any]]) -> str:
             f"{_fmt(r.get('max_dev_from_baseline'))} | {counts or '-'} | "
             f"{r.get('device_missed_commands', 0)}/"
             f"{r.get('device_refused_commands', 0)} | {rec.get('written', 0)}/"
-            f"{rec.get('dropped', 0)}{' (' + rec['failed'] + ')' if rec.get('failed') else ''} |")
+            f"{rec.get('dropped', 0)}{' (' + rec['failed'] + ')' if rec.get('failed') else ''} | "
+            f"{bag_cell(r)} |")
     return '\n'.join(rows)
 
 
@@ -532,7 +609,7 @@ def run_faults(out: Path | str, names: tuple[str, ...] | None = None, short: boo
                  f"{size['n_samples']} samples, each fault over samples [{size['k0']}, "
                  f"{size['k0'] + size['length']}). Torque: what the motors received (zero when "
                  'the device got no command in time). Counts: during and after the fault.', '',
-                 fault_table(results), '']
+                 fault_table(results), '', bag_summary([baseline, *results]), '']
     if udp_results:
         text += ['udp_rig with udp_sim_target on loopback (lockstep target), the same graph; '
                  'each link fault over samples [150, 180) of 300. Torque: the D/A codes the '
@@ -598,6 +675,8 @@ def run_udp_fault(fault: str | None, n_samples: int = 300, k0: int = 150, length
     """The scenario point on ``udp_rig`` + ``udp_sim_target`` (loopback) with one link fault."""
     import socket
 
+    from haptic_msgs.msg import GuardStatus
+
     from haptic_common.isolation import isolated_context
     from haptic_common.lockstep import LockstepGraph
     from haptic_device_sim.device import DeviceSimulator
@@ -631,8 +710,10 @@ def run_udp_fault(fault: str | None, n_samples: int = 300, k0: int = 150, length
             rig = udp_rig(ctx, target.port)
             graph = LockstepGraph([rig, *nodes], context=ctx)
             try:
+                status = graph.probe('torque_guard/status', GuardStatus)
                 graph.wait_for_matched(timeout=30.0)
                 graph.run(k0 - 1, timeout=120.0)
+                step_fault = len(model.applied)  # the target's steps before the fault
                 if fault in faults:
                     target.faults = faults[fault]
                 if fault == 'udp_silence':
@@ -644,6 +725,7 @@ def run_udp_fault(fault: str | None, n_samples: int = 300, k0: int = 150, length
                     result['silence_detected_s'] = time.monotonic() - t_silent
                     result['steps_during_silence'] = target.steps
                     graph.spin_for(0.1)
+                    step_end = len(model.applied)
                     target.faults = LinkFaults()
                     graph.executor.spin_once(timeout_sec=0.01)
                     rig.start()  # ~/start after the silence: the loop goes on
@@ -656,6 +738,7 @@ def run_udp_fault(fault: str | None, n_samples: int = 300, k0: int = 150, length
                                                (0, 0))
                             foreign.sendto(encode_state(frame), rig_addr)
                     graph.run(length, timeout=120.0)
+                    step_end = len(model.applied)
                     target.faults = LinkFaults()
                     graph.run(n_samples - rig.k, timeout=120.0)
                 result['samples_reached'] = int(rig.k)
@@ -674,9 +757,15 @@ def run_udp_fault(fault: str | None, n_samples: int = 300, k0: int = 150, length
     tau = np.array([[0.0, 0.0] if c is None else np.asarray(c) * lsb for c in applied])
     result['series'] = {'k': np.arange(1, len(tau) + 1), 'tau': tau}
     limits = np.asarray(configured_torque_limits(params['torque_guard']), dtype=float)
-    result['within_limits'] = bool(np.all(np.abs(tau) <= limits + 1e-9))
+    # The judge of the graph's faults on the target's steps (step i + 1 is tau[i]): samples to
+    # safe (the target's zero, for the silence), the largest torque over the fault's steps and
+    # the largest step over the RECOVERY_SAMPLES steps after it.
+    result['guard_intervention_end'] = status[-1][1].intervention if status else ''
+    result['guard_counts'] = _guard_counts(status, k0 * int(round(1e9 / point.sample_rate)))
+    result['step_fault'], result['step_end'] = step_fault + 1, step_end + 1
+    _judge(result, case, tau, limits, step_fault + 1, max(step_end, step_fault + 1) + 1)
     result['zero_steps'] = int(sum(c is None for c in applied))
-    result['expect'] = case.expect if case is not None else ''
+    result['zero_steps_during'] = int(sum(c is None for c in applied[step_fault:step_end]))
     result['recovered'] = bool(result['samples_reached'] >= n_samples and len(tau) and np.any(
         tau[-5:] != 0.0))
     return result
@@ -686,14 +775,17 @@ def udp_fault_table(results: list[dict[str, Any]]) -> str:
     """Markdown table of the link faults' figures."""
     keys = ('frames_lost', 'frames_duplicated', 'frames_reordered', 'frames_corrupt',
             'frames_foreign', 'silences', 'commands_refused', 'target_missed_commands')
-    rows = ['| fault | samples | within limits | recovered | target steps at zero torque | '
+    rows = ['| fault | expect | samples | samples to safe | max abs tau during [Nm] | '
+            'within limits | recovered | max step after [Nm] | target steps at zero torque | '
             + ' | '.join(keys) + ' | silence detected [s] |',
-            '|' + '---|' * (6 + len(keys))]
+            '|' + '---|' * (10 + len(keys))]
     for r in results:
         link = r.get('link', {})
         rows.append(
-            f"| {r['fault']} | {r.get('samples_reached')} | "
+            f"| {r['fault']} | {r.get('expect') or '-'} | {r.get('samples_reached')} | "
+            f"{_fmt(r.get('samples_to_safe'))} | {_fmt(r.get('max_abs_tau_during'))} | "
             f"{'yes' if r['within_limits'] else 'NO'} | {'yes' if r['recovered'] else 'no'} | "
+            f"{_fmt(r.get('max_step_after'))} | "
             f"{r['zero_steps']} | " + ' | '.join(str(link.get(k, 0)) for k in keys)
             + f" | {_fmt(r.get('silence_detected_s'))} |")
     return '\n'.join(rows)
@@ -704,6 +796,6 @@ def print_tables(results: list[dict[str, Any]]) -> None:
     graph = [r for r in results if r['fault'] in FAULT_NAMES]
     link = [r for r in results if r['fault'] in UDP_FAULT_NAMES]
     if graph:
-        print(fault_table(graph))
+        print(fault_table(graph) + '\n\n' + bag_summary(graph))
     if link:
         print(('\n' if graph else '') + udp_fault_table(link))
