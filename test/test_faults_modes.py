@@ -87,7 +87,10 @@ def test_realtime_faults_safe_within_limits_and_recovered(realtime):
             assert r['recovered'], (name, r['tail_with_torque'], r['guard_tail_passing'])
         if not name.startswith('udp_'):
             assert r['counts_add_up'], (name, r['published_plus_not_published'], r['counts'])
-        if r['expect'] == 'zero':
+        if not name.startswith('udp_'):  # 0 corrupted bags (a full disk's once recovered)
+            assert r['bag_ok'], (name, r['bag_error'])
+            assert r['bag_recovered'] == (name == 'disk_full'), name
+        if r['expect'] in ('zero', 'clip'):
             assert r['safe_reached'], name
             assert r['samples_to_safe'] is not None and r['samples_to_safe'] >= 0, name
 
@@ -96,6 +99,16 @@ def test_realtime_counted_where_refused(realtime):
     _, res = realtime
     assert res['torque_nan']['guard_counts']['nan'] > 0
     assert res['estop']['guard_counts']['disabled'] > 0
+    # Within a sample: the guard's output for every changed command, at that command's stamp,
+    # is the safe torque (the device applies it when it arrives: samples to safe).
+    over = res['torque_over_limit']
+    assert over['guard_counts']['clip'] > 0 and over['injected_messages'] > 0
+    safe, seen = over['guard_safe_at_sample']
+    assert seen > 0 and safe == seen and over['guard_samples_to_safe'] == 0
+    assert res['torque_nan']['guard_safe_at_sample'][0] == res['torque_nan'][
+        'guard_safe_at_sample'][1] > 0
+    # NaN volts on /force_sensor/raw: dropped and counted by the force sensor, motors unaffected
+    assert res['raw_nan']['force_sensor_dropped'] > 0 and res['raw_nan']['injected_messages'] > 0
     # Without the guard nothing commands the device: it zeroes its motors on its own and counts.
     assert res['kill_guard']['counts_during']['command_timeouts'] > 0
     # A full disk stops the recording with its reason; the loop goes on (recovered, above).
@@ -115,6 +128,7 @@ def test_processes_recorder_disk_full_stops_the_recording_not_the_loop(tmp_path)
     assert r['samples_stepped'] >= 120 and r['counts_add_up']
     assert 'File too large' in r['recorder']['failed'], r['recorder']
     assert r['recorder']['dropped'] > 0 and r['recorder']['written'] > 0
+    assert r['bag_ok'] and r['bag_recovered'] and r['bag_read'] > 0, r['bag_error']
 
 
 @pytest.mark.parametrize('fault', ['kill_guard'])  # kill_controller, kill_recorder: full suite
@@ -127,6 +141,8 @@ def test_processes_node_sigkilled(tmp_path, fault):
     assert r['samples_to_torque_again'] is not None  # the restarted node commands again
     assert r['counts']['missed_commands'] >= 1  # the device stepped with zero torque
     assert r['counts_add_up']
+    assert r['bag_ok'] and not r['bag_recovered'], r['bag_error']
+    assert r['bag_read'] == r['recorder']['written']
     if fault == 'kill_controller':
         assert r['guard_counts']['stale'] > 0  # the guard's watchdog zeroed the motors
 

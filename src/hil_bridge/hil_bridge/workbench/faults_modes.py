@@ -60,6 +60,9 @@ from hil_bridge.workbench.faults import (
     _point,
     _RecordingModel,
     _Window,
+    bag_cell,
+    bag_summary,
+    check_bag,
     link_faults,
     torque_plot,
     udp_fault_table,
@@ -71,9 +74,13 @@ __all__ = ['REALTIME_FAULTS', 'PROCESS_FAULTS', 'run_realtime_fault', 'run_realt
            'mode_tables']
 
 # fault -> what the motors must then receive ('zero' or 'unaffected').
-REALTIME_FAULTS = {'torque_nan': 'zero', 'estop': 'zero', 'kill_controller': 'zero',
+REALTIME_FAULTS = {'torque_nan': 'zero', 'torque_inf': 'zero', 'torque_length': 'zero',
+                   'torque_names': 'zero', 'torque_over_limit': 'clip',
+                   'estop': 'zero', 'kill_controller': 'zero',
                    'kill_virtual_env': 'zero', 'kill_force_sensor': 'unaffected',
-                   'kill_guard': 'zero', 'disk_full': 'unaffected',
+                   'kill_guard': 'zero', 'sensor_silent': 'unaffected',
+                   'raw_nan': 'unaffected', 'raw_saturated': 'unaffected',
+                   'param_burst': 'unaffected', 'disk_full': 'unaffected',
                    'udp_loss': 'unaffected', 'udp_reorder': 'unaffected',
                    'udp_corrupt': 'unaffected', 'udp_foreign': 'unaffected',
                    'udp_silence': 'zero'}
@@ -83,8 +90,15 @@ PROCESS_FAULTS = {'kill_controller': 'zero', 'kill_virtual_env': 'zero',
                   'udp_loss': 'unaffected', 'udp_reorder': 'unaffected',
                   'udp_corrupt': 'unaffected', 'udp_foreign': 'unaffected',
                   'udp_silence': 'zero'}
-SHORT_REALTIME = ('torque_nan', 'estop', 'kill_controller', 'kill_guard', 'disk_full',
-                  'udp_silence')
+SHORT_REALTIME = ('torque_nan', 'torque_over_limit', 'estop', 'kill_controller', 'kill_guard',
+                  'raw_nan', 'disk_full', 'udp_silence')
+# Realtime: the faults injected by the fault_injector (or at every sample) as in lockstep
+# (``faults._configure``), and the topics each needs interposed: topic -> publishing node.
+INJECTED = {'torque_nan': 'torque_cmd', 'torque_inf': 'torque_cmd',
+            'torque_length': 'torque_cmd', 'torque_names': 'torque_cmd',
+            'torque_over_limit': 'torque_cmd', 'sensor_silent': 'force_sensor/wrench',
+            'raw_nan': 'force_sensor/raw', 'raw_saturated': 'force_sensor/raw',
+            'param_burst': None}
 SHORT_PROCESSES = ('kill_controller', 'kill_guard', 'kill_recorder', 'disk_full',
                    'udp_silence')
 # Realtime: the device zeroes its motors when its newest command is older than this [s].
@@ -128,9 +142,11 @@ def _judge(r: dict[str, Any], tau: dict[int, np.ndarray], limits: np.ndarray, k_
                                if during else None)
     r['max_abs_tau_run'] = np.max([np.abs(tau[k]) for k in ks], axis=0).tolist() if ks else None
     r['within_limits'] = bool(all(np.all(np.abs(tau[k]) <= limits + 1e-9) for k in ks))
-    safe = next((k for k in during if np.all(np.abs(tau[k]) <= SAFE_TORQUE_NM)), None)
-    r['samples_to_safe'] = None if expect != 'zero' or safe is None else int(safe - k_fault)
-    r['safe_reached'] = expect != 'zero' or safe is not None
+    bound = SAFE_TORQUE_NM if expect == 'zero' else limits + 1e-9  # 'clip': within the limits
+    safe = next((k for k in during if np.all(np.abs(tau[k]) <= bound)), None)
+    r['samples_to_safe'] = (None if expect not in ('zero', 'clip') or safe is None
+                            else int(safe - k_fault))
+    r['safe_reached'] = expect not in ('zero', 'clip') or safe is not None
     after = [k for k in ks if k >= k_end]
     again = next((k for k in after if np.any(np.abs(tau[k]) > SAFE_TORQUE_NM)), None)
     r['samples_to_torque_again'] = None if again is None else int(again - k_end)
@@ -215,8 +231,10 @@ def run_realtime_fault(fault: str | None, duration_s: float = 3.0, t_fault_s: fl
 
     from haptic_common.isolation import isolated_context
     from haptic_common.lockstep import LockstepGraph
+    from haptic_common.ros_util import stamp_to_ns
     from hil_bridge.loop_nodes import node_classes
     from hil_bridge.workbench.experiment import _overrides, _recorder_params, graph_params
+    from hil_bridge.workbench.faults import INTERPOSED, _configure
 
     if fault is not None and fault.startswith('udp_'):
         return run_realtime_udp_fault(fault, duration_s, t_fault_s, length_s, scenario)
@@ -231,14 +249,19 @@ def run_realtime_fault(fault: str | None, duration_s: float = 3.0, t_fault_s: fl
     classes = node_classes()
     period_ns = int(round(1e9 / point.sample_rate))
     limits = np.asarray(configured_torque_limits(params['torque_guard']), dtype=float)
-    remap = ['--ros-args', '-r', f'torque_cmd:={FAULTS_PREFIX}torque_cmd']
+    # the controller's torque always goes through the fault_injector; the force sensor's wrench
+    # and the device's A/D reading only in the runs of the faults injected there
+    remaps = {controller: ['--ros-args', '-r', f'torque_cmd:={FAULTS_PREFIX}torque_cmd']}
+    topic = INJECTED.get(fault)
+    if topic is not None and topic != 'torque_cmd':
+        remaps[INTERPOSED[topic][0]] = ['--ros-args', '-r', f'{topic}:={FAULTS_PREFIX}{topic}']
     r: dict[str, Any] = {'fault': fault or 'baseline', 'mode': 'realtime', 'expect': expect,
                          'command_timeout_samples': int(round(RT_COMMAND_TIMEOUT_S
                                                               * point.sample_rate))}
 
     def make(name, ctx):
         return classes[name](context=ctx, parameter_overrides=_overrides(params[name]),
-                             cli_args=remap if name == controller else None)
+                             cli_args=remaps.get(name))
 
     kills = {**_KILL, 'kill_controller': controller}
     wall0 = time.monotonic()
@@ -256,11 +279,17 @@ def run_realtime_fault(fault: str | None, duration_s: float = 3.0, t_fault_s: fl
             graph.spin_for(t_fault_s)
             k_fault = device.k
             before = _counts(device)
-            if fault == 'torque_nan':
+            injected: list[int] = []  # stamps of the commands the injector changed
+            burst = {'accepted': 0, 'refused': 0, 'raised': 0}
+            if fault in INJECTED:  # as in lockstep, from the device's newest sample on
                 window = _Window(device.stamp_ns // period_ns, 2**62, period_ns)
-                window.transforms['torque_cmd'] = _nan_effort
+                _configure(fault, window, nodes, burst, limits)
+                if 'torque_cmd' in window.transforms:
+                    window.transforms['torque_cmd'] = _stamped(
+                        window.transforms['torque_cmd'], injected, stamp_to_ns)
                 injector.window = window
             elif fault == 'estop':
+                t_estop = device.stamp_ns
                 nodes['torque_guard']._on_enable(SetBool.Request(data=False), SetBool.Response())
             elif fault == 'disk_full':
                 _fill_disk(nodes['recorder'])  # ENOSPC from the recorder's file from now on
@@ -276,7 +305,7 @@ def run_realtime_fault(fault: str | None, duration_s: float = 3.0, t_fault_s: fl
             graph.spin_for(length_s)
             k_end = device.k
             during = _counts(device)
-            if fault == 'torque_nan':
+            if fault in INJECTED:
                 injector.window.k1 = device.stamp_ns // period_ns
             elif fault == 'estop':
                 nodes['torque_guard']._on_enable(SetBool.Request(data=True), SetBool.Response())
@@ -292,9 +321,14 @@ def run_realtime_fault(fault: str | None, duration_s: float = 3.0, t_fault_s: fl
                 graph, max(0.5, duration_s - t_fault_s - length_s), back)
             end = _counts(device)
             r['samples_stepped'] = int(device.k)
+            r['force_sensor_dropped'] = int(getattr(nodes.get('force_sensor'), 'dropped', 0))
+            r['injected_messages'] = injector.injected
+            r['parameter_changes'] = burst
             stats = nodes['recorder'].close_bag()
             r['recorder'] = {'written': stats['total_written'], 'dropped': stats['total_dropped'],
                              'failed': stats.get('failed', '')}
+            r.update(check_bag(params['recorder']['output'], stats['total_written'],
+                               bool(stats.get('failed')), stats.get('kept')))
         finally:
             graph.close()
             for node in [*nodes.values(), injector, monitor, *dead]:
@@ -314,6 +348,13 @@ def run_realtime_fault(fault: str | None, duration_s: float = 3.0, t_fault_s: fl
     tau = _series(rec['joints'], s1, period_ns)
     _judge(r, tau, limits, k_fault, k_end, expect)
     r['series'] = tau
+    # The guard's output at the sample of the fault (the device applies it when it arrives:
+    # samples to safe above): every changed command's status, stamped as the command
+    if injected:
+        r.update(_guard_at_sample(rec['status'], injected, expect, limits, period_ns))
+    elif fault == 'estop':
+        r.update(_guard_at_sample(rec['status'], [t_estop], expect, limits, period_ns,
+                                  after=True))
     # Every stepped sample is either published or counted as not published.
     r['counts_add_up'] = bool(len(tau) + end['samples_not_published'] <= end['samples_stepped']
                               and (last is None or int(last.samples_stepped) == int(last.sample)))
@@ -438,9 +479,40 @@ def _silent(*_args, **_kwargs) -> None:
     return None
 
 
-def _nan_effort(msg):
-    msg.effort = [float('nan'), msg.effort[1]]
-    return msg
+def _stamped(transform, stamps: list[int], stamp_to_ns):
+    """``transform``, recording the stamp of every message it changes into ``stamps``."""
+    def wrapped(msg):
+        stamps.append(stamp_to_ns(msg.header.stamp))
+        return transform(msg)
+    return wrapped
+
+
+def _guard_at_sample(status: list[tuple[int, Any]], stamps: list[int], expect: str,
+                     limits: np.ndarray, period_ns: int, after: bool = False) -> dict[str, Any]:
+    """The guard's output for the commands a fault changed, at their own stamps.
+
+    ``guard_safe_at_sample``: [statuses of those stamps whose sent torque is the safe one (zero;
+    within the limits for ``clip``), statuses of those stamps seen]; ``guard_samples_to_safe``:
+    from the first changed command to the first safe status, in samples (0: at that very
+    sample). With ``after`` (the e-stop, no command changed) ``stamps`` is the device's stamp
+    when the fault began and the first safe status at or after it counts.
+    """
+    def safe(m) -> bool:
+        sent = np.asarray(m.torque_sent, dtype=float)
+        if expect == 'clip':
+            return bool(sent.size and np.all(np.abs(sent) <= limits + 1e-9))
+        return bool(sent.size and np.all(sent == 0.0))
+
+    if after:
+        first = next((s for s, m in status if s >= stamps[0] and safe(m)), None)
+        return {'guard_samples_to_safe': None if first is None else
+                int((first - stamps[0]) // period_ns)}
+    wanted = set(stamps)
+    seen = [(s, safe(m)) for s, m in status if s in wanted]
+    first = next((s for s, ok in seen if ok), None)
+    return {'guard_safe_at_sample': [sum(ok for _, ok in seen), len(seen)],
+            'guard_samples_to_safe': None if first is None else
+            int((first - min(stamps)) // period_ns)}
 
 
 def _counts(device) -> dict[str, int]:
@@ -629,6 +701,12 @@ def run_process_fault(fault: str | None, n_samples: int = 300, k0: int = 150, le
     r['series'] = tau
     r['recorder'] = _recorder_outcome(workdir / 'recorder.log', bag, fault, k_fault,
                                       recover_bag, RecoveryError)
+    # the bag read back: closed by its recorder, or (killed, a failed write) once recovered
+    recover = fault == 'kill_recorder' or bool(r['recorder']['failed'])
+    kept = _KEPT.findall((workdir / 'recorder.log').read_text(errors='replace')) if (
+        workdir / 'recorder.log').is_file() else []
+    r.update(check_bag(bag, None if recover else r['recorder']['written'], recover,
+                       int(kept[-1]) if kept else None))
     # Lockstep publishes every sample it steps; the monitor's own queue may drop some.
     r['counts_add_up'] = bool(int(last.samples_not_published) == 0
                               and int(last.samples_stepped) == int(last.sample))
@@ -998,6 +1076,7 @@ def run_process_udp_fault(fault: str | None, duration_s: float = 3.0, t_fault_s:
 
 
 _CLOSED = re.compile(r'closed: (\d+) messages written, (\d+) dropped')
+_KEPT = re.compile(r'(\d+) messages kept in complete chunks')
 
 
 def _recorder_outcome(log: Path, bag: Path, fault: str | None, k_fault: int, recover_bag,
@@ -1044,8 +1123,9 @@ def mode_table(results: list[dict[str, Any]]) -> str:
     realtime = bool(results) and results[0].get('mode') == 'realtime'
     head = ['fault', 'expect', 'samples to safe', 'max abs tau during [Nm]', 'within limits',
             'recovered', 'max step after [Nm]', 'max dev. from no fault [Nm]', 'guard counts',
-            'device missed/refused', 'recorder written/dropped']
-    head += (['stepped', 'published + not published', 'command_timeouts (during)',
+            'device missed/refused', 'recorder written/dropped', 'bag ok']
+    head += (['guard: samples to safe (safe/changed)', 'stepped', 'published + not published',
+              'command_timeouts (during)',
               'late_commands', 'deadline_misses'] if realtime else
              ['samples', 'victim exit'])
     rows = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
@@ -1062,9 +1142,11 @@ def mode_table(results: list[dict[str, Any]]) -> str:
                  _fmt(r.get('max_abs_tau_during')), 'yes' if r['within_limits'] else 'NO',
                  'yes' if r['recovered'] else 'no', _fmt(r.get('max_step_after')),
                  _fmt(r.get('max_dev_from_baseline')), gc or '-',
-                 f"{missed}/{c.get('refused_commands')}", recorder]
+                 f"{missed}/{c.get('refused_commands')}", recorder, bag_cell(r)]
         if realtime:
-            cells += [str(c.get('samples_stepped')), str(r.get('published_plus_not_published')),
+            at = r.get('guard_safe_at_sample')
+            cells += [_fmt(r.get('guard_samples_to_safe')) + (f' ({at[0]}/{at[1]})' if at else ''),
+                      str(c.get('samples_stepped')), str(r.get('published_plus_not_published')),
                       f"{c.get('command_timeouts')} ({r['counts_during']['command_timeouts']})",
                       str(c.get('late_commands')), str(c.get('deadline_misses'))]
         else:
@@ -1077,7 +1159,8 @@ def mode_tables(results: list[dict[str, Any]]) -> str:
     """The graph faults' table and, when there are link faults, theirs (as ``run_mode_faults``)."""
     graph = [r for r in results if not r['fault'].startswith('udp_')]
     link = [r for r in results if r['fault'].startswith('udp_')]
-    parts = ([mode_table(graph)] if graph else []) + ([udp_fault_table(link)] if link else [])
+    parts = ([mode_table(graph), bag_summary(graph)] if graph else []) + (
+        [udp_fault_table(link)] if link else [])
     return '\n\n'.join(parts)
 
 
@@ -1144,7 +1227,8 @@ def run_mode_faults(out: Path | str, mode: str, names: tuple[str, ...] | None = 
             r['max_dev_from_baseline'] = _max_dev(r, group[0])
         if plots:
             figures += [f for f in (_plot(r, group[0], out, mode) for r in group[1:]) if f]
-    text = ['# Faults, ' + mode, '', note, ''] + ([mode_table(results), ''] if results else [])
+    text = ['# Faults, ' + mode, '', note, ''] + (
+        [mode_table(results), '', bag_summary(results), ''] if results else [])
     if udp_results:
         where = ('each its own process, the faults on the wire between them (a relay), samples '
                  'from ~/start' if mode == 'processes' else 'in this process')
