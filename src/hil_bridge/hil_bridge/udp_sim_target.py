@@ -448,6 +448,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         LinkFaults(args.drop_rate, args.duplicate_rate, args.seed), args.address, key,
         record=bool(args.record))
     signal.signal(signal.SIGTERM, lambda *_: target._stop.set())
+    # SIGINT too, explicitly: a process started from a shell's background job inherits SIGINT
+    # ignored, and Python then raises no KeyboardInterrupt (stop_processes sends SIGINT)
+    signal.signal(signal.SIGINT, lambda *_: target._stop.set())
     version = 1 if key is None else 2
     print(f'udp_sim_target: {args.mode} at {rate:g} Hz on {args.address}:{target.port}, '
           f'protocol version {version}',
