@@ -875,12 +875,14 @@ def main(argv: list[str] | None = None) -> int:
                 results = run_mode_faults(Path(args.out), mode, only, short=args.short,
                                           plots=not args.no_plots)
                 print(mode_tables(results) + f'\nReport: {Path(args.out) / f"report_{mode}.md"}')
-                return 0 if all(r['within_limits'] for r in results) else 1
+                return 0 if all(r['within_limits'] and r.get('bag_ok', True)
+                                for r in results) else 1
             results = run_faults(Path(args.out), only, short=args.short,
                                  plots=not args.no_plots)
             print_tables(results)
             print(f'\nReport: {Path(args.out) / "report.md"}')
-            return 0 if all(r['within_limits'] for r in results) else 1
+            return 0 if all(r['within_limits'] and r.get('bag_ok', True)
+                            for r in results) else 1
         if args.command == 'recover':
             print(recover_bag(args.bag, args.out).summary())
             return 0
