@@ -26,7 +26,9 @@ Per fault the run reports the samples from ``k0`` until the motors received the 
 or the clipped torque for an over-limit command), the largest ``|tau|`` applied during the fault,
 whether the loop recovered after ``k1`` (every sample reached, the guard passing commands again)
 and the largest torque step then, the counters of the guard, the device and the recorder, and
-the messages the recorder lost. A run without fault is the baseline every plot shows.
+the messages the recorder lost, and whether the run's bag opens and reads completely with
+rosbags (:func:`check_bag`; a bag a failed write stopped, after ``haptic_experiment recover``).
+A run without fault is the baseline every plot shows.
 """
 
 from __future__ import annotations
@@ -45,7 +47,8 @@ import numpy as np
 from hil_bridge.torque_guard import configured_torque_limits
 
 __all__ = ['FAULTS', 'UDP_FAULTS', 'SHORT_FAULTS', 'FaultCase', 'run_fault', 'run_udp_fault',
-           'run_faults', 'fault_table', 'udp_fault_table', 'print_tables']
+           'run_faults', 'fault_table', 'udp_fault_table', 'print_tables', 'check_bag',
+           'bag_summary']
 
 # Topics the injector sits on (relative names): topic -> (publishing node, message type name).
 INTERPOSED = {

@@ -7,8 +7,11 @@ same point (first hold of ``static_holds``) runs
   newest command; when that command is older than ``command_timeout`` it zeroes its motors and
   counts the sample (``command_timeouts`` of ``/device/timing``). Faults: the controller, the VE,
   the force sensor and the guard killed (destroyed without shutdown, as SIGKILL leaves them) and
-  started afresh, NaN in the controller's torque (through the same ``fault_injector``), the
-  e-stop, and the recorder's disk full (ENOSPC from its file, as in lockstep). Fault windows are
+  started afresh; the lockstep suite's faults within a sample, injected by its code through the
+  same ``fault_injector`` (NaN, Inf, wrong length or names, over-limit in the controller's
+  torque; the force sensor's wrench dropped; NaN volts and a saturated code on
+  ``/force_sensor/raw``; the parameter burst), with the guard's output at the changed commands'
+  own stamps next to what the device applied; the e-stop, and the recorder's disk full (ENOSPC from its file, as in lockstep). Fault windows are
   in wall time; the samples are those the device stepped. The link's faults run on ``udp_rig``
   with ``udp_sim_target`` in realtime (loopback, its own thread): 5 % loss and 1 % duplicates,
   reordering, corrupt frames, frames from a foreign sender, and the target silent; the target
@@ -33,7 +36,9 @@ samples from the fault until that torque is within ``SAFE_TORQUE_NM`` (10 mNm) o
 largest ``|tau|`` during the fault, whether it stayed within the guard's limits over the run,
 whether the loop recovered (torque applied again after the fault, the guard passing commands) and
 the largest step then, the largest deviation from the mode's run without fault, the guard's and
-the device's counts and what the recorder wrote and dropped; then the mode's own counts. A plot
+the device's counts and what the recorder wrote and dropped, whether the run's bag reads back
+completely (``faults.check_bag``: after the documented recovery for a killed recorder or a failed
+write); then the mode's own counts. A plot
 of the torque around each fault against the run without fault (``fault_<mode>_<name>.png``).
 """
 
