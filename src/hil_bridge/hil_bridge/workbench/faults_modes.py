@@ -11,7 +11,8 @@ same point (first hold of ``static_holds``) runs
   same ``fault_injector`` (NaN, Inf, wrong length or names, over-limit in the controller's
   torque; the force sensor's wrench dropped; NaN volts and a saturated code on
   ``/force_sensor/raw``; the parameter burst), with the guard's output at the changed commands'
-  own stamps next to what the device applied; the e-stop, and the recorder's disk full (ENOSPC from its file, as in lockstep). Fault windows are
+  own stamps next to what the device applied; the e-stop, and the recorder's disk full
+  (ENOSPC from its file, as in lockstep). Fault windows are
   in wall time; the samples are those the device stepped. The link's faults run on ``udp_rig``
   with ``udp_sim_target`` in realtime (loopback, its own thread): 5 % loss and 1 % duplicates,
   reordering, corrupt frames, frames from a foreign sender, and the target silent; the target
