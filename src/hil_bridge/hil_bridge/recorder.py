@@ -38,6 +38,7 @@ Usage::
 from __future__ import annotations
 
 import errno
+import struct
 import threading
 import time
 from collections import deque
@@ -46,10 +47,13 @@ from pathlib import Path
 
 import yaml
 from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2.enums import CompressionMode
+from rosbags.rosbag2.storage_mcap import McapWriter
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from haptic_common import timing
+from hil_bridge.cdr import cdr_serializer
 from hil_bridge.errors import SignalLayerError
 
 __all__ = [
@@ -77,6 +81,12 @@ WRITER_POLL_S = 0.01
 # chunk is closed and flushed to the file [s]: what a SIGKILL of the recorder can lose, besides
 # the queue.
 CHUNK_PERIOD_S = 0.25
+# Messages the writer thread takes from the queue at once (serialized, then written together).
+WRITE_BATCH = 1024
+# rosbags' MCAP writer: a message record (opcode 0x05, record length, channel id, sequence 0,
+# log time, publish time) and the size of its pending chunk past which it closes the chunk.
+_MCAP_MESSAGE = struct.Struct('<BQHIQQ')
+MCAP_CHUNK_BYTES = 2**20
 
 # The loop's topics (docs/architecture.md) and the analysis topics, with their types: the
 # recorder's default selection. Relative names resolve in the recorder's namespace (the names
@@ -261,6 +271,16 @@ class BagRecorder:
         serializer: message object -> CDR bytes (with the 4-byte encapsulation header; rclpy's
             ``serialize_message``), for :meth:`put_message`; may return more bytes than the
             message's size (they are cut).
+        generated_cdr: serialize the message objects of :meth:`put_message` with the functions
+            :func:`hil_bridge.cdr.cdr_serializer` compiles from the typestore's definitions (the
+            serializer's bytes cut to size, with zeros for padding, in about a third of the
+            time); a type they do not lay out, or a message they cannot pack, goes to
+            ``serializer``.
+
+    The writer thread takes up to :data:`WRITE_BATCH` messages from the queue at once and, with
+    MCAP storage, writes their records into the pending chunk together: the records, chunk
+    index and statistics rosbags' ``McapWriter.write`` gives them, byte for byte, without its
+    per-message work (``test_recorder_batch.py`` compares the files).
     """
 
     def __init__(
@@ -272,6 +292,7 @@ class BagRecorder:
         storage: str = 'mcap',
         chunk_period_s: float = CHUNK_PERIOD_S,
         serializer: Callable[[object], bytes] | None = None,
+        generated_cdr: bool = False,
     ) -> None:
         if not chunk_period_s > 0.0:
             raise RecordingError(f'chunk_period_s must be > 0 s, got {chunk_period_s}')
@@ -291,6 +312,9 @@ class BagRecorder:
         self._connections: dict = {}
         self._serializer = serializer
         self._sizes: dict = {}  # topic -> rosbags' exact CDR size function of its type
+        self._generated_cdr = bool(generated_cdr)
+        self._cdr: dict = {}  # topic -> generated serializer of its type (hil_bridge.cdr)
+        self._mcap = False  # MCAP records written by _write_mcap
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._lock = threading.Lock()
@@ -322,6 +346,13 @@ class BagRecorder:
         except Exception as exc:  # noqa: BLE001 (rosbags raises several kinds)
             raise RecordingError(f'cannot create bag {self.path}: {exc}') from exc
         self._writer = writer
+        storage = getattr(writer, 'storage', None)
+        self._mcap = (isinstance(storage, McapWriter)
+                      and writer.compression_mode == CompressionMode.NONE
+                      and all(hasattr(storage, a) for a in (
+                          'chunk', 'channel_stats', 'message_start_time', 'message_end_time'))
+                      and all(hasattr(writer, a) for a in (
+                          'counts', 'min_timestamp', 'max_timestamp')))
         for topic, msgtype in self._pending_topics.items():
             self.add_topic(topic, msgtype)
         self._thread = threading.Thread(target=self._run, name='bag_writer', daemon=True)
@@ -348,6 +379,8 @@ class BagRecorder:
                 topic, msgtype, typestore=self.typestore
             )
         self._sizes[topic] = self.typestore.get_msgdef(msgtype).getsize_cdr
+        if self._generated_cdr:
+            self._cdr[topic] = cdr_serializer(self.typestore, msgtype)
         self.topics[topic] = msgtype
         self.received[topic] = 0
         self.written[topic] = 0
@@ -383,6 +416,12 @@ class BagRecorder:
 
     def serialize(self, topic: str, msg: object) -> bytes:
         """The exact CDR bytes of ``msg`` of ``topic``'s type (:meth:`put_message`)."""
+        generated = self._cdr.get(topic)
+        if generated is not None:
+            try:
+                return generated(msg)
+            except Exception:  # noqa: BLE001, S110 - the serializer decides: it packs or raises
+                pass
         data = self._serializer(msg)
         size = 4 + self._sizes[topic](0, msg, self.typestore)
         if len(data) < size:
@@ -421,28 +460,123 @@ class BagRecorder:
             storage.bio.flush()
             self.kept = sum(self.written.values())  # every closed chunk is in the file
 
+    def _write(self, batch: list) -> bool:
+        """Serialize and write ``batch`` (queue entries), in order; True when one was written.
+
+        A message that cannot be serialized or written is dropped and counted (the last error
+        in :attr:`write_error`); a failed write to the file stops the recording (:meth:`_fail`).
+        """
+        records = []
+        for topic, stamp, data in batch:
+            if not isinstance(data, (bytes, memoryview)):
+                try:
+                    data = self.serialize(topic, data)
+                except Exception as exc:  # noqa: BLE001 (keep recording the other messages)
+                    self.write_error = f'{type(exc).__name__}: {exc}'
+                    self.dropped[topic] += 1
+                    continue
+            records.append((topic, int(stamp), data))
+        if self._mcap:
+            return self._write_mcap(records)
+        for i, (topic, stamp, data) in enumerate(records):
+            try:
+                with self._lock:
+                    self._writer.write(self._connections[topic], stamp, data)
+                self.written[topic] += 1
+            except OSError as exc:
+                for rest, _, _ in records[i:]:
+                    self.dropped[rest] += 1
+                self._fail(exc)
+                break
+            except Exception as exc:  # noqa: BLE001 (keep recording the other messages)
+                self.write_error = f'{type(exc).__name__}: {exc}'
+                self.dropped[topic] += 1
+        return bool(records)
+
+    def _write_mcap(self, records: list) -> bool:
+        """Append ``records`` (topic, stamp, CDR) to the pending MCAP chunk, as rosbags would.
+
+        What ``Writer.write`` and ``McapWriter.write`` do per message, for many at once: the
+        message record in the chunk, its chunk index entry, the chunk's and the file's time
+        range and message counts; the chunk closed once it holds more than
+        :data:`MCAP_CHUNK_BYTES`, after the message that took it past them.
+        """
+        if not records:
+            return False
+        writer = self._writer
+        storage = writer.storage
+        connections, written = self._connections, self.written
+        pack = _MCAP_MESSAGE.pack
+        counts: dict[int, int] = {}
+        done = 0
+        with self._lock:
+            chunk = storage.chunk
+            bio, index = chunk.bio, chunk.msgs
+            offset = bio.tell()
+            start, end = chunk.message_start_time, chunk.message_end_time
+            parts: list = []
+            try:
+                for topic, stamp, data in records:
+                    cid = connections[topic].id
+                    index[cid].append((stamp, offset))
+                    size = len(data)
+                    parts.append(pack(0x05, 22 + size, cid, 0, stamp, stamp))
+                    parts.append(data)
+                    offset += 31 + size
+                    if stamp < start:
+                        start = stamp
+                    if stamp > end:
+                        end = stamp
+                    counts[cid] = counts.get(cid, 0) + 1
+                    written[topic] += 1
+                    done += 1
+                    if offset > MCAP_CHUNK_BYTES:
+                        bio.write(b''.join(parts))
+                        parts = []
+                        chunk.message_start_time, chunk.message_end_time = start, end
+                        storage.close_chunk()
+                        chunk = storage.chunk
+                        bio, index = chunk.bio, chunk.msgs
+                        offset = bio.tell()
+                        start, end = chunk.message_start_time, chunk.message_end_time
+            except OSError as exc:
+                # the chunk of the message that filled it could not be written: that message
+                # and those after it are dropped (the chunk's earlier messages stay in the
+                # pending chunk, counted written, as with rosbags' own write)
+                done -= 1
+                topic = records[done][0]
+                written[topic] -= 1
+                counts[connections[topic].id] -= 1
+                for rest, _, _ in records[done:]:
+                    self.dropped[rest] += 1
+                self._fail(exc)
+            finally:
+                if parts:
+                    bio.write(b''.join(parts))
+                chunk.message_start_time, chunk.message_end_time = start, end
+                stamps = [r[1] for r in records[:done]]
+                if stamps:
+                    low, high = min(stamps), max(stamps)
+                    storage.message_start_time = min(storage.message_start_time, low)
+                    storage.message_end_time = max(storage.message_end_time, high)
+                    writer.min_timestamp = min(writer.min_timestamp, low)
+                    writer.max_timestamp = max(writer.max_timestamp, high)
+                for cid, n in counts.items():
+                    storage.channel_stats[cid] += n
+                    writer.counts[cid] += n
+        return done > 0
+
     def _run(self) -> None:
-        pop = self._queue.popleft
+        queue = self._queue
+        pop = queue.popleft
         last_flush = time.monotonic()
         dirty = False
         while True:
             stopping = self._stop.is_set()
             self._busy = True
-            while self._queue and not self.failed:
-                topic, stamp, data = pop()
-                try:
-                    if not isinstance(data, (bytes, memoryview)):
-                        data = self.serialize(topic, data)
-                    with self._lock:
-                        self._writer.write(self._connections[topic], int(stamp), data)
-                    self.written[topic] += 1
-                    dirty = True
-                except OSError as exc:
-                    self.dropped[topic] += 1
-                    self._fail(exc)
-                except Exception as exc:  # noqa: BLE001 (keep recording the other messages)
-                    self.write_error = f'{type(exc).__name__}: {exc}'
-                    self.dropped[topic] += 1
+            while queue and not self.failed:
+                batch = [pop() for _ in range(min(len(queue), WRITE_BATCH))]
+                dirty = self._write(batch) or dirty
             if dirty and not self.failed and not stopping and (
                     time.monotonic() - last_flush >= self.chunk_period_s):
                 try:

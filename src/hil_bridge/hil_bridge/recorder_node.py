@@ -97,7 +97,7 @@ class RecorderNode(Node):
 
         self.typestore = haptic_typestore()
         self.bag = BagRecorder(self.output, {}, self.typestore, queue_size, storage,
-                               serializer=serialize_message)
+                               serializer=serialize_message, generated_cdr=True)
         self._failure_logged = False
         self.bag.open()
         self.bag.add_topic(self.parameters_topic, 'rcl_interfaces/msg/ParameterEvent')

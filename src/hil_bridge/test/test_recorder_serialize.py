@@ -12,7 +12,8 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.rosbag2 import Reader
 from sensor_msgs.msg import JointState
 
-from hil_bridge.recorder import BagRecorder, RecordingError, haptic_typestore
+from hil_bridge.cdr import cdr_serializer
+from hil_bridge.recorder import DEFAULT_TOPICS, BagRecorder, RecordingError, haptic_typestore
 
 TYPESTORE = haptic_typestore()
 JS = 'sensor_msgs/msg/JointState'
@@ -97,3 +98,79 @@ def test_a_serializer_too_short_is_a_counted_write_error(tmp_path):
     stats = rec.close()
     assert stats['total_written'] == 0 and stats['dropped'] == {'/js': 1}
     assert 'serializer gave 8 bytes' in stats['write_error']
+
+
+# --- the generated serializers (hil_bridge.cdr) ------------------------------------------------
+
+_INT_RANGES = {'int8': 8, 'int16': 16, 'int32': 32, 'int64': 64}
+_TEXT = st.text(st.characters(codec='utf-8', exclude_characters='\x00'), max_size=10)
+_FLOAT32 = st.floats(width=32) | st.sampled_from([math.inf, -math.inf])
+
+
+def _primitive(kind: str):
+    if kind == 'bool':
+        return st.booleans()
+    if kind == 'string':
+        return _TEXT | st.sampled_from(['a\x00b', '\x00'])  # rclpy ends a string at a NUL
+    if kind == 'float64':
+        return st.floats()
+    if kind == 'float32':
+        return _FLOAT32
+    if kind in _INT_RANGES:
+        bits = _INT_RANGES[kind]
+        return st.integers(-2**(bits - 1), 2**(bits - 1) - 1)
+    return st.integers(0, 2**int(kind[4:]) - 1)  # uint8 .. uint64
+
+
+def _message(msgtype: str):
+    """rclpy messages of ``msgtype`` with every field drawn (a strategy)."""
+    import importlib
+
+    package, _, name = msgtype.split('/')
+    cls = getattr(importlib.import_module(f'{package}.msg'), name)
+    fields = []
+    for field, desc in TYPESTORE.fielddefs[msgtype][1]:
+        node = int(desc[0])
+        if node == 2:
+            fields.append((field, _message(desc[1])))
+        elif node == 1:
+            fields.append((field, _primitive(desc[1][0])))
+        else:  # a sequence of primitives (the recorded types have no other)
+            assert node == 4 and int(desc[1][0][0]) == 1, (msgtype, field)
+            fields.append((field, st.lists(_primitive(desc[1][0][1][0]), max_size=3)))
+
+    @st.composite
+    def build(draw):
+        msg = cls()
+        for field, strategy in fields:
+            setattr(msg, field, draw(strategy))
+        return msg
+
+    return build()
+
+
+# every recorded type but ParameterEvent (taken raw over DDS, never handed over in process)
+RECORDED_TYPES = sorted(set(DEFAULT_TOPICS.values()) - {'rcl_interfaces/msg/ParameterEvent'})
+
+
+@pytest.mark.parametrize('msgtype', RECORDED_TYPES)
+def test_generated_cdr_is_rclpy_cut_to_size(msgtype):
+    """Every recorded type handed over in process: generated CDR == rclpy's, cut to size.
+
+    rclpy leaves the alignment padding of its buffer uninitialised: both are compared with
+    their padding zeroed (rosbags' serialization of what rclpy wrote); the sizes exactly.
+    """
+    generated = cdr_serializer(TYPESTORE, msgtype)
+    assert generated is not None
+    size = TYPESTORE.get_msgdef(msgtype).getsize_cdr
+
+    @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+    @given(msg=_message(msgtype))
+    def check(msg):
+        ours = generated(msg)
+        rclpy_bytes = serialize_message(msg)[:4 + size(0, msg, TYPESTORE)]
+        assert len(ours) == len(rclpy_bytes)
+        decoded = TYPESTORE.deserialize_cdr(rclpy_bytes, msgtype)
+        assert ours == bytes(TYPESTORE.serialize_cdr(decoded, msgtype))
+
+    check()
