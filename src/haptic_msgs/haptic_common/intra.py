@@ -188,14 +188,15 @@ class _BusSubscription:
     """A subscription served in process: its node, callback, depth and remembered stamps."""
 
     __slots__ = ('node', 'subscription', 'callback', 'with_stamp', 'depth', 'waiting', 'entries',
-                 'recent', 'recent_order', 'owner', 'queue')
+                 'recent', 'recent_order', 'owner', 'queue', 'at_publication')
 
     def __init__(self, node: Node, callback: Callable[..., None], depth: int,
-                 with_stamp: bool = False) -> None:
+                 with_stamp: bool = False, at_publication: bool = False) -> None:
         self.node = node
         self.subscription: Subscription | None = None
         self.callback = callback
         self.with_stamp = with_stamp  # callback(msg, stamp_ns) instead of callback(msg)
+        self.at_publication = at_publication  # called by publish(), not by an executor task
         self.depth = max(1, depth)
         self.waiting = 0  # messages queued for it, not yet delivered
         self.entries: deque = deque()  # its queue entries, oldest first
@@ -289,6 +290,9 @@ class BusPublish:
                 dds = True  # not spun here (yet): it takes the DDS copy
                 continue
             served.append(sub)
+            if sub.at_publication:
+                sub.callback(msg, stamp)
+                continue
             queue = sub.queue
             if queue is None or queue.executor() is not executor:
                 queue = sub.queue = _queue(executor)
@@ -333,6 +337,7 @@ def create_subscription(
     *,
     raw: bool = False,
     handed: Callable[[Any, int], None] | None = None,
+    at_publication: bool = False,
     **kwargs: Any,
 ) -> Subscription:
     """``node.create_subscription`` that is also served in process (module docstring).
@@ -343,13 +348,16 @@ def create_subscription(
 
     With ``raw=True`` (a recorder's subscription) ``callback`` gets the CDR bytes of what comes
     over DDS, not deserialized, and the messages handed over in process go to
-    ``handed(msg, stamp_ns)``, with their stamp [ns].
+    ``handed(msg, stamp_ns)``, with their stamp [ns]; with ``at_publication=True`` right in the
+    publisher's ``publish`` (no executor task, no history depth: for a recorder's callback that
+    only queues the message).
     """
     if raw and handed is None:
         raise ValueError('a raw subscription served in process needs handed= for the messages')
     if not enabled() or stamp_getter(msg_type) is None or not hasattr(node, '_subscriptions'):
         return node.create_subscription(msg_type, topic, callback, qos, raw=raw, **kwargs)
-    bus = _BusSubscription(node, handed if raw else callback, _depth(qos), with_stamp=raw)
+    bus = _BusSubscription(node, handed if raw else callback, _depth(qos), with_stamp=raw,
+                           at_publication=raw and at_publication)
 
     def from_dds(data: bytes) -> None:
         if bus.recent and cdr_stamp_ns(data) in bus.recent:

@@ -287,3 +287,23 @@ def _later_sample(g, next_stamp, expected):
     g.executor.create_task(lambda: order.append('other'))  # ready after it
     g.spin(lambda: len(order) == 3)
     assert order == expected
+
+
+def test_raw_subscription_handed_at_publication(g):
+    """``at_publication=True`` (the recorder's): handed in ``publish`` itself, in order, beyond
+    the history depth, and not sent over DDS."""
+    handed, raw = [], []
+    pub = intra.create_publisher(g.a, JointState, 'js', 10)
+    intra.create_subscription(g.b, JointState, 'js', raw.append, 2, raw=True,
+                              handed=lambda msg, stamp: handed.append((msg, stamp)),
+                              at_publication=True)
+    g.executor.add_node(g.a)
+    g.executor.add_node(g.b)
+    g.spin(lambda: pub.get_subscription_count() == 1)
+    sent = [_js(k) for k in range(1, 6)]
+    for msg in sent:
+        pub.publish(msg)
+    assert [m for m, _ in handed] == sent  # before any spin, all five (depth 2)
+    assert [s for _, s in handed] == [k * 1_000_000 for k in range(1, 6)]
+    g.spin(seconds=0.2)
+    assert len(handed) == 5 and raw == []

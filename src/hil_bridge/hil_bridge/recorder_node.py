@@ -149,14 +149,15 @@ class RecorderNode(Node):
         clock = self.get_clock()
 
         if stamped:
-            put_message = self.bag.put_message
 
             def callback(data: bytes, topic: str = topic) -> None:
                 put(topic, cdr_stamp_ns(data), data)
 
             def handed(msg, stamp_ns: int, topic: str = topic) -> None:
-                # handed over in process (haptic_common.intra): serialized by the bag's writer
-                put_message(topic, stamp_ns, msg)
+                # handed over in process at its publication (haptic_common.intra): queued as
+                # the object (BagRecorder.put_message; the bag has its serializer), serialized
+                # by the bag's writer
+                put(topic, stamp_ns, msg)
 
         else:
 
@@ -180,7 +181,8 @@ class RecorderNode(Node):
         )
         if stamped:
             self._recording[topic] = intra.create_subscription(
-                self, cls, topic, callback, qos, raw=True, handed=handed, event_callbacks=events)
+                self, cls, topic, callback, qos, raw=True, handed=handed, at_publication=True,
+                event_callbacks=events)
         else:
             self._recording[topic] = self.create_subscription(
                 cls, topic, callback, qos, raw=True, event_callbacks=events)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import math
 
 import pytest
@@ -122,12 +123,14 @@ def _primitive(kind: str):
     return st.integers(0, 2**int(kind[4:]) - 1)  # uint8 .. uint64
 
 
+def _msg_class(msgtype: str) -> type:
+    package, _, name = msgtype.split('/')
+    return getattr(importlib.import_module(f'{package}.msg'), name)
+
+
 def _message(msgtype: str):
     """rclpy messages of ``msgtype`` with every field drawn (a strategy)."""
-    import importlib
-
-    package, _, name = msgtype.split('/')
-    cls = getattr(importlib.import_module(f'{package}.msg'), name)
+    cls = _msg_class(msgtype)
     fields = []
     for field, desc in TYPESTORE.fielddefs[msgtype][1]:
         node = int(desc[0])
@@ -157,18 +160,23 @@ RECORDED_TYPES = sorted(set(DEFAULT_TOPICS.values()) - {'rcl_interfaces/msg/Para
 def test_generated_cdr_is_rclpy_cut_to_size(msgtype):
     """Every recorded type handed over in process: generated CDR == rclpy's, cut to size.
 
-    rclpy leaves the alignment padding of its buffer uninitialised: both are compared with
-    their padding zeroed (rosbags' serialization of what rclpy wrote); the sizes exactly.
+    The size is that of what rclpy wrote (of the message it reads back: a string ends at a NUL
+    there, so rosbags' size of the message given would be too long). rclpy leaves the alignment
+    padding of its buffer uninitialised: both are compared with their padding zeroed (rosbags'
+    serialization of what rclpy wrote); the sizes exactly.
     """
     generated = cdr_serializer(TYPESTORE, msgtype)
     assert generated is not None
     size = TYPESTORE.get_msgdef(msgtype).getsize_cdr
+    cls = _msg_class(msgtype)
 
     @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
     @given(msg=_message(msgtype))
     def check(msg):
         ours = generated(msg)
-        rclpy_bytes = serialize_message(msg)[:4 + size(0, msg, TYPESTORE)]
+        rclpy_bytes = serialize_message(msg)
+        sent = deserialize_message(rclpy_bytes, cls)
+        rclpy_bytes = rclpy_bytes[:4 + size(0, sent, TYPESTORE)]
         assert len(ours) == len(rclpy_bytes)
         decoded = TYPESTORE.deserialize_cdr(rclpy_bytes, msgtype)
         assert ours == bytes(TYPESTORE.serialize_cdr(decoded, msgtype))
