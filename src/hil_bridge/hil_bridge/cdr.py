@@ -12,12 +12,14 @@ its size from the start of the payload, a sequence's elements aligned only when 
 some). The layout comes from the rosbags typestore's field definitions; nested messages are
 laid out in place.
 
-The bytes are those of rclpy's serializer cut to size, also where rclpy's conversion has its
-own rules: a ``bool`` is true only when it is Python's ``True`` (as rclpy's ``item ==
-Py_True``), a string ends at its first NUL (rclpy copies it as a C string), a primitive
-sequence is the bytes of its buffer (``array.array``, numpy) with the count its length in bytes
-gives. What it cannot pack (an integer out of its type's range, a sequence that is a plain list)
-raises, and the caller then takes rclpy's serializer, which decides. Types with fields it does
+The bytes are those a DDS subscription gets from rclpy's serializer, but for the alignment
+padding, which rclpy leaves uninitialised and these write as zeros; also where rclpy's
+conversion has its own rules: a ``bool`` is true only when it is Python's ``True`` (as rclpy's
+``item == Py_True``), a string ends at its first NUL (rclpy copies it as a C string; cutting
+rclpy's bytes to rosbags' size of the message given was wrong there), a primitive sequence is
+the bytes of its buffer (``array.array``, numpy) with the count its length in bytes gives. What
+it cannot pack (an integer out of its type's range, a sequence that is a plain list) raises, and
+the caller then takes rclpy's serializer, which decides. Types with fields it does
 not lay out (``byte``, ``char``, ``wstring``, fixed-size arrays, sequences of messages) get no
 serializer (:func:`cdr_serializer` returns None).
 

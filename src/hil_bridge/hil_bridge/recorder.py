@@ -4,9 +4,12 @@ The recorder writes a rosbag2 bag (``metadata.yaml`` version 9, MCAP storage) wi
 ``rosbags`` library. Messages arrive already serialized (CDR bytes from a raw subscription) and are
 written as received: nothing is deserialized. Or they arrive as message objects handed over in
 process (:meth:`BagRecorder.put_message`), which the writer thread serializes: with the
-middleware's serializer given to the recorder, cut to the exact CDR size that rosbags computes
-for the type (rclpy's ``serialize_message`` returns its size estimate, a few bytes longer for a
-message with empty sequences, which a bag reader refuses). Every connection carries its full
+functions :mod:`hil_bridge.cdr` generates from the types' definitions (``generated_cdr``), or
+with the middleware's serializer given to the recorder, cut to the exact CDR size that rosbags
+computes for the type (rclpy's ``serialize_message`` returns its size estimate, a few bytes
+longer for a message with empty sequences, which a bag reader refuses). The writer takes the
+queued messages in batches and appends their MCAP records to the pending chunk together, as
+rosbags' writer would one by one. Every connection carries its full
 message definition (the ``.msg`` text of the type and of every type it uses, as ``ros2 bag
 record`` stores it), so any rosbag2 reader decodes the project's ``haptic_msgs`` types without
 the workspace installed.

@@ -3,8 +3,9 @@
 Raw subscriptions (``create_subscription(..., raw=True)``) hand over the CDR bytes, which the
 :class:`hil_bridge.recorder.BagRecorder` queues for its writer thread: the callback neither
 deserializes nor touches the disk. In the loop's own process the stamped topics are served in
-process (:mod:`haptic_common.intra`): the callback gets the message object and its stamp, and
-the writer thread serializes it (:meth:`~hil_bridge.recorder.BagRecorder.put_message`). Bag
+process (:mod:`haptic_common.intra`): the callback gets the message object and its stamp when it
+is published, and the writer thread serializes it (:meth:`~hil_bridge.recorder.BagRecorder.
+put_message`, with the serializers :mod:`hil_bridge.cdr` generates; rclpy's for the rest). Bag
 timestamps are the messages' header stamps (the sample time t_k in lockstep) for the stamped
 types of the loop, else the node's clock at reception.
 

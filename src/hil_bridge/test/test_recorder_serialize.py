@@ -35,14 +35,16 @@ def joint_state(frame: str, name: list, position: list, velocity: list, effort: 
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(frame=st.text(st.characters(codec='utf-8', exclude_characters='\x00'), max_size=8),
        name=names, position=doubles, velocity=doubles, effort=doubles,
-       sec=st.integers(0, 2**31 - 1), nanosec=st.integers(0, 999_999_999))
+       sec=st.integers(0, 2**31 - 1), nanosec=st.integers(0, 999_999_999),
+       generated=st.booleans())
 def test_exact_size_is_what_rosbags_writes_and_reads(tmp_path_factory, frame, name, position,
-                                                     velocity, effort, sec, nanosec):
+                                                     velocity, effort, sec, nanosec, generated):
     # rclpy's serialize_message returns its size estimate: longer than the CDR of a JointState
-    # with an empty sequence (the torque commands leave position and velocity empty)
+    # with an empty sequence (the torque commands leave position and velocity empty); the
+    # generated serializer (hil_bridge.cdr) writes the exact size
     msg = joint_state(frame, name, position, velocity, effort, sec, nanosec)
     rec = BagRecorder(tmp_path_factory.mktemp('bag') / 'b', {'/js': JS}, TYPESTORE,
-                      serializer=serialize_message)
+                      serializer=serialize_message, generated_cdr=generated)
     rec.open()
     data = rec.serialize('/js', msg)
     rec.close()
