@@ -35,7 +35,7 @@ import struct
 import sys
 from collections.abc import Callable
 
-__all__ = ['ENCAPSULATION', 'UnsupportedFieldError', 'cdr_serializer']
+__all__ = ['ENCAPSULATION', 'cdr_serializer']
 
 # CDR little endian, no options: the encapsulation header rclpy writes on this machine.
 ENCAPSULATION = b'\x00\x01\x00\x00'
@@ -50,7 +50,7 @@ _ZEROS = tuple(b'\0' * n for n in range(8))
 _BASE, _NAME, _ARRAY, _SEQUENCE = 1, 2, 3, 4
 
 
-class UnsupportedFieldError(Exception):
+class _UnsupportedFieldError(Exception):
     """A field of the type is not laid out here (the caller uses rclpy's serializer)."""
 
 
@@ -184,12 +184,12 @@ class _Generator:
                 elif kind in _CODES:
                     self.primitive(kind, f'{self.value(path)}.{field}')
                 else:
-                    raise UnsupportedFieldError(f'{msgtype}.{field}: {kind}')
+                    raise _UnsupportedFieldError(f'{msgtype}.{field}: {kind}')
             elif node == _SEQUENCE and int(desc[1][0][0]) == _BASE:
                 self.sequence(desc[1][0][1][0], f'{self.value(path)}.{field}',
                               f'{msgtype}.{field}')
             else:
-                raise UnsupportedFieldError(f'{msgtype}.{field}: {desc}')
+                raise _UnsupportedFieldError(f'{msgtype}.{field}: {desc}')
 
     def sequence(self, kind: str, expr: str, where: str) -> None:
         if kind == 'string':
@@ -199,7 +199,7 @@ class _Generator:
             self.unknown()
             return
         if kind not in _CODES:
-            raise UnsupportedFieldError(f'{where}: sequence of {kind}')
+            raise _UnsupportedFieldError(f'{where}: sequence of {kind}')
         size = _SIZES[kind]
         data = self.var('d')
         if kind == 'bool':
@@ -243,5 +243,5 @@ def cdr_serializer(typestore, msgtype: str) -> Callable[[object], bytes] | None:
         return None
     try:
         return _Generator(typestore).compile(msgtype)
-    except UnsupportedFieldError:
+    except _UnsupportedFieldError:
         return None
