@@ -408,14 +408,27 @@ class BagRecorder:
         return True
 
     def put_message(self, topic: str, timestamp_ns: int, msg: object) -> bool:
-        """Queue one message object, serialized by the writer thread; never blocks.
+        """Serialize one message object now and queue its bytes; never blocks.
 
-        As :meth:`put`; ``msg`` must not change afterwards (the writer serializes it later).
-        Needs the ``serializer`` of the constructor.
+        As :meth:`put`. The message is not held: a queue of live message objects (about 120
+        of them between two passes of the writer at 1 kHz) keeps Python's cyclic garbage
+        collector busy (young collections whose survivors are promoted, then full collections of
+        the whole heap, tens of milliseconds each), where bytes cost it nothing. A message that
+        cannot be serialized is dropped and counted (:attr:`write_error` says why). Needs the
+        ``serializer`` of the constructor.
         """
         if self._serializer is None:
             raise RecordingError('put_message needs the serializer argument of BagRecorder')
-        return self.put(topic, timestamp_ns, msg)
+        if self.closed or self.failed or len(self._queue) >= self.queue_size:
+            return self.put(topic, timestamp_ns, b'')  # dropped and counted
+        try:
+            data = self.serialize(topic, msg)
+        except Exception as exc:  # noqa: BLE001 (the loop never sees a recording error)
+            self.received[topic] += 1
+            self.dropped[topic] += 1
+            self.write_error = f'{type(exc).__name__}: {exc}'
+            return False
+        return self.put(topic, timestamp_ns, data)
 
     def serialize(self, topic: str, msg: object) -> bytes:
         """The exact CDR bytes of ``msg`` of ``topic``'s type (:meth:`put_message`)."""

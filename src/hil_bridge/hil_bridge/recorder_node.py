@@ -150,15 +150,15 @@ class RecorderNode(Node):
         clock = self.get_clock()
 
         if stamped:
+            put_message = self.bag.put_message
 
             def callback(data: bytes, topic: str = topic) -> None:
                 put(topic, cdr_stamp_ns(data), data)
 
             def handed(msg, stamp_ns: int, topic: str = topic) -> None:
-                # handed over in process at its publication (haptic_common.intra): queued as
-                # the object (BagRecorder.put_message; the bag has its serializer), serialized
-                # by the bag's writer
-                put(topic, stamp_ns, msg)
+                # handed over in process at its publication (haptic_common.intra): serialized
+                # at once (the bag's generated serializers), its bytes queued for the writer
+                put_message(topic, stamp_ns, msg)
 
         else:
 
