@@ -184,3 +184,31 @@ def test_generated_cdr_is_rclpy_cut_to_size(msgtype):
         assert ours == bytes(TYPESTORE.serialize_cdr(decoded, msgtype))
 
     check()
+
+
+def test_put_message_does_not_hold_the_message(tmp_path):
+    """Serialized at once: the queue holds bytes, never the object (a queue of live messages
+    kept the cyclic garbage collector busy, full collections of the heap included)."""
+    import sys
+
+    rec = BagRecorder(tmp_path / 'bag', {'/js': JS}, TYPESTORE, serializer=serialize_message,
+                      generated_cdr=True)
+    rec.open()
+    queued = []
+    put = rec.put
+
+    def spy(topic, stamp, data):
+        queued.append(data)
+        return put(topic, stamp, data)
+
+    rec.put = spy
+    msg = joint_state('', ['joint1', 'joint2'], [1.0, 2.0], [], [0.5], 1, 2)
+    held = sys.getrefcount(msg)
+    assert rec.put_message('/js', 1_000_000_002, msg)
+    assert sys.getrefcount(msg) == held
+    assert len(queued) == 1 and isinstance(queued[0], bytes)
+    stats = rec.close()
+    assert stats['total_written'] == 1
+    with Reader(tmp_path / 'bag') as reader:
+        (_, stamp, raw), = reader.messages()
+    assert stamp == 1_000_000_002 and TYPESTORE.deserialize_cdr(raw, JS).effort.tolist() == [0.5]
