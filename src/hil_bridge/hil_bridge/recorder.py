@@ -419,16 +419,18 @@ class BagRecorder:
         """
         if self._serializer is None:
             raise RecordingError('put_message needs the serializer argument of BagRecorder')
+        self.received[topic] += 1
         if self.closed or self.failed or len(self._queue) >= self.queue_size:
-            return self.put(topic, timestamp_ns, b'')  # dropped and counted
+            self.dropped[topic] += 1
+            return False
         try:
             data = self.serialize(topic, msg)
         except Exception as exc:  # noqa: BLE001 (the loop never sees a recording error)
-            self.received[topic] += 1
             self.dropped[topic] += 1
             self.write_error = f'{type(exc).__name__}: {exc}'
             return False
-        return self.put(topic, timestamp_ns, data)
+        self._queue.append((topic, timestamp_ns, data))
+        return True
 
     def serialize(self, topic: str, msg: object) -> bytes:
         """The exact CDR bytes of ``msg`` of ``topic``'s type (:meth:`put_message`)."""

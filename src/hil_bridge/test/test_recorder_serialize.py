@@ -190,23 +190,22 @@ def test_put_message_does_not_hold_the_message(tmp_path):
     """Serialized at once: the queue holds bytes, never the object (a queue of live messages
     kept the cyclic garbage collector busy, full collections of the heap included)."""
     import sys
+    import threading
 
     rec = BagRecorder(tmp_path / 'bag', {'/js': JS}, TYPESTORE, serializer=serialize_message,
                       generated_cdr=True)
     rec.open()
-    queued = []
-    put = rec.put
-
-    def spy(topic, stamp, data):
-        queued.append(data)
-        return put(topic, stamp, data)
-
-    rec.put = spy
+    rec._stop.set()  # the writer pauses: what put_message queues stays in the queue
+    rec._thread.join()
     msg = joint_state('', ['joint1', 'joint2'], [1.0, 2.0], [], [0.5], 1, 2)
     held = sys.getrefcount(msg)
     assert rec.put_message('/js', 1_000_000_002, msg)
     assert sys.getrefcount(msg) == held
-    assert len(queued) == 1 and isinstance(queued[0], bytes)
+    (topic, stamp, data), = rec._queue
+    assert (topic, stamp) == ('/js', 1_000_000_002) and isinstance(data, bytes)
+    rec._stop.clear()
+    rec._thread = threading.Thread(target=rec._run, daemon=True)
+    rec._thread.start()
     stats = rec.close()
     assert stats['total_written'] == 1
     with Reader(tmp_path / 'bag') as reader:
