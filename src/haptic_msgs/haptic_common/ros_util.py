@@ -46,9 +46,11 @@ EXECUTORS = ('events', 'single')
 SHUTDOWN_DELIVERY_S = 2.0
 # History depth of the loop's publishers [messages]. Their QoS is reliable keep-last: a writer
 # drops its oldest sample once that many are unacknowledged, so a reader in a slower process (the
-# recorder of a `--processes` run on a loaded machine) would lose samples at a depth of 10. The
-# subscriptions of the loop keep their own, shallow depth, so no node works through a backlog.
-PUBLISHER_DEPTH = 200
+# recorder of a `--processes` run on a loaded machine) loses samples when it falls that far
+# behind; 1000 is the recorder's own subscription depth (with 200, some runs at load 4 to 5 lost
+# a few samples on the way to the recorder). The subscriptions of the loop keep their own,
+# shallow depth, so no node works through a backlog.
+PUBLISHER_DEPTH = 1000
 
 __all__ = [
     'PUBLISHER_DEPTH',
