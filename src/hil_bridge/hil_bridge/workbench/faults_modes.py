@@ -442,10 +442,19 @@ def run_realtime_udp_fault(fault: str | None, duration_s: float = 3.0, t_fault_s
                         graph.spin_for(0.001)
                 k_end = len(model.applied)
                 target.faults = LinkFaults()
-                if fault == 'udp_silence':
-                    rig.start()  # ~/start after the silence: the loop goes on
+                r['rig_restarts'] = 0
+
+                def restart_if_silent() -> None:
+                    # ~/start after the silence: the loop goes on. Outside udp_silence a stall of
+                    # a loaded machine (the target shares this process) can make the rig take
+                    # the target for silent too; it is started again and counted the same way.
+                    if rig.silent:
+                        rig.start()
+                        r['rig_restarts'] += 1
+                restart_if_silent()
 
                 def back() -> bool:  # the criterion of _judge on the newest steps
+                    restart_if_silent()
                     n = len(model.applied)
                     first = max(k_end - 1, n - RECOVERY_SAMPLES)  # index k is sample k + 1
                     tau = {k + 1: (np.zeros(2) if c is None else np.asarray(c, float) * lsb)
