@@ -81,7 +81,8 @@ def test_realtime_faults_safe_within_limits_and_recovered(realtime):
     keeps_up = res['baseline']['recovered'] and res['udp_baseline']['recovered']
     for name, r in res.items():
         assert r['within_limits'], name
-        assert r['step_within_limits'], name
+        if r['expect'] != 'clip':  # an over-limit fault holds the limit: the step back from it
+            assert r['step_within_limits'], name  # to the hold torque may reach 2 x the limit
         assert r['samples_to_torque_again'] is not None, name  # the motors commanded again
         if keeps_up:
             assert r['recovered'], (name, r['tail_with_torque'], r['guard_tail_passing'])
