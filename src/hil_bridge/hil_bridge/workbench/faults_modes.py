@@ -541,6 +541,18 @@ def _counts(device) -> dict[str, int]:
 
 # --- as processes (lockstep), real SIGKILL -------------------------------------------------------
 
+def _close_graph(logs: dict, executor, monitor, ctx, lease) -> None:
+    """The end of a run of processes: its logs closed, its monitor gone, its domain released."""
+    import rclpy
+
+    for log in logs.values():
+        log.close()
+    executor.shutdown()
+    monitor.destroy_node()
+    rclpy.shutdown(context=ctx)
+    lease.close()
+
+
 def run_process_fault(fault: str | None, n_samples: int = 300, k0: int = 150, length: int = 30,
                       scenario: str = 'static_holds', workdir: Path | None = None,
                       timeout_s: float = 120.0) -> dict[str, Any]:
@@ -554,7 +566,6 @@ def run_process_fault(fault: str | None, n_samples: int = 300, k0: int = 150, le
     import resource
     import tempfile
 
-    import rclpy
     import yaml
     from rclpy.executors import SingleThreadedExecutor
     from std_srvs.srv import SetBool, Trigger
@@ -694,12 +705,7 @@ def run_process_fault(fault: str | None, n_samples: int = 300, k0: int = 150, le
     finally:
         stop_processes(procs, ['haptic_device', 'force_sensor', 'virtual_env', controller,
                                'torque_guard', 'recorder'])
-        for log in logs.values():
-            log.close()
-        executor.shutdown()
-        monitor.destroy_node()
-        rclpy.shutdown(context=ctx)
-        lease.close()
+        _close_graph(logs, executor, monitor, ctx, lease)
     r['wall_s'] = time.monotonic() - wall0
     r['domain_id'] = lease.domain_id
     last = rec['timing'][-1][1]
@@ -1038,12 +1044,7 @@ def run_process_udp_fault(fault: str | None, duration_s: float = 3.0, t_fault_s:
         if relay is not None:
             relay.close()
         foreign.close()
-        for log in logs.values():
-            log.close()
-        executor.shutdown()
-        monitor.destroy_node()
-        rclpy.shutdown(context=ctx)
-        lease.close()
+        _close_graph(logs, executor, monitor, ctx, lease)
     r['wall_s'] = time.monotonic() - wall0
     r['domain_id'] = lease.domain_id
     r['returncodes'] = {n: p.returncode for n, p in [*procs.items(), ('udp_sim_target', target)]}
