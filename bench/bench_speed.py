@@ -9,7 +9,7 @@ One run prints a table and writes ``bench/results.json`` (docs/speed.md explains
 - ``floor``, in process: the same chain handed over in process (:mod:`haptic_common.intra`);
 - ``graph``: the whole graph in one process, lockstep, recorder off and on, with the loop's
   in-process delivery and with every topic over DDS (the loop before it: before/after in one run);
-- ``processes``: one process per node, lockstep (recorder on, as ``haptic_experiment``), with
+- ``processes``: one process per node, lockstep (recorder on, as ``haptic_experiment``, and off), with
   the CPU time of all processes per sample; for impedance also as before its changes
   (SingleThreadedExecutor, ``/clock`` to every node) and with the events executor only; and
   in realtime at a few sample rates, with the highest rate at which deadline misses stay
@@ -420,8 +420,9 @@ PROCESS_CASES = [
 ]
 
 
-def bench_processes(controller: str, seconds: float, env: dict | None = None) -> dict:
-    """One process per node, lockstep, recorder on (``haptic_experiment --processes``).
+def bench_processes(controller: str, seconds: float, env: dict | None = None,
+                    record: bool = True) -> dict:
+    """One process per node, lockstep, recorder on (``haptic_experiment --processes``) or off.
 
     ``env``: variables set for the node processes (``HAPTIC_EXECUTOR``, ``HAPTIC_STAMP_CLOCK``).
     """
@@ -432,7 +433,7 @@ def bench_processes(controller: str, seconds: float, env: dict | None = None) ->
     try:
         with tempfile.TemporaryDirectory() as tmp:
             info = experiment.run_processes(_point(controller, seconds),
-                                            Path(tmp) / 'runs' / 'bag')
+                                            Path(tmp) / 'runs' / 'bag', record=record)
     finally:
         for k, v in saved.items():
             if v is None:
@@ -445,7 +446,7 @@ def bench_processes(controller: str, seconds: float, env: dict | None = None) ->
             'us_per_sample': info['run_wall_s'] / samples * 1e6,
             'cpu_us_per_sample': sum(cpu.values()) if cpu else None,
             'cpu_us_per_sample_by_process': cpu,
-            'env': dict(env or {}),
+            'env': dict(env or {}), 'recorder': record,
             'missed_commands': info['missed_commands']}
 
 
@@ -698,6 +699,11 @@ def main() -> int:
                 cpu = c[key]['cpu_us_per_sample']
                 row(f'{controller}: one process per node, {label}', c[key]['us_per_sample'],
                     f'cpu {cpu:.0f} us (all processes)' if cpu else '')
+            r = c['processes_recorder_off'] = bench_processes(controller, min(args.seconds, 1.0),
+                                                              record=False)
+            row(f'{controller}: one process per node, recorder off', r['us_per_sample'],
+                f'cpu {r["cpu_us_per_sample"]:.0f} us (all processes)'
+                if r['cpu_us_per_sample'] else '')
     if not args.skip_processes and not args.skip_realtime:
         res['processes_realtime'] = {}
         for rate in [float(r) for r in args.process_rates.split(',')]:

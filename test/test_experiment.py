@@ -9,6 +9,7 @@ recorder drop, every sample in the bag).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -143,6 +144,20 @@ def test_processes_mode_runs_every_node_as_its_own_process(tmp_path):
     assert {'/haptic_device', '/force_sensor', '/virtual_env', '/impedance_controller',
             '/torque_guard', '/recorder'} <= set(rec.parameters)
     assert rec.parameters['/virtual_env']['model'] == 'two_spring'
+
+
+def test_processes_without_recorder_run_the_loop_alone(tmp_path):
+    """``run_processes(record=False)`` (the bench's recorder-off row): the loop's five processes
+    only, every sample stepped and answered, no bag written."""
+    point = run_points(load_scenario('static_holds'), short=True)[0]
+    point = dataclasses.replace(point, duration=0.3)
+    bag = tmp_path / 'runs' / 'bag'
+    info = experiment.run_processes(point, bag, record=False)
+    assert set(info['returncodes']) == {
+        'torque_guard', 'impedance_controller', 'virtual_env', 'force_sensor', 'haptic_device'}
+    assert all(rc == 0 for rc in info['returncodes'].values()), info
+    assert info['samples'] == point.n_samples and info['missed_commands'] == 0, info
+    assert not bag.exists()
 
 
 def test_realtime_short_run_produces_its_metrics_and_the_device_timing(tmp_path):

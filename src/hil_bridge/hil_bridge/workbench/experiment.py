@@ -330,8 +330,13 @@ def executable(package: str, exe: str) -> Path:
 
 
 def run_processes(point: RunPoint, bag: Path, realtime: bool = False,
-                  progress: Progress | None = None) -> dict[str, Any]:
-    """Run one point with every node as its own process (``ros2 run`` layout, params files)."""
+                  progress: Progress | None = None, record: bool = True) -> dict[str, Any]:
+    """Run one point with every node as its own process (``ros2 run`` layout, params files).
+
+    ``record``: with the recorder's process, writing ``bag`` (False: the loop's processes only,
+    ``bag`` names the folder of the params files and logs; of the diagnostics, only
+    ``/device/timing``, which this run reads, is built then).
+    """
     import rclpy
     from haptic_msgs.msg import LoopTiming
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -341,7 +346,8 @@ def run_processes(point: RunPoint, bag: Path, realtime: bool = False,
     from haptic_common.ros_util import node_executor
 
     params = graph_params(point, realtime)
-    params['recorder'] = _recorder_params(bag, realtime)
+    if record:
+        params['recorder'] = _recorder_params(bag, realtime)
     workdir = bag.parent.parent / 'params' / bag.name  # params files and logs of the processes
     workdir.mkdir(parents=True, exist_ok=True)
     procs: dict[str, subprocess.Popen] = {}
@@ -368,8 +374,8 @@ def run_processes(point: RunPoint, bag: Path, realtime: bool = False,
                              QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
     info: dict[str, Any] = {}
     try:
-        order = ['recorder', 'torque_guard', f'{point.controller}_controller', 'virtual_env',
-                 'force_sensor', 'haptic_device']
+        order = ['recorder'] * record + ['torque_guard', f'{point.controller}_controller',
+                                         'virtual_env', 'force_sensor', 'haptic_device']
         for name in order:
             package, exe, _ = NODES[name]
             path = workdir / f'{name}.yaml'
