@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from geometry_msgs.msg import WrenchStamped
 from graph_util import lockstep_reference_maker, lockstep_workstation_params
 from haptic_msgs.msg import LoopTiming
@@ -182,6 +183,9 @@ def test_realtime_workstation_answers_every_published_sample_and_counts_add_up()
 def test_executable_runs_and_ends_with_zero_torque_acknowledged(tmp_path, sig):
     (exe,) = installed('hil_bridge', 'workstation', on_missing=pytest.skip)
     params = lockstep_workstation_params(tmp_path)
+    data = yaml.safe_load(params.read_text())
+    data['/**/workstation']['ros__parameters']['cpu_latency_us'] = 0
+    params.write_text(yaml.safe_dump(data))
     with NodeHarness() as h, RosProcess(exe, params_file=params) as proc:
         states = h.record(JointState, '/joint_states')
         h.spin_until(lambda: h.matched(states), timeout=30.0, process=proc)
@@ -192,6 +196,9 @@ def test_executable_runs_and_ends_with_zero_torque_acknowledged(tmp_path, sig):
         code = proc.stop(sig)
     assert code == 0, proc.output
     assert 'zero torque acknowledged' in proc.output
+    # the CPU wake-up latency asked of the power management, or the reason it was refused
+    assert ('CPU wake-up latency held at 0 us' in proc.output
+            or 'the CPUs keep their idle states' in proc.output), proc.output
     # the start's objects frozen out of the cyclic garbage collector (its full collections)
     frozen = re.search(r'(\d+) objects of the start kept out of the garbage collector',
                        proc.output)

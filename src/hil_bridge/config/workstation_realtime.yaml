@@ -15,6 +15,7 @@
     controller: impedance            # default, shown: impedance | admittance
     recorder: false                  # default, shown: true records (recorder section: output)
     realtime_priority: 0             # default, shown: SCHED_FIFO 1-99 (e.g. 80 with an rtprio limit)
+    cpu_latency_us: -1               # default, shown: 0 keeps idle CPUs polling (/dev/cpu_dma_latency)
 /**/haptic_device:
   ros__parameters:
     clock_mode: realtime             # this session runs on the wall clock

@@ -160,4 +160,9 @@ WORKSTATION = NodeParams('workstation', (
     ParamSpec('cpus', INTEGER_ARRAY, None, unit='-', minimum=0, read_only=True,
               description='CPUs the executor thread may run on (unset = any), e.g. a core '
                           'isolated for the loop'),
+    ParamSpec('cpu_latency_us', INTEGER, -1, unit='us', minimum=-1, maximum=1_000_000,
+              read_only=True,
+              description='CPU wake-up latency asked of the power management while the '
+                          'workstation runs (/dev/cpu_dma_latency; 0 = idle CPUs poll; -1 = '
+                          'leave it); needs write access to that file, else a warning'),
 ))

@@ -9,16 +9,29 @@ keep the normal scheduler; threads started later by this one inherit it.
 
 The kernel's realtime throttling (``/proc/sys/kernel/sched_rt_runtime_us``, 95 % by default)
 keeps a runaway realtime thread from locking the machine.
+
+A sleeping loop also waits for its core to wake: an idle CPU enters an idle state (a deep C-state
+on a PC, a halt of the virtual CPU in a virtual machine) and the timer's interrupt must bring it
+back. :func:`hold_cpu_latency` asks the kernel's power management (PM QoS,
+``/dev/cpu_dma_latency``) for a wake-up latency bound as long as the request is held, as
+``cyclictest`` does by default; 0 keeps idle CPUs polling (they then use a whole core each while
+idle).
 """
 
 from __future__ import annotations
 
 import os
+import struct
 from collections.abc import Sequence
+from typing import BinaryIO
 
 from hil_bridge.errors import SignalLayerError
 
-__all__ = ['RealtimeError', 'apply', 'check']
+__all__ = ['RealtimeError', 'apply', 'check', 'hold_cpu_latency']
+
+# The kernel's PM QoS interface for the CPUs' wake-up latency (a binary 32-bit value, held while
+# the file stays open).
+CPU_DMA_LATENCY = '/dev/cpu_dma_latency'
 
 
 class RealtimeError(SignalLayerError):
@@ -74,3 +87,32 @@ def apply(priority: int, cpus: Sequence[int] = ()) -> str:
                                                                            f'policy {policy}')
     return (f'{name} priority {os.sched_getparam(0).sched_priority}, '
             f'CPUs {sorted(os.sched_getaffinity(0))}')
+
+
+def hold_cpu_latency(latency_us: int, path: str = CPU_DMA_LATENCY) -> BinaryIO:
+    """Ask that no CPU takes longer than ``latency_us`` [us] to wake, for as long as it is held.
+
+    Returns:
+        The open request: keep it while the loop runs; closing it (or the process ending)
+        withdraws the request.
+
+    Raises:
+        ValueError: a negative latency.
+        RealtimeError: the request could not be made (the file's permission, or no PM QoS).
+    """
+    latency_us = int(latency_us)
+    if latency_us < 0:
+        raise ValueError(f'cpu latency must be >= 0 us (0: idle CPUs poll), got {latency_us}')
+    try:
+        request = open(path, 'wb', buffering=0)  # noqa: SIM115 - held open by the caller
+    except OSError as exc:
+        raise RealtimeError(
+            f'CPU wake-up latency {latency_us} us refused: {path}: {exc.strerror} (it needs '
+            'write access, root by default, e.g. a udev rule giving the lab\'s group rw)') from exc
+    try:
+        request.write(struct.pack('i', latency_us))
+    except OSError as exc:
+        request.close()
+        raise RealtimeError(f'CPU wake-up latency {latency_us} us refused: {path}: '
+                            f'{exc.strerror}') from exc
+    return request

@@ -107,6 +107,7 @@ class Workstation:
             values = NodeParameters(self.node, WORKSTATION).values
             self.realtime_priority, self.cpus = realtime.check(values['realtime_priority'],
                                                                values['cpus'] or ())
+            self.cpu_latency_us = int(values['cpu_latency_us'])
         except ParameterError as exc:
             self.node.destroy_node()
             raise WorkstationError(f'workstation.{exc}') from exc
@@ -186,6 +187,7 @@ def main(args: list[str] | None = None) -> int:
     station = None
     code = 0
     executor = None
+    latency = None  # the held PM QoS request (realtime.hold_cpu_latency), withdrawn at the end
     try:
         # The objects of the imports and of the nodes are kept out of the cyclic garbage
         # collector (gc.freeze): a full collection would scan all of them, some 60 ms with the
@@ -206,6 +208,13 @@ def main(args: list[str] | None = None) -> int:
                 station.node.get_logger().info(f'executor thread: {how}')
             except realtime.RealtimeError as exc:
                 station.node.get_logger().warning(f'{exc}; the loop runs with normal scheduling')
+        if station.cpu_latency_us >= 0:
+            try:
+                latency = realtime.hold_cpu_latency(station.cpu_latency_us)
+                station.node.get_logger().info(
+                    f'CPU wake-up latency held at {station.cpu_latency_us} us')
+            except realtime.RealtimeError as exc:
+                station.node.get_logger().warning(f'{exc}; the CPUs keep their idle states')
         executor = EventsExecutor(context=context)
         station.add_to(executor)
         station.node.get_logger().info(
@@ -232,6 +241,8 @@ def main(args: list[str] | None = None) -> int:
             station.destroy()
         if executor is not None:
             executor.shutdown()
+        if latency is not None:
+            latency.close()
         rclpy.try_shutdown(context=context)
     return code
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import struct
 import threading
 
 import pytest
@@ -59,3 +60,33 @@ def test_a_refusal_names_what_the_user_needs(monkeypatch):
     monkeypatch.setattr(os, 'sched_setscheduler', refuse)
     with pytest.raises(realtime.RealtimeError, match='needs CAP_SYS_NICE or an rtprio limit'):
         realtime.apply(50)
+
+
+def test_cpu_latency_request_is_the_kernels_binary_value(tmp_path):
+    """PM QoS (/dev/cpu_dma_latency) takes a 32-bit native integer, held while the file is open."""
+    target = tmp_path / 'cpu_dma_latency'
+    target.write_bytes(b'')
+    request = realtime.hold_cpu_latency(50, path=str(target))
+    request.close()
+    assert target.read_bytes() == struct.pack('i', 50)
+    with pytest.raises(ValueError, match='must be >= 0 us'):
+        realtime.hold_cpu_latency(-1, path=str(target))
+    with pytest.raises(realtime.RealtimeError, match='needs write access'):
+        realtime.hold_cpu_latency(0, path=str(tmp_path / 'missing' / 'cpu_dma_latency'))
+
+
+def test_cpu_latency_held_then_withdrawn_on_this_machine():
+    def current() -> int:  # the kernel's aggregate: the strictest request held
+        with open(realtime.CPU_DMA_LATENCY, 'rb') as f:
+            return struct.unpack('i', f.read(4))[0]
+
+    try:
+        before = current()
+        request = realtime.hold_cpu_latency(0)
+    except (OSError, realtime.RealtimeError) as exc:  # no PM QoS here, or no access
+        pytest.skip(str(exc))
+    try:
+        assert current() == 0
+    finally:
+        request.close()
+    assert current() == before
