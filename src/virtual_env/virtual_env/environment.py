@@ -57,13 +57,15 @@ class VirtualEnvInputError(VirtualEnvError):
     """An input sample (position, velocity, force, period) is malformed or not finite."""
 
 
-def _vec2(name: str, v: np.ndarray) -> np.ndarray:
+def _vec2(name: str, v: np.ndarray) -> tuple[np.ndarray, list[float]]:
+    """The 2-vector ``v`` as a float array and as a list of its floats; checked finite."""
     a = np.asarray(v, dtype=float)
     if a.shape != (2,):
         raise VirtualEnvInputError(f'{name} must have shape (2,), got {a.shape}')
-    if not all_finite(a):
-        raise VirtualEnvInputError(f'{name} must be finite, got {a.tolist()}')
-    return a
+    values = a.tolist()
+    if not all_finite(values):
+        raise VirtualEnvInputError(f'{name} must be finite, got {values}')
+    return a, values
 
 
 def _period(dt: float) -> float:
@@ -226,7 +228,7 @@ class VirtualEnvironment:
         Raises:
             VirtualEnvInputError: malformed or non-finite input.
         """
-        x, xd, dt = _vec2('x', x), _vec2('xd', xd), _period(dt)
+        (x, x_f), (xd, xd_f), dt = _vec2('x', x), _vec2('xd', xd), _period(dt)
         if self._start is None:
             self._start = x.copy()
             self._model = None
@@ -245,6 +247,8 @@ class VirtualEnvironment:
             force, contact, depth = f_wall, d > 0.0, d
         elif self._params.model == 'multisine':
             force, contact, depth = self._multisine_force(dt), False, 0.0
+        elif isinstance(model, MBK) and model.is_planar:
+            force, contact, depth = np.array(model.force2(x_f, xd_f)), False, 0.0
         else:
             force, contact, depth = model.force(x, xd), False, 0.0
         return ToolSample(x, xd, force, contact, depth)
@@ -278,11 +282,13 @@ class VirtualEnvironment:
         Raises:
             VirtualEnvInputError: malformed or non-finite input.
         """
-        f_hand, dt = _vec2('f_hand', f_hand), _period(dt)
+        (f_hand, f_hand_f), dt = _vec2('f_hand', f_hand), _period(dt)
         if self._object_x is None:
             self._object_x = np.array(tool.position, dtype=float)
             self._object_v = np.zeros(2)
         model = self._active_model()
+        if isinstance(model, MBK) and model.is_planar:
+            return self._admittance_mbk(model, f_hand_f, tool, dt)
         m = np.array(self._params.M)
         # The multisine model's object is a free mass that the multisine force drives too.
         drive = f_hand + tool.force if self._params.model == 'multisine' else f_hand
@@ -308,6 +314,41 @@ class VirtualEnvironment:
             position=x.copy(),
             velocity=v.copy(),
             desired_acceleration=acceleration,
+            force=np.array(tool.force),
+            kinetic_energy=kinetic,
+            potential_energy=potential,
+            contact=tool.contact,
+            penetration=tool.penetration,
+        )
+
+    def _admittance_mbk(self, model: MBK, f_hand: list[float], tool: ToolSample,
+                        dt: float) -> VirtualEnvState:
+        """:meth:`admittance` of the M-B-K (and multisine) object in Python floats.
+
+        The same operations per axis, in the same order, as the numpy form on 2-vectors (the
+        same bits; numpy sums two values as ``a + b``), with no numpy temporaries.
+        """
+        (h0, h1), (f0, f1) = f_hand, np.asarray(tool.force, dtype=float).tolist()
+        m0, m1 = (float(v) for v in self._params.M)
+        drive = [h0 + f0, h1 + f1] if self._params.model == 'multisine' else f_hand
+        self._object_d_prev = None
+        x, v = model.step2(self._object_x.tolist(), self._object_v.tolist(), drive, dt)
+        acceleration = [(h0 + f0) / m0, (h1 + f1) / m1]
+        (v0, v1) = v
+        kinetic = 0.5 * (m0 * v0 * v0 + m1 * v1 * v1)
+        potential = model.potential_energy2(x)
+        if not all_finite(x, v, acceleration, (kinetic, potential)):
+            # As in admittance(): restart at rest at the tool.
+            self.object_restarts += 1
+            x, v = np.asarray(tool.position, dtype=float).tolist(), [0.0, 0.0]
+            acceleration = [0.0, 0.0]
+            kinetic, potential = 0.0, model.potential_energy2(x)
+        self._object_x, self._object_v = np.array(x), np.array(v)
+        return VirtualEnvState(
+            model=self._params.model,
+            position=np.array(x),
+            velocity=np.array(v),
+            desired_acceleration=np.array(acceleration),
             force=np.array(tool.force),
             kinetic_energy=kinetic,
             potential_energy=potential,

@@ -87,6 +87,12 @@ class MBK:
         self.K = np.asarray(K, dtype=float)
         self.x0 = np.asarray(x0, dtype=float)
         self._zoh_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        # B, K, x0 as floats for the 2-axis paths (is_planar: every one of shape (2,)); per dt,
+        # the ZOH coefficients of each axis (Phi_00, Phi_01, Phi_10, Phi_11, Gamma_0, Gamma_1)
+        self.is_planar = self.B.shape == self.K.shape == self.x0.shape == self.M.shape == (2,)
+        self._shape2 = (2,) if self.is_planar else None
+        self._floats = (self.B.tolist(), self.K.tolist(), self.x0.tolist())
+        self._zoh_floats: dict[float, list[tuple[float, ...]]] = {}
 
     def force(self, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
         """Environment force ``-B x_d - K (x - x0)`` [N].
@@ -96,12 +102,25 @@ class MBK:
             xd: velocity, base_link [m/s].
         """
         x, xd = np.asarray(x, dtype=float), np.asarray(xd, dtype=float)
+        if x.shape == xd.shape == self._shape2:
+            return np.array(self.force2(x.tolist(), xd.tolist()))
         return -self.B * xd - self.K * (x - self.x0)
+
+    def force2(self, x: list[float], xd: list[float]) -> list[float]:
+        """:meth:`force` on 2-axis floats: the same operations per axis, the same bits."""
+        (b0, b1), (k0, k1), (r0, r1) = self._floats[:3]
+        return [-b0 * xd[0] - k0 * (x[0] - r0), -b1 * xd[1] - k1 * (x[1] - r1)]
 
     def potential_energy(self, x: np.ndarray) -> float:
         """Energy stored in the springs ``sum K (x - x0)^2 / 2`` [J]."""
         d = np.asarray(x, dtype=float) - self.x0
         return float(0.5 * (self.K * d * d).sum())
+
+    def potential_energy2(self, x: list[float]) -> float:
+        """:meth:`potential_energy` of 2-axis floats (numpy sums 2 values as ``a + b``)."""
+        _, (k0, k1), (r0, r1) = self._floats[:3]
+        d0, d1 = x[0] - r0, x[1] - r1
+        return 0.5 * (k0 * d0 * d0 + k1 * d1 * d1)
 
     def desired_acceleration(
         self, x: np.ndarray, xd: np.ndarray, f_hand: np.ndarray
@@ -109,9 +128,7 @@ class MBK:
         """``M^-1 (F_hand - B x_d - K (x - x0))`` [m/s^2] (errata form of thesis eq 3.18/3.19)."""
         return (np.asarray(f_hand, dtype=float) + self.force(x, xd)) / self.M
 
-    def step(self, x: np.ndarray, xd: np.ndarray, f_hand: np.ndarray,
-             dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """State after ``dt`` [s] with ``f_hand`` [N] held constant (exact ZOH, per axis)."""
+    def _zoh(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
         if dt not in self._zoh_cache:
             self._zoh_cache[dt] = tuple(
                 np.stack(a) for a in zip(
@@ -119,7 +136,28 @@ class MBK:
                     strict=True,
                 )
             )
-        phi, gamma = self._zoh_cache[dt]
+        return self._zoh_cache[dt]
+
+    def step2(self, x: list[float], xd: list[float], f_hand: list[float],
+              dt: float) -> tuple[list[float], list[float]]:
+        """:meth:`step` of 2-axis floats in floats: the same operations per axis, the same bits."""
+        coefficients = self._zoh_floats.get(dt)
+        if coefficients is None:
+            phi, gamma = self._zoh(dt)
+            coefficients = self._zoh_floats[dt] = [
+                (*phi[i].reshape(-1).tolist(), *gamma[i].tolist()) for i in range(2)]
+        x_next, v_next = [], []
+        for (p00, p01, p10, p11, g0, g1), xi, vi, fi, ri in zip(
+                coefficients, x, xd, f_hand, self._floats[2], strict=True):
+            e = xi - ri
+            x_next.append(ri + (p00 * e + p01 * vi + g0 * fi))
+            v_next.append(p10 * e + p11 * vi + g1 * fi)
+        return x_next, v_next
+
+    def step(self, x: np.ndarray, xd: np.ndarray, f_hand: np.ndarray,
+             dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """State after ``dt`` [s] with ``f_hand`` [N] held constant (exact ZOH, per axis)."""
+        phi, gamma = self._zoh(dt)
         e = np.asarray(x, dtype=float) - self.x0
         v = np.asarray(xd, dtype=float)
         f = np.asarray(f_hand, dtype=float)
