@@ -40,6 +40,7 @@ Usage::
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -51,6 +52,11 @@ from haptic_common.filters import ButterworthLowPass, design_butterworth
 from haptic_common.linalg import all_finite, damped_pseudo_inverse, smallest_singular_value
 from haptic_controllers.estimators import HapticControllerError
 from haptic_device_sim.arm import ArmModel, urdf_torque_limits
+
+try:  # the generalized ufunc np.linalg.inv calls (see _lapack_inverse)
+    from numpy.linalg._umath_linalg import inv as _ufunc_inv
+except ImportError:  # pragma: no cover - another numpy layout: np.linalg.inv
+    _ufunc_inv = None
 
 __all__ = [
     'AdmittanceError',
@@ -226,6 +232,11 @@ def integrator_coefficients(gain: float, dt: float) -> tuple[np.ndarray, np.ndar
 class LinearFilter:
     """SISO IIR filter ``b(z^-1) / a(z^-1)`` on each of ``n_axes`` signals (DF-II transposed).
 
+    The state is kept in Python floats and each sample is computed per axis in floats: the same
+    operations, in the same order, as the vectorised form on numpy arrays (``y = b_0 u + z_0``,
+    ``z_i = b_(i+1) u - a_(i+1) y + z_(i+1)``), so the same numbers, without numpy's overhead on
+    the 2-vectors of a sample.
+
     Args:
         b: numerator coefficients in powers of z^-1.
         a: denominator coefficients in powers of z^-1, ``a[0] != 0``.
@@ -241,25 +252,60 @@ class LinearFilter:
         self.b = np.pad(b, (0, n - len(b))) / a[0]
         self.a = np.pad(a, (0, n - len(a))) / a[0]
         self.n_axes = n_axes
-        self.z = np.zeros((n - 1, n_axes))
+        self._b = self.b.tolist()
+        self._a = self.a.tolist()
+        self._z = [[0.0] * n_axes for _ in range(n - 1)]
+
+    @property
+    def z(self) -> np.ndarray:
+        """The state, shape ``(len(b) - 1, n_axes)`` (a copy; assign to set it)."""
+        return np.array(self._z, dtype=float).reshape(len(self._z), self.n_axes)
+
+    @z.setter
+    def z(self, value: np.ndarray) -> None:
+        shape = (len(self._z), self.n_axes)
+        self._z = np.broadcast_to(np.asarray(value, dtype=float), shape).tolist()
 
     def reset(self, value: np.ndarray | float | None = None) -> None:
         """Zero the state, or set the steady state reached for the constant input ``value``."""
-        self.z[:] = 0.0
         if value is not None and len(self.a) > 1:
             zi = scipy.signal.lfilter_zi(self.b, self.a)
-            self.z[:] = np.outer(zi, np.broadcast_to(np.asarray(value, float), (self.n_axes,)))
+            self.z = np.outer(zi, np.broadcast_to(np.asarray(value, float), (self.n_axes,)))
+        else:
+            self.z = 0.0
 
     def update(self, u: np.ndarray) -> np.ndarray:
         """Filter one sample ``u`` (shape ``(n_axes,)``) and return the output sample."""
-        u = np.asarray(u, dtype=float)
-        if len(self.a) == 1:
-            return self.b[0] * u
-        y = self.b[0] * u + self.z[0]
-        for i in range(len(self.z) - 1):
-            self.z[i] = self.b[i + 1] * u - self.a[i + 1] * y + self.z[i + 1]
-        self.z[-1] = self.b[-1] * u - self.a[-1] * y
+        return np.array(self.step(np.asarray(u, dtype=float).tolist()))
+
+    def step(self, u: list[float]) -> list[float]:
+        """:meth:`update` on a list of ``n_axes`` floats, returning floats."""
+        b, a, z = self._b, self._a, self._z
+        b0 = b[0]
+        if not z:
+            return [b0 * x for x in u]
+        y = [b0 * x + zx for x, zx in zip(u, z[0], strict=True)]
+        last = len(z) - 1
+        for i in range(last):
+            bi, ai = b[i + 1], a[i + 1]
+            z[i] = [bi * x - ai * yx + zx for x, yx, zx in zip(u, y, z[i + 1], strict=True)]
+        bl, al = b[last + 1], a[last + 1]
+        z[last] = [bl * x - al * yx for x, yx in zip(u, y, strict=True)]
         return y
+
+    def step2(self, u0: float, u1: float) -> tuple[float, float]:
+        """:meth:`step` on two axes, unrolled for the first-order filters of the law."""
+        z = self._z
+        if len(z) != 1:
+            y = self.step([u0, u1])
+            return y[0], y[1]
+        b0, b1 = self._b
+        a1 = self._a[1]
+        z0, z1 = z[0]
+        y0 = b0 * u0 + z0
+        y1 = b0 * u1 + z1
+        z[0] = [b1 * u0 - a1 * y0, b1 * u1 - a1 * y1]
+        return y0, y1
 
 
 class VirtualDynamics:
@@ -296,6 +342,11 @@ class VirtualDynamics:
                 # No spring: the position is a pure integral (exact values keep the z = 1 pole).
                 self.phi[i, 0, 0], self.phi[i, 1, 0] = 1.0, 0.0
         self.dt = dt
+        # per axis (Phi_00, Phi_01, Phi_10, Phi_11, Gamma_0, Gamma_1) in floats, for update2
+        self._coefficients = [
+            (*self.phi[i].reshape(-1).tolist(), *self.gamma[i].tolist())
+            for i in range(self.n_axes)
+        ]
         self.x = np.zeros(self.n_axes)
         self.v = np.zeros(self.n_axes)
 
@@ -311,6 +362,17 @@ class VirtualDynamics:
         a_d = (v_new - self.v) / self.dt
         self.x, self.v = x_new, v_new
         return x_new.copy(), v_new.copy(), a_d
+
+    def update2(self, f0: float, f1: float) -> tuple[tuple[float, float], ...]:
+        """:meth:`update` on two axes in floats (the same operations per axis, the same bits)."""
+        x, v, dt = self.x.tolist(), self.v.tolist(), self.dt
+        out = []
+        for (p00, p01, p10, p11, g0, g1), xi, vi, fi in zip(
+                self._coefficients, x, v, (f0, f1), strict=True):
+            out.append((p00 * xi + p01 * vi + g0 * fi, p10 * xi + p11 * vi + g1 * fi))
+        (x0, v0), (x1, v1) = out
+        self.x, self.v = np.array([x0, x1]), np.array([v0, v1])
+        return (x0, x1), (v0, v1), ((v0 - v[0]) / dt, (v1 - v[1]) / dt)
 
     def transfer_function(self, axis: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """``v_d / F_in`` of one axis in powers of z^-1 (the discrete ``Y_v``).
@@ -356,6 +418,7 @@ class ReferenceGenerator:
         sr = 1.0 / dt
         self.m_v = _axis_array(params.m_v, n_axes, 'm_v')
         self.mu_c = _axis_array(params.mu_c, n_axes, 'mu_c')
+        self._mu_c = self.mu_c.tolist()
         self.k_a = float(params.k_a)
         self.force_filter = ButterworthLowPass(
             int(params.filter_order), params.cutoff_hz, sr, n_channels=n_axes
@@ -390,11 +453,11 @@ class ReferenceGenerator:
         """Continue from the state of ``other`` (after a parameter change: no jump)."""
         self.force_filter.take_state(other.force_filter)
         self.last_f_m = other.last_f_m.copy()
-        self.acc_diff.z[:] = other.acc_diff.z
-        self.acc_lowpass.z[:] = other.acc_lowpass.z
+        self.acc_diff.z = other.acc_diff.z
+        self.acc_lowpass.z = other.acc_lowpass.z
         self.virtual.reset(other.virtual.x, other.virtual.v)
-        self.lead_diff.z[:] = other.lead_diff.z
-        self.ref_diff.z[:] = other.ref_diff.z
+        self.lead_diff.z = other.lead_diff.z
+        self.ref_diff.z = other.ref_diff.z
 
     def update(
         self,
@@ -423,6 +486,33 @@ class ReferenceGenerator:
         a_ref = self.ref_diff.update(v_ref)
         return Reference(f_m, f_in, x_v, v_d, v_ref, a_ref)
 
+    def update2(
+        self,
+        f_hand: np.ndarray,
+        v_meas: tuple[float, float],
+        external: tuple[tuple[float, float], tuple[float, float]] | None = None,
+    ) -> tuple:
+        """:meth:`update` on two axes in floats: the same operations per axis, the same bits.
+
+        Returns:
+            ``f_m`` (the force filter's output array) and, as pairs of floats, ``f_m``,
+            ``x_v``, ``v_ref`` and ``a_ref``.
+        """
+        f_m = self.force_filter.update(f_hand)
+        self.last_f_m = f_m
+        fm0, fm1 = f_m.tolist()
+        a0, a1 = self.acc_lowpass.step2(*self.acc_diff.step2(*v_meas))
+        mu0, mu1 = self._mu_c
+        fi0, fi1 = fm0 + mu0 * a0, fm1 + mu1 * a1
+        if external is None:
+            x_v, v_d, _ = self.virtual.update2(fi0, fi1)
+        else:
+            x_v, v_d = external
+        l0, l1 = self.lead_diff.step2(*v_d)
+        k_a = self.k_a
+        v_ref = (v_d[0] + k_a * l0, v_d[1] + k_a * l1)
+        return f_m, (fm0, fm1), x_v, v_ref, self.ref_diff.step2(*v_ref)
+
 
 class VelocityLoop:
     """Velocity controller ``C_fb e + C_ff v_ref + G_f F_m`` without the integral's state.
@@ -443,6 +533,7 @@ class VelocityLoop:
         self.dt = dt
         self.mu_ff = _axis_array(params.mu_ff, n_axes, 'mu_ff')
         self.beta_ff = _axis_array(params.beta_ff, n_axes, 'beta_ff')
+        self._mu_ff, self._beta_ff = self.mu_ff.tolist(), self.beta_ff.tolist()
         self.g_f = float(params.G_f)
         self.d_term = LinearFilter(*derivative_coefficients(params.k_d, params.tau_d, dt), n_axes)
 
@@ -452,7 +543,7 @@ class VelocityLoop:
 
     def take_state(self, other: VelocityLoop) -> None:
         """Continue from the state of ``other``."""
-        self.d_term.z[:] = other.d_term.z
+        self.d_term.z = other.d_term.z
 
     def update(self, e: np.ndarray, ref: Reference) -> tuple[np.ndarray, ...]:
         """Forces [N] (proportional, integral increment, derivative, feed-forward, force gain)."""
@@ -462,6 +553,16 @@ class VelocityLoop:
         f_ff = self.mu_ff * ref.a_ref + self.beta_ff * ref.v_ref
         f_gf = self.g_f * ref.f_m
         return f_p, f_i_inc, f_d, f_ff, f_gf
+
+    def update2(self, e: tuple[float, float], f_m: tuple[float, float],
+                v_ref: tuple[float, float], a_ref: tuple[float, float]) -> tuple:
+        """:meth:`update` on two axes in floats (the same operations per axis, the same bits)."""
+        e0, e1 = e
+        k_p, k_i_dt, g_f = self.k_p, self.k_i * self.dt, self.g_f
+        (mu0, mu1), (beta0, beta1) = self._mu_ff, self._beta_ff
+        return ((k_p * e0, k_p * e1), (k_i_dt * e0, k_i_dt * e1), self.d_term.step2(e0, e1),
+                (mu0 * a_ref[0] + beta0 * v_ref[0], mu1 * a_ref[1] + beta1 * v_ref[1]),
+                (g_f * f_m[0], g_f * f_m[1]))
 
 
 @dataclass
@@ -480,6 +581,56 @@ class ControllerOutput:
     dq_d: np.ndarray  # joint velocity reference [rad/s]
     sigma_min: float  # smallest singular value of J [m]
     guard_active: bool  # damped inverse used
+
+
+def _lapack_inverse(m: np.ndarray) -> np.ndarray:
+    """``np.linalg.inv(m)`` of a float64 matrix: the same LAPACK routine, without the wrapper.
+
+    ``np.linalg.inv`` checks and converts its argument and sets up its error state around the
+    generalized ufunc ``numpy.linalg._umath_linalg.inv`` (LAPACK's ``dgesv``); for a float64
+    matrix that is invertible that ufunc alone gives the same array (the same bits), at a
+    fifth of the cost. Any other matrix goes to ``np.linalg.inv`` (its errors as before).
+    """
+    if _ufunc_inv is not None and m.dtype == np.float64 and m.shape == (2, 2):
+        inv = _ufunc_inv(m, signature='d->d')
+        if all_finite(inv):
+            return inv
+    return np.linalg.inv(m)
+
+
+def _damped_inverse(jac: np.ndarray, sigma_min: float, damping: float,
+                    sigma: float) -> tuple[np.ndarray, bool]:
+    """:func:`haptic_common.linalg.damped_pseudo_inverse`, its plain inverse by LAPACK directly.
+
+    The same arrays (:func:`_lapack_inverse`).
+    """
+    if sigma >= sigma_min:
+        return _lapack_inverse(jac), False
+    return damped_pseudo_inverse(jac, sigma_min, damping, sigma)
+
+
+def _matvec(m: np.ndarray, v: tuple[float, float]) -> list[float]:
+    """``m @ v`` of a finite 2 x 2 matrix as floats: numpy's product (BLAS rounds it its own way).
+
+    A zero ``v`` (either sign) gives numpy's ``+0.0, +0.0`` without the product.
+    """
+    if v[0] == 0.0 and v[1] == 0.0:
+        return [0.0, 0.0]
+    return (m @ np.array(v)).tolist()
+
+
+def _sign(x: float) -> float:
+    """``np.sign`` of a float (0 for zeros; NaN for NaN, which equals nothing)."""
+    if x != x:
+        return x
+    return (x > 0.0) - (x < 0.0)
+
+
+def _clip(x: float, limit: float) -> float:
+    """``np.clip(x, -limit, limit)`` of a float, NaN kept."""
+    if x != x:
+        return x
+    return -limit if x < -limit else (limit if x > limit else x)
 
 
 class AdmittanceController:
@@ -544,6 +695,8 @@ class AdmittanceController:
             ref.virtual.x = ref.virtual.x + self.x_rest - new_rest
             self.x_rest = new_rest
         self.reference, self.loop = ref, loop
+        self._limits = np.broadcast_to(
+            np.asarray(self.params.torque_limits, dtype=float), (2,)).tolist()
         self._dt = dt
         self._pending = False
 
@@ -576,24 +729,18 @@ class AdmittanceController:
                 at rest.
         """
         with np.errstate(over='ignore', invalid='ignore'):
-            out = self._update(q, dq, f_hand, dt, external)
-            if self._finite(out):
+            out, numbers = self._update(q, dq, f_hand, dt, external)
+            if all(map(math.isfinite, numbers)):
                 return out
             self.restarts += 1
             self.reset()
-            out = self._update(q, dq, f_hand, dt, external)
-            if self._finite(out):
+            out, numbers = self._update(q, dq, f_hand, dt, external)
+            if all(map(math.isfinite, numbers)):
                 return out
         self.reset()
         raise AdmittanceError(
             'the law is not finite for this sample even from rest (input '
             f'f_hand = {np.asarray(f_hand).tolist()} N, external = {external}): no torque')
-
-    def _finite(self, out: ControllerOutput) -> bool:
-        ref = self.reference
-        return all_finite(
-            out.torque_computed, out.terms, out.v_ref, out.v, out.x_v, out.f_m,
-            out.force_command, out.dq_d, self.tau_i, ref.virtual.x, ref.virtual.v)
 
     def _update(
         self,
@@ -602,15 +749,23 @@ class AdmittanceController:
         f_hand: np.ndarray,
         dt: float,
         external: tuple[np.ndarray, np.ndarray] | None,
-    ) -> ControllerOutput:
+    ) -> tuple[ControllerOutput, tuple[float, ...]]:
+        """One sample, and the numbers that must be finite for it to stand.
+
+        Those are every number of the output but the saturation flags, sigma_min and the guard,
+        and the law's state (integral torque, virtual object): every number that the check of
+        each array with ``np.isfinite`` looked at before.
+        """
         if not dt > 0.0:
             raise AdmittanceError(f'dt must be > 0 s, got {dt}')
         q = np.asarray(q, dtype=float)
         dq = np.asarray(dq, dtype=float)
         f_hand = np.asarray(f_hand, dtype=float)
-        for name, value in (('q', q), ('dq', dq), ('f_hand', f_hand)):
-            if value.shape != (2,) or not all_finite(value):
-                raise AdmittanceError(f'{name} must be 2 finite values, got {value.tolist()}')
+        if not (q.shape == dq.shape == f_hand.shape == (2,) and all_finite(q, dq, f_hand)):
+            for name, value in (('q', q), ('dq', dq), ('f_hand', f_hand)):
+                if value.shape != (2,) or not all_finite(value):
+                    raise AdmittanceError(
+                        f'{name} must be 2 finite values, got {value.tolist()}')
         if self._pending or self._dt is None or abs(dt - self._dt) > 1e-12:
             self._rebuild(dt)
         jac = self.arm.jacobian(q)
@@ -626,40 +781,57 @@ class AdmittanceController:
             self.loop.reset()
             self.tau_i = np.zeros(2)
             self.started = True
+        # The law per axis in Python floats: the same operations in the same order as on numpy
+        # 2-vectors (the same bits); the matrix products stay numpy's (BLAS: its own rounding).
+        r0, r1 = self.x_rest.tolist()
         if external is not None:
-            external = (np.asarray(external[0], float) - self.x_rest, external[1])
-        ref = self.reference.update(f_hand, v, external)
+            (e0, e1), (ev0, ev1) = np.asarray(external[0], float).tolist(), external[1]
+            external = ((e0 - r0, e1 - r1), (float(ev0), float(ev1)))
+        v_l = v.tolist()
+        f_m, fm, x_v, v_ref, a_ref = self.reference.update2(f_hand, v_l, external)
         sigma = smallest_singular_value(jac)
-        jac_inv, guard = damped_pseudo_inverse(jac, self.sigma_min, self.damping, sigma)
-        dq_d = jac_inv @ ref.v_ref
-        e = jac @ (dq_d - dq)
-        f_p, f_i_inc, f_d, f_ff, f_gf = self.loop.update(e, ref)
+        jac_inv, guard = _damped_inverse(jac, self.sigma_min, self.damping, sigma)
+        v_ref_a = np.array(v_ref)
+        dq_d = jac_inv @ v_ref_a
+        e = (jac @ (dq_d - dq)).tolist()
+        f_p, f_i_inc, f_d, f_ff, f_gf = self.loop.update2(e, fm, v_ref, a_ref)
         jt = jac.T
-        tau_p, tau_d, tau_ff, tau_gf = jt @ f_p, jt @ f_d, jt @ f_ff, jt @ f_gf
-        rest = tau_p + tau_d + tau_ff + tau_gf
-        lim = np.asarray(self.params.torque_limits, dtype=float)
-        tau_i_inc = jt @ f_i_inc
-        candidate = self.tau_i + tau_i_inc
-        total = candidate + rest
+        tau_p, tau_d = _matvec(jt, f_p), _matvec(jt, f_d)
+        tau_ff, tau_gf = _matvec(jt, f_ff), _matvec(jt, f_gf)
+        rest = [p + d + ff + gf for p, d, ff, gf in zip(tau_p, tau_d, tau_ff, tau_gf, strict=True)]
+        lim = self._limits
+        tau_i_inc = _matvec(jt, f_i_inc)
+        tau_i_prev = self.tau_i.tolist()
+        candidate = [i + inc for i, inc in zip(tau_i_prev, tau_i_inc, strict=True)]
+        total = [c + r for c, r in zip(candidate, rest, strict=True)]
         # Conditional integration: while a joint is at its limit and the increment pushes it
         # further, the whole increment is dropped (so the integral keeps its Cartesian direction).
-        frozen = (np.abs(total) > lim) & (np.sign(tau_i_inc) == np.sign(total))
-        self.tau_i = (self.tau_i if frozen.any() else candidate).clip(-lim, lim)
-        computed = self.tau_i + rest
-        sent = computed.clip(-lim, lim)
-        terms = np.array([tau_p, self.tau_i, tau_d, tau_ff, tau_gf])
-        jt_inv, _ = damped_pseudo_inverse(jt, self.sigma_min, self.damping, sigma)
-        return ControllerOutput(
-            torque=sent,
-            torque_computed=computed,
-            terms=terms,
-            saturated=np.abs(computed) > lim,
-            v_ref=ref.v_ref,
+        (t0, t1), (m0, m1), (i0, i1) = total, lim, tau_i_inc
+        frozen = ((abs(t0) > m0 and _sign(i0) == _sign(t0))
+                  or (abs(t1) > m1 and _sign(i1) == _sign(t1)))
+        kept = tau_i_prev if frozen else candidate
+        tau_i = [_clip(x, m) for x, m in zip(kept, lim, strict=True)]
+        self.tau_i = np.array(tau_i)
+        computed = [i + r for i, r in zip(tau_i, rest, strict=True)]
+        computed_a = np.array(computed)
+        jt_inv, _ = _damped_inverse(jt, self.sigma_min, self.damping, sigma)
+        force_command = jt_inv @ computed_a
+        x_v = [x_v[0] + r0, x_v[1] + r1]
+        out = ControllerOutput(
+            torque=np.array([_clip(x, m) for x, m in zip(computed, lim, strict=True)]),
+            torque_computed=computed_a,
+            terms=np.array([tau_p, tau_i, tau_d, tau_ff, tau_gf]),
+            saturated=np.array([abs(x) > m for x, m in zip(computed, lim, strict=True)]),
+            v_ref=v_ref_a,
             v=v,
-            x_v=ref.x_v + self.x_rest,
-            f_m=ref.f_m,
-            force_command=jt_inv @ computed,
+            x_v=np.array(x_v),
+            f_m=f_m,
+            force_command=force_command,
             dq_d=dq_d,
             sigma_min=sigma,
             guard_active=guard,
         )
+        virtual = self.reference.virtual
+        return out, (*computed, *tau_p, *tau_i, *tau_d, *tau_ff, *tau_gf, *v_ref, *v_l, *x_v,
+                     *fm, *force_command.tolist(), *dq_d.tolist(), *virtual.x.tolist(),
+                     *virtual.v.tolist())
