@@ -116,9 +116,12 @@ class PortPassivity:
         q = np.asarray(q, dtype=float)
         dq = np.asarray(dq, dtype=float)
         tau = None if effort is None or len(effort) == 0 else np.asarray(effort, float)[:len(q)]
-        for name, v in (('q', q), ('dq', dq)) + ((('effort', tau),) if tau is not None else ()):
-            if v.shape != q.shape or not all_finite(v):
-                raise TdpaError(f'{name} must be {len(q)} finite values, got {v}')
+        checked = (q, dq) if tau is None else (q, dq, tau)
+        if not (dq.shape == q.shape == (q.shape if tau is None else tau.shape)
+                and all_finite(*checked)):
+            for name, v in zip(('q', 'dq', 'effort'), checked, strict=False):
+                if v.shape != q.shape or not all_finite(v):
+                    raise TdpaError(f'{name} must be {len(q)} finite values, got {v}')
         if self._q is not None:
             dqk = q - self._q
             if tau is not None and self._tau is not None:
