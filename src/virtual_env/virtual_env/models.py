@@ -143,7 +143,9 @@ class MBK:
         """:meth:`step` of 2-axis floats in floats: the same operations per axis, the same bits."""
         coefficients = self._zoh_floats.get(dt)
         if coefficients is None:
-            phi, gamma = self._zoh(dt)
+            # (the design of an extreme M, e.g. 1e-311 kg, overflows: the caller sees the state)
+            with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
+                phi, gamma = self._zoh(dt)
             coefficients = self._zoh_floats[dt] = [
                 (*phi[i].reshape(-1).tolist(), *gamma[i].tolist()) for i in range(2)]
         x_next, v_next = [], []
