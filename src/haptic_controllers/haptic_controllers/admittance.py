@@ -49,14 +49,10 @@ import scipy.linalg
 import scipy.signal
 
 from haptic_common.filters import ButterworthLowPass, design_butterworth
-from haptic_common.linalg import all_finite, damped_pseudo_inverse, smallest_singular_value
+from haptic_common.linalg import all_finite, smallest_singular_value
 from haptic_controllers.estimators import HapticControllerError
+from haptic_controllers.lapack import damped_inverse
 from haptic_device_sim.arm import ArmModel, urdf_torque_limits
-
-try:  # the generalized ufunc np.linalg.inv calls (see _lapack_inverse)
-    from numpy.linalg._umath_linalg import inv as _ufunc_inv
-except ImportError:  # pragma: no cover - another numpy layout: np.linalg.inv
-    _ufunc_inv = None
 
 __all__ = [
     'AdmittanceError',
@@ -583,32 +579,6 @@ class ControllerOutput:
     guard_active: bool  # damped inverse used
 
 
-def _lapack_inverse(m: np.ndarray) -> np.ndarray:
-    """``np.linalg.inv(m)`` of a float64 matrix: the same LAPACK routine, without the wrapper.
-
-    ``np.linalg.inv`` checks and converts its argument and sets up its error state around the
-    generalized ufunc ``numpy.linalg._umath_linalg.inv`` (LAPACK's ``dgesv``); for a float64
-    matrix that is invertible that ufunc alone gives the same array (the same bits), at a
-    fifth of the cost. Any other matrix goes to ``np.linalg.inv`` (its errors as before).
-    """
-    if _ufunc_inv is not None and m.dtype == np.float64 and m.shape == (2, 2):
-        inv = _ufunc_inv(m, signature='d->d')
-        if all_finite(inv):
-            return inv
-    return np.linalg.inv(m)
-
-
-def _damped_inverse(jac: np.ndarray, sigma_min: float, damping: float,
-                    sigma: float) -> tuple[np.ndarray, bool]:
-    """:func:`haptic_common.linalg.damped_pseudo_inverse`, its plain inverse by LAPACK directly.
-
-    The same arrays (:func:`_lapack_inverse`).
-    """
-    if sigma >= sigma_min:
-        return _lapack_inverse(jac), False
-    return damped_pseudo_inverse(jac, sigma_min, damping, sigma)
-
-
 def _matvec(m: np.ndarray, v: tuple[float, float]) -> list[float]:
     """``m @ v`` of a finite 2 x 2 matrix as floats: numpy's product (BLAS rounds it its own way).
 
@@ -790,7 +760,7 @@ class AdmittanceController:
         v_l = v.tolist()
         f_m, fm, x_v, v_ref, a_ref = self.reference.update2(f_hand, v_l, external)
         sigma = smallest_singular_value(jac)
-        jac_inv, guard = _damped_inverse(jac, self.sigma_min, self.damping, sigma)
+        jac_inv, guard = damped_inverse(jac, self.sigma_min, self.damping, sigma)
         v_ref_a = np.array(v_ref)
         dq_d = jac_inv @ v_ref_a
         e = (jac @ (dq_d - dq)).tolist()
@@ -814,7 +784,7 @@ class AdmittanceController:
         self.tau_i = np.array(tau_i)
         computed = [i + r for i, r in zip(tau_i, rest, strict=True)]
         computed_a = np.array(computed)
-        jt_inv, _ = _damped_inverse(jt, self.sigma_min, self.damping, sigma)
+        jt_inv, _ = damped_inverse(jt, self.sigma_min, self.damping, sigma)
         force_command = jt_inv @ computed_a
         x_v = [x_v[0] + r0, x_v[1] + r1]
         out = ControllerOutput(

@@ -54,13 +54,14 @@ import numpy as np
 from scipy import optimize
 
 from haptic_common.filters import ButterworthLowPass, FilterConfigError
-from haptic_common.linalg import damped_pseudo_inverse, smallest_singular_value
+from haptic_common.linalg import smallest_singular_value
 from haptic_controllers.estimators import (
     EstimatorError,
     FilteredDerivative,
     HapticControllerError,
 )
 from haptic_controllers.isotropic import FORCE_LOOP_VARIANTS, ForceLoopError, build_force_loop
+from haptic_controllers.lapack import damped_inverse
 from haptic_device_sim.arm import ArmModel, urdf_torque_limits
 
 __all__ = [
@@ -523,7 +524,7 @@ class ImpedanceController:
             f_hand = -self._need(inputs.f_meas, 'f_meas', v)
             if self._xdd_filter is not None:
                 xdd_d = np.asarray(self._xdd_filter.update(xdd_d), dtype=float)
-            jinv, guard = damped_pseudo_inverse(
+            jinv, guard = damped_inverse(
                 jac, p.singularity_sigma_min, p.singularity_damping, sigma_min
             )
             ddq_d = jinv @ (xdd_d - arm.jacobian_dot_times_qdot(q, dq))
@@ -554,7 +555,7 @@ class ImpedanceController:
             torque += term
         if force_command is None:
             if jinv is None:  # (model_based has it already: the same arguments)
-                jinv, guard = damped_pseudo_inverse(
+                jinv, guard = damped_inverse(
                     jac, p.singularity_sigma_min, p.singularity_damping, sigma_min
                 )
             force_command = jinv.T @ torque

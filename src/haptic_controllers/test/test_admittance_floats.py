@@ -2,7 +2,8 @@
 
 The controller computes per axis in Python floats (``LinearFilter.step``/``step2``,
 ``VirtualDynamics.update2``, ``ReferenceGenerator.update2``, ``VelocityLoop.update2``), inverts
-J and J^T with the ufunc ``np.linalg.inv`` wraps, and skips the matrix product of a zero vector.
+J and J^T with the ufunc ``np.linalg.inv`` wraps (``haptic_controllers.lapack``, also the
+impedance controller's), and skips the matrix product of a zero vector.
 The reference here is the numpy form on 2-vectors (the blocks' ``update`` methods, and the law
 as it was written on arrays): compared bit for bit on random parameters and inputs, with every
 option of the law (Hypothesis).
@@ -22,9 +23,9 @@ from haptic_controllers.admittance import (
     LinearFilter,
     ReferenceGenerator,
     VelocityLoop,
-    _lapack_inverse,
     _matvec,
 )
+from haptic_controllers.lapack import damped_inverse, inverse
 from haptic_device_sim.arm import ArmModel
 
 DT = 1e-3
@@ -103,14 +104,19 @@ def test_lapack_inverse_is_np_linalg_inv(entries):
     if abs(np.linalg.det(m)) < 1e-6:
         return
     for mat in (m, m.T, np.ascontiguousarray(m.T)):
-        assert same_bits(_lapack_inverse(mat), np.linalg.inv(mat))
+        assert same_bits(inverse(mat), np.linalg.inv(mat))
+        sigma = smallest_singular_value(mat)
+        for sigma_min in (0.5 * sigma, 2.0 * sigma):  # plain and damped
+            got, guard = damped_inverse(mat, sigma_min, 0.01, sigma)
+            want, want_guard = damped_pseudo_inverse(mat, sigma_min, 0.01, sigma)
+            assert same_bits(got, want) and guard == want_guard
 
 
 def test_lapack_inverse_of_a_singular_matrix_raises_as_np_linalg_inv():
     import pytest
 
     with pytest.raises(np.linalg.LinAlgError), np.errstate(invalid='ignore'):
-        _lapack_inverse(np.array([[1.0, 2.0], [2.0, 4.0]]))
+        inverse(np.array([[1.0, 2.0], [2.0, 4.0]]))
 
 
 params_strategy = st.builds(
