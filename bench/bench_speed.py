@@ -421,20 +421,26 @@ PROCESS_CASES = [
 
 
 def bench_processes(controller: str, seconds: float, env: dict | None = None,
-                    record: bool = True) -> dict:
+                    record: bool = True, cpu_latency_us: int = -1) -> dict:
     """One process per node, lockstep, recorder on (``haptic_experiment --processes``) or off.
 
     ``env``: variables set for the node processes (``HAPTIC_EXECUTOR``, ``HAPTIC_STAMP_CLOCK``).
+    ``cpu_latency_us`` >= 0: the CPUs' wake-up latency held during the run, as a lab PC's power
+    settings would (:func:`hil_bridge.realtime.hold_cpu_latency`).
     """
+    from hil_bridge import realtime
     from hil_bridge.workbench import experiment
 
     saved = {k: os.environ.get(k) for k in (env or {})}
     os.environ.update(env or {})
+    latency = realtime.hold_cpu_latency(cpu_latency_us) if cpu_latency_us >= 0 else None
     try:
         with tempfile.TemporaryDirectory() as tmp:
             info = experiment.run_processes(_point(controller, seconds),
                                             Path(tmp) / 'runs' / 'bag', record=record)
     finally:
+        if latency is not None:
+            latency.close()
         for k, v in saved.items():
             if v is None:
                 os.environ.pop(k, None)
@@ -446,7 +452,7 @@ def bench_processes(controller: str, seconds: float, env: dict | None = None,
             'us_per_sample': info['run_wall_s'] / samples * 1e6,
             'cpu_us_per_sample': sum(cpu.values()) if cpu else None,
             'cpu_us_per_sample_by_process': cpu,
-            'env': dict(env or {}), 'recorder': record,
+            'env': dict(env or {}), 'recorder': record, 'cpu_latency_us': cpu_latency_us,
             'missed_commands': info['missed_commands']}
 
 
@@ -496,11 +502,13 @@ def meets_realtime(r: dict) -> bool:
 
 # --- the workstation in realtime -----------------------------------------------------------------
 
-def bench_workstation(case: str, sample_rate: float, seconds: float, priority: int = 0) -> dict:
+def bench_workstation(case: str, sample_rate: float, seconds: float, priority: int = 0,
+                      cpu_latency_us: int = -1) -> dict:
     """The ``workstation`` executable in realtime; figures from its ``/device/timing``.
 
     ``priority`` > 0: its executor thread at that ``SCHED_FIFO`` priority (``realtime_priority``;
-    where the OS refuses, the run says so in ``scheduling``).
+    where the OS refuses, the run says so in ``scheduling``). ``cpu_latency_us`` >= 0: the CPUs'
+    wake-up latency it asks of the power management (``cpu_latency_us``; said in ``cpu_latency``).
     """
     import rclpy
     import yaml
@@ -517,6 +525,7 @@ def bench_workstation(case: str, sample_rate: float, seconds: float, priority: i
     dev['autostart'] = False
     dev['command_timeout'] = 10.0 / sample_rate
     data['/**/workstation']['ros__parameters']['realtime_priority'] = int(priority)
+    data['/**/workstation']['ros__parameters']['cpu_latency_us'] = int(cpu_latency_us)
     if case == 'model_based_mbk':
         data['/**/virtual_env']['ros__parameters'] = {'model': 'mbk', 'K': 200.0, 'B': 40.0,
                                                       'M': 2.0}
@@ -603,6 +612,8 @@ def bench_workstation(case: str, sample_rate: float, seconds: float, priority: i
                             if 'executor thread: ' in line),
                            next((line for line in output.splitlines()
                                  if 'normal scheduling' in line), 'normal')),
+        'cpu_latency': next((line.split(']: ', 1)[-1] for line in output.splitlines()
+                             if 'CPU wake-up latency' in line), 'idle states left alone'),
         'exit_code': proc.returncode,
     }
 
