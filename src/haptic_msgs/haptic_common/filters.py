@@ -148,18 +148,43 @@ class ButterworthLowPass:
                 f'n_channels must be an integer >= 1 or None, got {n_channels}'
             )
         self.n_channels = None if n_channels is None else int(n_channels)
-        self.sos = butterworth_sos(order, cutoff_hz, sample_rate)
         self.order = int(order)
         self.cutoff_hz = float(cutoff_hz)
         self.sample_rate = float(sample_rate)
-        self._zi_unit = self._unit_steady_state(self.sos)
-        # Section states, shape (n_sections, 2, channels); None until the first sample.
-        self._z: np.ndarray | None = None
-        self._y_last: np.ndarray | None = None
+        self._design(butterworth_sos(order, cutoff_hz, sample_rate))
+        # Section states in Python floats: per section, per channel ``[z0, z1]`` (the ``zi`` of
+        # sosfilt); None until the first sample. :attr:`_z` gives them as an ndarray.
+        self._zc: list[list[list[float]]] | None = None
+        # The last output per channel, as floats.
+        self._y_last: list[float] | None = None
 
-    @staticmethod
-    def _unit_steady_state(sos: np.ndarray) -> np.ndarray:
-        return signal.sosfilt_zi(sos) if len(sos) else np.zeros((0, 2))
+    def _design(self, sos: np.ndarray) -> None:
+        self.sos = sos
+        self._zi_unit = signal.sosfilt_zi(sos) if len(sos) else np.zeros((0, 2))
+        # The coefficients (b0, b1, b2, a1, a2) of each section, and each section's unit steady
+        # state (z0, z1), as Python floats: a sample is stepped in floats (a 2-vector through
+        # numpy's scalar machinery cost about five times as much), the same IEEE operations in
+        # the same order as the ndarray form (:meth:`_step`), so the same bits.
+        self._sections = tuple(
+            (float(b0), float(b1), float(b2), float(a1), float(a2))
+            for b0, b1, b2, _a0, a1, a2 in sos.tolist())
+        self._zi_floats = tuple((float(z0), float(z1)) for z0, z1 in self._zi_unit.tolist())
+
+    def _steady(self, level: list[float]) -> list[list[list[float]]]:
+        """Section states at the steady state of the input ``level`` (``sosfilt_zi * level``)."""
+        return [[[z0 * x, z1 * x] for x in level] for z0, z1 in self._zi_floats]
+
+    @property
+    def _z(self) -> np.ndarray | None:
+        """The section states as an ndarray ``(n_sections, 2, channels)`` (a copy), or None."""
+        if self._zc is None:
+            return None
+        z = np.empty((len(self._zc), 2, len(self._y_last)))
+        for i, section in enumerate(self._zc):
+            for c, (z0, z1) in enumerate(section):
+                z[i, 0, c] = z0
+                z[i, 1, c] = z1
+        return z
 
     # -- the design ----------------------------------------------------------------------------
 
@@ -206,11 +231,11 @@ class ButterworthLowPass:
     def reset(self, x0: np.ndarray | float | None = None) -> None:
         """Forget the past: steady state at the input ``x0``; None: the next sample sets it."""
         if x0 is None:
-            self._z = None
+            self._zc = None
             self._y_last = None
             return
-        level = self._channels(x0).copy()
-        self._z = self._zi_unit[:, :, None] * level[None, None, :]
+        level = self._channels(x0).tolist()
+        self._zc = self._steady(level)
         self._y_last = level
 
     def set_params(
@@ -229,8 +254,7 @@ class ButterworthLowPass:
         sample_rate = self.sample_rate if sample_rate is None else float(sample_rate)
         sos = butterworth_sos(order, cutoff_hz, sample_rate)
         self.order, self.cutoff_hz, self.sample_rate = int(order), cutoff_hz, sample_rate
-        self.sos = sos
-        self._zi_unit = self._unit_steady_state(sos)
+        self._design(sos)
         self.reset(self._y_last)
 
     def take_state(self, other: ButterworthLowPass) -> None:
@@ -239,15 +263,20 @@ class ButterworthLowPass:
         Its section states when the order is the same, else the steady state of this filter for
         ``other``'s last output.
         """
-        if other._z is not None and self.order == other.order:
-            self._z = other._z.copy()
-            self._y_last = None if other._y_last is None else other._y_last.copy()
+        if other._zc is not None and self.order == other.order:
+            self._zc = [[list(zc) for zc in section] for section in other._zc]
+            self._y_last = None if other._y_last is None else list(other._y_last)
         else:
             self.reset(other._y_last)
 
     # -- one sample ----------------------------------------------------------------------------
 
     def _step(self, z: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """One sample through the sections on ndarrays (``z`` changed in place).
+
+        The general form, used for the free response of :attr:`state`; :meth:`_step_floats` is
+        the same arithmetic in Python floats (bit-identical, tested), used per sample.
+        """
         for i, (b0, b1, b2, _a0, a1, a2) in enumerate(self.sos):
             y = b0 * v + z[i, 0]
             z[i, 0] = b1 * v - a1 * y + z[i, 1]
@@ -255,14 +284,28 @@ class ButterworthLowPass:
             v = y
         return v
 
+    def _step_floats(self, v: list[float]) -> list[float]:
+        """One sample per channel through the sections, in transposed direct form II."""
+        for (b0, b1, b2, a1, a2), section in zip(self._sections, self._zc, strict=True):
+            out = []
+            for x, zc in zip(v, section, strict=True):
+                y = b0 * x + zc[0]
+                zc[0] = b1 * x - a1 * y + zc[1]
+                zc[1] = b2 * x - a2 * y
+                out.append(y)
+            v = out
+        return v
+
     def update(self, x: np.ndarray | list[float] | float) -> np.ndarray | float:
         """Filter one sample per channel and return the outputs (same units as ``x``)."""
         xa = np.asarray(x, dtype=float)
-        v = self._channels(xa)
-        if self._z is None or self._z.shape[2] != v.size:
-            self._z = self._zi_unit[:, :, None] * v[None, None, :]
-        y = self._step(self._z, v) if self.order else v.copy()
-        self._y_last = y.copy()
+        v = (xa.tolist() if xa.shape == (self.n_channels,) else self._channels(xa).tolist())
+        if self._zc is None or (self._zc and len(self._zc[0]) != len(v)):
+            self._zc = self._steady(v)
+        y = self._step_floats(v) if self.order else v
+        self._y_last = y
         if self.n_channels is None:
-            return float(y[0]) if xa.ndim == 0 else y.reshape(xa.shape)
-        return y
+            if xa.ndim == 0:
+                return y[0]
+            return np.array(y).reshape(xa.shape)
+        return np.array(y)

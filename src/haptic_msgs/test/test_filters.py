@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy import signal
 
 from haptic_common.filters import (
@@ -113,6 +115,50 @@ def test_take_state_continues_the_same_order_and_restarts_another():
     c = ButterworthLowPass(3, 20.0, 1000.0, n_channels=2)
     c.take_state(a)
     np.testing.assert_allclose(c.update(a._y_last), a._y_last, atol=1e-12)
+
+
+_values = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False) | st.sampled_from(
+    [0.0, -0.0, 1e-300, -1e300, float('inf'), float('nan')])
+
+
+@settings(max_examples=60, deadline=None)
+@given(order=st.integers(0, 8), channels=st.integers(1, 4),
+       cutoff=st.floats(1.0, 400.0), data=st.data())
+def test_samples_stepped_in_floats_equal_the_ndarray_sections_bit_for_bit(
+        order, channels, cutoff, data):
+    # The per-sample path steps the sections in Python floats; the ndarray form (_step, the
+    # transposed direct form II of sosfilt on every channel at once, from sosfilt_zi times the
+    # first input) must give the same bits, NaN and infinities included.
+    lp = ButterworthLowPass(order, cutoff, 1000.0, n_channels=channels)
+    rows = data.draw(st.lists(st.lists(_values, min_size=channels, max_size=channels),
+                              min_size=1, max_size=40))
+    first = np.array(rows[0])
+    with np.errstate(all='ignore'):  # NaN and infinities on purpose
+        z = lp._zi_unit[:, :, None] * first[None, None, :]
+    for row in rows:
+        v = np.array(row)
+        with np.errstate(all='ignore'):
+            expected = lp._step(z, v) if order else v
+        got = lp.update(v)
+        assert isinstance(got, np.ndarray) and got.shape == (channels,)
+        np.testing.assert_array_equal(got, expected)
+        np.testing.assert_array_equal(lp._z, z)
+
+
+@settings(max_examples=30, deadline=None)
+@given(order=st.integers(1, 4), x=st.lists(_values, min_size=1, max_size=30))
+def test_a_scalar_channel_follows_the_ndarray_sections_bit_for_bit(order, x):
+    # n_channels=None and a scalar input (the acceleration estimates): a float out, the same
+    # bits as the ndarray sections on one channel.
+    lp = ButterworthLowPass(order, 20.0, 1000.0, n_channels=None)
+    with np.errstate(all='ignore'):  # NaN and infinities on purpose
+        z = lp._zi_unit[:, :, None] * np.array([x[0]])[None, None, :]
+    for value in x:
+        with np.errstate(all='ignore'):
+            expected = lp._step(z, np.array([value]))[0]
+        got = lp.update(value)
+        assert type(got) is float
+        np.testing.assert_array_equal(got, expected)
 
 
 @pytest.mark.parametrize(
