@@ -13,6 +13,7 @@ Usage::
 
 from __future__ import annotations
 
+from array import array
 from collections.abc import Sequence
 from typing import Any
 
@@ -98,6 +99,16 @@ def values_by_name(
     return np.array([values[i] for i in idx], dtype=float)
 
 
+def _floats(values: Any) -> np.ndarray:
+    """``np.array(values, dtype=float)``, an ``array('d')`` through its list of floats.
+
+    The same float64 values, in half the time (a message's sequences are ``array('d')``).
+    """
+    if type(values) is array and values.typecode == 'd':
+        return np.array(values.tolist())
+    return np.array(values, dtype=float)
+
+
 def joint_state_by_name(
     msg: Any,
     joint_names: Sequence[str],
@@ -117,11 +128,17 @@ def joint_state_by_name(
         JointOrderError: a joint missing or named twice, or a field not one value per name.
     """
     names = msg.name
-    if len(names) == len(joint_names) and tuple(names) == tuple(joint_names):
+    n = len(names)
+    if n == len(joint_names) and tuple(names) == tuple(joint_names):
         # the arm's own order (every message of the loop): no reordering to compute
-        arrays = [getattr(msg, f) for f in fields]
-        if [len(a) for a in arrays] == [len(names)] * len(arrays):
-            return tuple([np.array(a, dtype=float) for a in arrays])
+        out = []
+        for f in fields:
+            a = getattr(msg, f)
+            if len(a) != n:
+                break  # the general path says what is wrong
+            out.append(_floats(a))
+        else:
+            return tuple(out)
     return tuple(
         values_by_name(names, getattr(msg, f), joint_names, field=f, exact=exact,
                        unnamed=unnamed, what=what)

@@ -209,15 +209,16 @@ class TorqueGuard:
         nothing = (math.nan,) * n
         if len(effort) != n or (names and len(names) != len(effort)):
             return self._zero(stamp_ns, nothing, 'length')
-        try:
-            effort = values_by_name(names, effort, self.joint_names, field='effort', exact=True,
-                                    unnamed=True).tolist()
-        except JointOrderError:
-            return self._zero(stamp_ns, nothing, 'names')
+        if names and tuple(names) != self.joint_names:  # the guard's order needs no reordering
+            try:
+                effort = values_by_name(names, effort, self.joint_names, field='effort',
+                                        exact=True, unnamed=True).tolist()
+            except JointOrderError:
+                return self._zero(stamp_ns, nothing, 'names')
         requested = tuple(effort)
-        if any(math.isnan(e) for e in effort):
-            return self._zero(stamp_ns, requested, 'nan')
-        if any(math.isinf(e) for e in effort):
+        if not all(map(math.isfinite, effort)):
+            if any(math.isnan(e) for e in effort):
+                return self._zero(stamp_ns, requested, 'nan')
             return self._zero(stamp_ns, requested, 'inf')
         self.counts.valid += 1
         self.samples_since_valid = 0
@@ -225,9 +226,9 @@ class TorqueGuard:
             self.last_valid_stamp = stamp_ns
         if not self.enabled:
             return self._zero(stamp_ns, requested, 'disabled')
-        sent = tuple(
+        sent = tuple([
             max(-lim, min(lim, e)) for e, lim in zip(effort, self.torque_limits, strict=True)
-        )
+        ])
         self.last_sent_stamp = stamp_ns
         if sent != requested:
             self.counts.clip += 1

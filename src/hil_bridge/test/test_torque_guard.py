@@ -1,8 +1,11 @@
 """Torque guard core: Wen's thesis section 4.7 (limits 88.2 / 9.8 Nm, D/A cleared)."""
 
 import math
+import struct
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hil_bridge.torque_guard import (
     GuardConfigError,
@@ -67,6 +70,28 @@ def test_permuted_names_reordered():
     g = _guard()
     out = g.command(('joint2', 'joint1'), [0.5, 2.0], 0)
     assert out.effort == (2.0, 0.5) and out.intervention == 'none'
+
+
+def _bits(values):
+    return [struct.pack('<d', v) for v in values]
+
+
+@settings(max_examples=100, deadline=None)
+@given(effort=st.lists(st.floats(allow_nan=True, allow_infinity=True) | st.sampled_from(
+    [88.2, -88.2, 9.8, -9.8, 0.0, -0.0, 1e300]), min_size=2, max_size=2))
+def test_a_command_in_the_guards_order_is_checked_as_a_reordered_one(effort):
+    # Names in the guard's order (or none) skip the reordering; the result must be that of the
+    # general path, which reorders a permuted command: the same efforts (bit for bit), the
+    # same intervention and counts.
+    outs, counts = [], []
+    for names, values in ((JOINTS, effort), ((), effort),
+                          (JOINTS[::-1], effort[::-1])):
+        g = _guard()
+        out = g.command(names, values, MS)
+        outs.append((out.intervention, _bits(out.effort), _bits(out.requested), out.stamp_ns))
+        counts.append(g.counts)
+    assert outs[0] == outs[1] == outs[2]
+    assert counts[0] == counts[1] == counts[2]
 
 
 def test_over_limit_clipped_per_joint():
