@@ -5,9 +5,9 @@ A generated rclpy message's ``__init__`` builds a default for every field (a ``H
 and imports its sub-message types on every call. The loop builds about seven messages per
 sample (every one new: the in-process delivery hands them over, :mod:`haptic_common.intra`), and
 that construction was about a sixth of the graph's Python time per sample. :func:`build` creates
-the message with the type's ``__new__`` and sets each field through the type's own property
-setter (so a list still becomes the ``array.array`` the setter makes of it): every field must be
-given, and the first build of each type and set of fields checks that none is missing.
+the message with the type's ``__new__`` and sets each field as the type's own property setter
+stores it (so a list still becomes the ``array.array`` the setter makes of it; learnt from the
+setters once per type, :func:`_plan`): every field must be given, none that is not one.
 
 With ``ROS_PYTHON_CHECK_FIELDS=1`` (rclpy's switch for type checks of every field) the plain
 constructor is used, with its checks.
@@ -21,6 +21,7 @@ Usage::
 from __future__ import annotations
 
 import os
+from array import array
 from typing import Any
 
 from builtin_interfaces.msg import Time
@@ -30,31 +31,69 @@ from std_msgs.msg import Header
 __all__ = ['build', 'header', 'point', 'time', 'vector3']
 
 _CHECK_FIELDS = os.environ.get('ROS_PYTHON_CHECK_FIELDS', '') == '1'
-# (type, field names) whose completeness was checked.
-_complete: set = set()
+# type -> {field: (attribute, typecode)}: how build() sets each field (see _plan).
+_plans: dict[type, dict[str, tuple[str, str | None]]] = {}
+
+
+def _plan(cls: type) -> dict[str, tuple[str, str | None]]:
+    """How :func:`build` sets each field of ``cls``, learnt from the type's own setters.
+
+    A generated setter, with its checks off, either stores the value in the field's slot
+    (``_name``) as it is, or stores ``array.array(typecode, value)`` (sequences of numbers), or
+    converts otherwise (fixed-size arrays to numpy). Each setter is run once on the field's
+    default value: the first kind is then set in the slot directly, the second as the same
+    ``array.array``, the rest through the setter itself.
+    """
+    default = cls()
+    plan = {}
+    for name in cls.get_fields_and_field_types():
+        value = getattr(default, name)
+        probe = cls.__new__(cls)
+        probe._check_fields = False
+        setattr(probe, name, value)
+        slot = '_' + name
+        stored = getattr(probe, slot, None)
+        if stored is value:
+            plan[name] = (slot, None)
+        elif type(stored) is array and type(value) is array:
+            plan[name] = (slot, stored.typecode)
+        else:
+            plan[name] = (name, None)  # through the setter
+    _plans[cls] = plan
+    return plan
 
 
 def build(cls: type, **fields: Any) -> Any:
     """A new ``cls`` message with ``fields`` set (all of its fields).
+
+    Each field is set as the type's setter sets it (a list given for a sequence of numbers
+    becomes its ``array.array``), learnt once per type (:func:`_plan`).
 
     Raises:
         TypeError: a field of the type is not given, or a name is not one of its fields.
     """
     if _CHECK_FIELDS:
         return cls(**fields)
-    key = (cls, tuple(fields))
-    if key not in _complete:
-        names = set(cls.get_fields_and_field_types())
-        missing, unknown = sorted(names - set(fields)), sorted(set(fields) - names)
-        if missing or unknown:
-            raise TypeError(f'{cls.__name__}: fields missing {missing}, not fields {unknown}; '
-                            f'give exactly {sorted(names)}')
-        _complete.add(key)
+    plan = _plans.get(cls)
+    if plan is None:
+        plan = _plan(cls)
+    if len(fields) != len(plan):  # as many names as fields, each one of them: all given
+        _refuse(cls, plan, fields)
     msg = cls.__new__(cls)
     msg._check_fields = False
     for name, value in fields.items():
-        setattr(msg, name, value)
+        try:
+            attr, typecode = plan[name]
+        except KeyError:
+            _refuse(cls, plan, fields)
+        setattr(msg, attr, value if typecode is None else array(typecode, value))
     return msg
+
+
+def _refuse(cls: type, plan: dict, fields: dict) -> None:
+    missing, unknown = sorted(plan.keys() - fields.keys()), sorted(fields.keys() - plan.keys())
+    raise TypeError(f'{cls.__name__}: fields missing {missing}, not fields {unknown}; '
+                    f'give exactly {sorted(plan)}')
 
 
 def time(ns: int) -> Time:
@@ -63,7 +102,7 @@ def time(ns: int) -> Time:
         return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
     t = Time.__new__(Time)
     t._check_fields = False
-    t.sec, t.nanosec = divmod(ns, 1_000_000_000)
+    t._sec, t._nanosec = divmod(ns, 1_000_000_000)  # as the setters store them unchecked
     return t
 
 
@@ -73,8 +112,8 @@ def header(ns: int, frame_id: str = '') -> Header:
         return Header(stamp=time(ns), frame_id=frame_id)
     h = Header.__new__(Header)
     h._check_fields = False
-    h.stamp = time(ns)
-    h.frame_id = frame_id
+    h._stamp = time(ns)
+    h._frame_id = frame_id
     return h
 
 
@@ -83,7 +122,7 @@ def _xyz(cls: type, x: float, y: float, z: float) -> Any:
         return cls(x=x, y=y, z=z)
     v = cls.__new__(cls)
     v._check_fields = False
-    v.x, v.y, v.z = x, y, z
+    v._x, v._y, v._z = x, y, z
     return v
 
 

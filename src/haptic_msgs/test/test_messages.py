@@ -6,7 +6,14 @@ import array
 
 import pytest
 from geometry_msgs.msg import Point, Vector3, Wrench, WrenchStamped
-from haptic_msgs.msg import AnalogReading, DeviceGroundTruth, LoopTiming, VirtualEnvState
+from haptic_msgs.msg import (
+    AnalogReading,
+    ControllerState,
+    DeviceGroundTruth,
+    GuardStatus,
+    LoopTiming,
+    VirtualEnvState,
+)
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -47,6 +54,23 @@ def _cases():
                              'tool_position': Point(x=0.35, y=0.1), 'tool_velocity': Vector3(),
                              'tool_acceleration': Vector3(x=1.0), 'interaction_force': Vector3(),
                              'hand_target': Point(x=0.3), 'grip': True}),
+        (ControllerState, {'header': header(NS, 'base_link'), 'variant': 'open_loop',
+                           'joint_names': ['joint1', 'joint2'], 'torque_computed': [0.1, 0.2],
+                           'torque_sent': [0.1, 0.2], 'term_names': ['a', 'b'],
+                           'terms': [1.0, 2.0, 3.0, 4.0], 'force_command': Vector3(x=1.0),
+                           'saturation_predicted': [False, True], 'loop_latency': 1e-5,
+                           'input_age_samples': 0, 'jacobian_sigma_min': 0.1,
+                           'singularity_guard_active': False, 'condition_names': ['c'],
+                           'condition_holds': [True], 'passivity_energy': 0.0,
+                           'passivity_control_active': False, 'passivity_damping': 0.0,
+                           'passivity_dissipated_energy': 0.0}),
+        (GuardStatus, {'header': header(NS), 'joint_names': ['joint1', 'joint2'],
+                       'enabled': True, 'intervention': 'clip', 'torque_requested': [100.0, 0.5],
+                       'torque_sent': [88.2, 0.5], 'torque_limit': [88.2, 9.8],
+                       'count_clip': 1, 'count_nan': 2, 'count_inf': 3, 'count_names': 4,
+                       'count_length': 5, 'count_stale': 6, 'count_disabled': 7,
+                       'count_startup': 8, 'count_shutdown': 9, 'count_valid': 10,
+                       'samples_since_valid': 11}),
     ]
 
 
@@ -61,6 +85,34 @@ def test_build_equals_the_constructor_and_serializes_the_same(cls, fields):
     for name, kind in cls.get_fields_and_field_types().items():
         if kind.startswith('sequence<') and kind[9:-1] in ('double', 'int32'):
             assert isinstance(getattr(built, name), array.array)  # as the setter makes it
+
+
+@pytest.mark.parametrize(('cls', 'fields'), _cases(), ids=lambda c: getattr(c, '__name__', ''))
+def test_build_stores_each_field_as_the_types_setter_does(cls, fields):
+    # build() sets the slots as the generated setters store them with their checks off (learnt
+    # from the setters): the same stored objects' types, typecodes and values as setattr.
+    built = build(cls, **fields)
+    ref = cls.__new__(cls)
+    ref._check_fields = False
+    for name, value in fields.items():
+        setattr(ref, name, value)
+    for name in fields:
+        got, expected = getattr(built, '_' + name), getattr(ref, '_' + name)
+        assert type(got) is type(expected), name
+        assert getattr(got, 'typecode', None) == getattr(expected, 'typecode', None), name
+        assert got == expected, name
+        if isinstance(expected, array.array):  # a copy, as the setter makes one
+            assert got is not fields[name]
+
+
+def test_time_header_and_vectors_store_what_the_setters_store():
+    t = type(time(0)).__new__(type(time(0)))
+    t._check_fields = False
+    t.sec, t.nanosec = 12, 345_678_901
+    assert (time(NS)._sec, time(NS)._nanosec) == (t._sec, t._nanosec)
+    assert type(time(NS)._sec) is int
+    assert header(NS, 'tool')._frame_id == 'tool'
+    assert (vector3(1.0, 2.0, 3.0)._x, vector3(1.0, 2.0, 3.0)._z) == (1.0, 3.0)
 
 
 def test_time_and_header():
