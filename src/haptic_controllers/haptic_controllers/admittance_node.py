@@ -33,6 +33,7 @@ from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
     TorqueCommand,
+    clock_now_ns,
     refuse_unnamed_parameters,
     run_node,
     stamp_to_ns,
@@ -300,7 +301,7 @@ class AdmittanceNode(Node):
                        'the limits: clipped, integral frozen on the saturated joints')
         if not self.pub_state.get_subscription_count():
             return  # diagnostics are built only when someone subscribes to ~/state
-        now_ns = self.get_clock().now().nanoseconds
+        now_ns = clock_now_ns(self.get_clock())
         names, holds = self._conditions
         self.pub_state.publish(build(
             ControllerState, header=header(stamp_ns, 'base_link'), variant='admittance',

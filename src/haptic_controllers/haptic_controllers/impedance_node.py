@@ -34,6 +34,7 @@ from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
     TorqueCommand,
+    clock_now_ns,
     refuse_unnamed_parameters,
     run_node,
     stamp_to_ns,
@@ -217,7 +218,7 @@ class ImpedanceNode(Node):
                     f'{out.sigma_min:.2e} m): damped least-squares inverse of J active')
         if not self.pub_state.get_subscription_count():
             return  # diagnostics are built only when someone subscribes to ~/state
-        now_ns = self.get_clock().now().nanoseconds
+        now_ns = clock_now_ns(self.get_clock())
         self.pub_state.publish(build(
             ControllerState, header=header(stamp_ns, 'base_link'), variant=core.params.variant,
             joint_names=list(JOINT_NAMES), torque_computed=out.torque.tolist(),

@@ -62,6 +62,7 @@ __all__ = [
     'params_file_values',
     'flatten_params',
     'stamp_to_ns',
+    'clock_now_ns',
     'ns_to_stamp',
     'set_stamp',
     'TorqueCommand',
@@ -79,6 +80,17 @@ __all__ = [
 def stamp_to_ns(stamp: Time) -> int:
     """builtin_interfaces/Time -> integer nanoseconds."""
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def clock_now_ns(clock) -> int:
+    """``clock.now().nanoseconds`` of an rclpy ``Clock``, without building the ``rclpy.time.Time``.
+
+    ``Clock.now()`` reads the time under the clock's handle, then wraps it in a ``Time`` whose
+    constructor checks its arguments: most of the cost when only the integer is wanted.
+    """
+    handle = clock.handle
+    with handle:
+        return handle.get_now().nanoseconds
 
 
 def ns_to_stamp(ns: int) -> Time:

@@ -16,6 +16,8 @@ A node whose ``use_sim_time`` is switched on later subscribes to ``/clock`` agai
 
 from __future__ import annotations
 
+from rclpy.clock import ClockType
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.time import Time
 
@@ -38,13 +40,24 @@ def take_sim_time_source(node: Node):
     return source
 
 
+def _time(ns: int) -> Time:
+    """``Time(nanoseconds=ns)`` (``ns`` an int >= 0) without ``Time.__init__``'s checks.
+
+    A ``Time`` is its time point handle (the only attribute its constructor sets); building the
+    handle directly halves the cost of the one ``Time`` per sample.
+    """
+    t = Time.__new__(Time)
+    t._time_handle = _rclpy.rcl_time_point_t(int(ns), ClockType.SYSTEM_TIME)
+    return t
+
+
 def set_sim_time(sources, stamp_ns: int) -> None:
     """Set the clocks of ``sources`` to ``stamp_ns`` [ns], as ``TimeSource.clock_callback``.
 
     Each clock's handle is called as ``ROSClock.set_ros_time_override`` calls it, without that
     wrapper's type check of the time (made here), which was half the cost per clock.
     """
-    t = Time(nanoseconds=stamp_ns)
+    t = _time(stamp_ns)
     point = t._time_handle
     for source in sources:
         source._last_time_set = t

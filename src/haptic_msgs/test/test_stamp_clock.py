@@ -10,12 +10,13 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from haptic_common import intra
 from haptic_common.isolation import init_context
-from haptic_common.ros_util import node_executor
+from haptic_common.ros_util import clock_now_ns, node_executor
 from haptic_common.stamp_clock import attach_stamp_clock, stamp_clock_enabled
 
 
@@ -141,10 +142,18 @@ def test_shared_sim_clock_sets_every_attached_clock_and_fires_their_timers(ctx):
     for ns in (1_000_000_000, 1_250_000_000, 1_500_000_000, 1_750_000_000):
         shared(ns)
         assert node.get_clock().now().nanoseconds == ns
+        assert clock_now_ns(node.get_clock()) == ns  # the same time without rclpy's Time
         executor.spin_once(timeout_sec=0.05)
     # created at time 0: due at the first time set, then 0.5 s of sim time after its last call
     assert fired == [1_000_000_000, 1_500_000_000]
     assert plain.get_clock().now().nanoseconds > 1_000_000_000_000_000_000  # wall time
+    before = plain.get_clock().now().nanoseconds
+    assert before <= clock_now_ns(plain.get_clock()) <= plain.get_clock().now().nanoseconds
+    # the time a clock attached later starts from: the last one set, as rclpy's own Time
+    source = node._time_source
+    assert isinstance(source._last_time_set, Time)
+    assert source._last_time_set.nanoseconds == 1_750_000_000
+    assert source._last_time_set.clock_type == Time(nanoseconds=1).clock_type
     executor.shutdown()
     node.destroy_node()
     plain.destroy_node()
