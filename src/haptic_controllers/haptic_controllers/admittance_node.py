@@ -71,6 +71,12 @@ def _vec2(v) -> np.ndarray:
     return np.array([v.x, v.y], dtype=float)
 
 
+def _vector3(v: np.ndarray):
+    """A Vector3 of the first two of ``v`` (one conversion to floats, not two indexings)."""
+    x, y = np.asarray(v, dtype=float).tolist()[:2]
+    return vector3(x, y)
+
+
 class AdmittanceNode(Node):
     """Admittance controller node (see the module docstring)."""
 
@@ -308,8 +314,9 @@ class AdmittanceNode(Node):
             joint_names=list(JOINT_NAMES), torque_computed=out.torque_computed.tolist(),
             torque_sent=torque.tolist(), term_names=list(TERM_NAMES),
             terms=out.terms.reshape(-1).tolist(),
-            force_command=vector3(float(out.force_command[0]), float(out.force_command[1])),
-            saturation_predicted=[bool(s) for s in out.saturated], loop_latency=latency,
+            force_command=_vector3(out.force_command),
+            saturation_predicted=[bool(s) for s in np.asarray(out.saturated).tolist()],
+            loop_latency=latency,
             input_age_samples=int(round((now_ns - stamp_ns) * 1e-9
                                         * self.values['sample_rate'])),
             jacobian_sigma_min=out.sigma_min, singularity_guard_active=bool(out.guard_active),

@@ -72,6 +72,12 @@ def _vec2(v) -> np.ndarray:
     return np.array([v.x, v.y], dtype=float)
 
 
+def _vector3(v: np.ndarray):
+    """A Vector3 of the first two of ``v`` (one conversion to floats, not two indexings)."""
+    x, y = np.asarray(v, dtype=float).tolist()[:2]
+    return vector3(x, y)
+
+
 class ImpedanceNode(Node):
     """Impedance controller node (see the module docstring)."""
 
@@ -223,9 +229,10 @@ class ImpedanceNode(Node):
             ControllerState, header=header(stamp_ns, 'base_link'), variant=core.params.variant,
             joint_names=list(JOINT_NAMES), torque_computed=out.torque.tolist(),
             torque_sent=torque.tolist(), term_names=list(out.terms),
-            terms=np.concatenate(list(out.terms.values())).tolist(),
-            force_command=vector3(float(out.force_command[0]), float(out.force_command[1])),
-            saturation_predicted=[bool(s) for s in out.saturation], loop_latency=latency,
+            terms=[t for term in out.terms.values() for t in np.asarray(term).tolist()],
+            force_command=_vector3(out.force_command),
+            saturation_predicted=[bool(s) for s in out.saturation.tolist()],
+            loop_latency=latency,
             input_age_samples=int(round((now_ns - stamp_ns) * 1e-9 * core.params.sample_rate)),
             jacobian_sigma_min=out.sigma_min, singularity_guard_active=out.singularity_guard,
             condition_names=list(out.conditions),

@@ -62,8 +62,9 @@ PERIOD_TOLERANCE = 0.01
 WARN_PERIOD_S = 2.0
 
 
-def _vec3(v: Sequence[float]) -> Vector3:
-    return vector3(float(v[0]), float(v[1]))
+def _vec3(v: Sequence[float] | np.ndarray) -> Vector3:
+    x, y = np.asarray(v, dtype=float).tolist()[:2]  # one conversion, not two indexings
+    return vector3(x, y)
 
 
 class VirtualEnvNode(Node):
@@ -207,7 +208,7 @@ class VirtualEnvNode(Node):
             return  # the state is built only when someone subscribes to it
         self.pub_state.publish(build(
             VirtualEnvState, header=header(stamp_ns, BASE_FRAME), model=s.model,
-            position=point(float(s.position[0]), float(s.position[1])),
+            position=point(*np.asarray(s.position, dtype=float).tolist()[:2]),
             velocity=_vec3(s.velocity), desired_acceleration=_vec3(s.desired_acceleration),
             force=_vec3(s.force), kinetic_energy=float(s.kinetic_energy),
             potential_energy=float(s.potential_energy), contact=bool(s.contact),
