@@ -18,6 +18,7 @@ passivity condition is accepted and logged with the condition that fails.
 from __future__ import annotations
 
 import time
+from functools import partial
 
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
@@ -36,7 +37,6 @@ from haptic_common.ros_util import (
     clock_now_ns,
     refuse_unnamed_parameters,
     run_node,
-    stamp_to_ns,
 )
 from haptic_common.timing import ExactTimeSync
 from haptic_controllers.admittance import (
@@ -106,14 +106,12 @@ class AdmittanceNode(Node):
         self._torque_msg = TorqueCommand(JOINT_NAMES)
         self.pub_torque = intra.create_publisher(self, JointState, 'torque_cmd', PUBLISHER_DEPTH)
         self.pub_state = intra.create_publisher(self, ControllerState, '~/state', PUBLISHER_DEPTH)
-        intra.create_subscription(
-            self, JointState, 'joint_states', lambda m: self._on_input(JOINT_STATES, m), QOS_DEPTH)
-        intra.create_subscription(
-            self, WrenchStamped, 'force_sensor/wrench', lambda m: self._on_input(WRENCH, m),
-            QOS_DEPTH)
-        intra.create_subscription(
-            self, VirtualEnvState, 'virtual_env/state', lambda m: self._on_input(VE_STATE, m),
-            QOS_DEPTH)
+        # Each input's callback gets (msg, stamp_ns): _on_input(name, msg, stamp_ns).
+        for msg_type, topic, name in ((JointState, 'joint_states', JOINT_STATES),
+                                      (WrenchStamped, 'force_sensor/wrench', WRENCH),
+                                      (VirtualEnvState, 'virtual_env/state', VE_STATE)):
+            intra.create_subscription(self, msg_type, topic, partial(self._on_input, name),
+                                      QOS_DEPTH, stamped=True)
         self.get_logger().info(
             f'virtual dynamics {values["virtual_dynamics_source"]}, m_v {values["m_v"]} kg, '
             f'b_v {values["b_v"]} Ns/m, k_v {values["k_v"]} N/m, k_p {values["k_p"]} Ns/m, '
@@ -247,13 +245,13 @@ class AdmittanceNode(Node):
 
     # Loop ---------------------------------------------------------------------------------
 
-    def _on_input(self, name: str, msg) -> None:
+    def _on_input(self, name: str, msg, stamp: int) -> None:
         arrival = time.perf_counter()
         self._apply_pending()
         if name not in self._sync.names:
             return
         self._newest_arrival = arrival
-        self._sync.add(name, stamp_to_ns(msg.header.stamp), msg)
+        self._sync.add(name, stamp, msg)
 
     def _warn(self, kind: str, text: str) -> None:
         now = time.monotonic()

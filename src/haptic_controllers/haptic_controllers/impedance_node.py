@@ -19,6 +19,7 @@ and applied at the next sample; a change of ``variant`` resets the filters.
 from __future__ import annotations
 
 import time
+from functools import partial
 
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
@@ -105,17 +106,13 @@ class ImpedanceNode(Node):
         self._torque_msg = TorqueCommand(JOINT_NAMES)
         self.pub_torque = intra.create_publisher(self, JointState, 'torque_cmd', PUBLISHER_DEPTH)
         self.pub_state = intra.create_publisher(self, ControllerState, '~/state', PUBLISHER_DEPTH)
-        intra.create_subscription(
-            self, JointState, 'joint_states', lambda m: self._on_input(JOINT_STATES, m), QOS_DEPTH)
-        intra.create_subscription(
-            self, WrenchStamped, 'virtual_env/wrench', lambda m: self._on_input(VE_WRENCH, m),
-            QOS_DEPTH)
-        intra.create_subscription(
-            self, WrenchStamped, 'force_sensor/wrench', lambda m: self._on_input(SENSOR_WRENCH, m),
-            QOS_DEPTH)
-        intra.create_subscription(
-            self, VirtualEnvState, 'virtual_env/state', lambda m: self._on_input(VE_STATE, m),
-            QOS_DEPTH)
+        # Each input's callback gets (msg, stamp_ns): _on_input(name, msg, stamp_ns).
+        for msg_type, topic, name in ((JointState, 'joint_states', JOINT_STATES),
+                                      (WrenchStamped, 'virtual_env/wrench', VE_WRENCH),
+                                      (WrenchStamped, 'force_sensor/wrench', SENSOR_WRENCH),
+                                      (VirtualEnvState, 'virtual_env/state', VE_STATE)):
+            intra.create_subscription(self, msg_type, topic, partial(self._on_input, name),
+                                      QOS_DEPTH, stamped=True)
         intra.create_subscription(self, Grip, 'grip', self._on_grip, QOS_DEPTH)
         self.get_logger().info(
             f'variant {params.variant}, inputs {", ".join(self._sync.names)}; positive-feedback '
@@ -179,9 +176,8 @@ class ImpedanceNode(Node):
 
     # Loop ---------------------------------------------------------------------------------
 
-    def _on_input(self, name: str, msg) -> None:
+    def _on_input(self, name: str, msg, stamp: int) -> None:
         arrival = time.perf_counter()
-        stamp = stamp_to_ns(msg.header.stamp)
         self._apply_pending()
         self._latest[name] = (stamp, msg)
         if name not in self._sync.names:

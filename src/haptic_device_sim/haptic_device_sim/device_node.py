@@ -121,7 +121,7 @@ class DeviceNode(LockstepHold, Node):
         self._pub_grip = intra.create_publisher(self, Grip, 'grip', PUBLISHER_DEPTH)
         self._grip_sent: bool | None = None
         self._sub_cmd = intra.create_subscription(
-            self, JointState, 'device/torque_cmd', self._on_command, 10)
+            self, JointState, 'device/torque_cmd', self._on_command, 10, stamped=True)
         self._sub_target = intra.create_subscription(
             self, PointStamped, 'operator/target', self._on_target, 10)
         self._sub_wrench = intra.create_subscription(
@@ -351,8 +351,9 @@ class DeviceNode(LockstepHold, Node):
             return None
         return effort
 
-    def _on_command(self, msg: JointState) -> None:
-        stamp = stamp_to_ns(msg.header.stamp)
+    def _on_command(self, msg: JointState, stamp: int | None = None) -> None:
+        if stamp is None:  # a command given directly (a paused sample's, tests)
+            stamp = stamp_to_ns(msg.header.stamp)
         if self.clock_mode == 'lockstep':
             if not self._waiting or stamp != self.stamp_ns:
                 self.refused_commands += 1

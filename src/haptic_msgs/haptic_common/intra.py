@@ -338,6 +338,7 @@ def create_subscription(
     raw: bool = False,
     handed: Callable[[Any, int], None] | None = None,
     at_publication: bool = False,
+    stamped: bool = False,
     **kwargs: Any,
 ) -> Subscription:
     """``node.create_subscription`` that is also served in process (module docstring).
@@ -351,18 +352,33 @@ def create_subscription(
     ``handed(msg, stamp_ns)``, with their stamp [ns]; with ``at_publication=True`` right in the
     publisher's ``publish`` (no executor task, no history depth: for a recorder's callback that
     only queues the message).
+
+    With ``stamped=True`` (a stamped type, not raw) ``callback`` gets ``(msg, stamp_ns)``: the
+    stamp [ns] of its header (the publisher's, computed once per publication in process; read
+    from the CDR or the message otherwise), so that a node need not read it again.
     """
     if raw and handed is None:
         raise ValueError('a raw subscription served in process needs handed= for the messages')
-    if not enabled() or stamp_getter(msg_type) is None or not hasattr(node, '_subscriptions'):
+    getter = stamp_getter(msg_type)
+    if stamped and (raw or getter is None):
+        raise ValueError(f'stamped=True needs a stamped type and no raw=True: {msg_type}')
+    if not enabled() or getter is None or not hasattr(node, '_subscriptions'):
+        if stamped:
+            return node.create_subscription(
+                msg_type, topic, lambda msg: callback(msg, getter(msg)), qos, **kwargs)
         return node.create_subscription(msg_type, topic, callback, qos, raw=raw, **kwargs)
-    bus = _BusSubscription(node, handed if raw else callback, _depth(qos), with_stamp=raw,
-                           at_publication=raw and at_publication)
+    bus = _BusSubscription(node, handed if raw else callback, _depth(qos),
+                           with_stamp=raw or stamped, at_publication=raw and at_publication)
 
     def from_dds(data: bytes) -> None:
         if bus.recent and cdr_stamp_ns(data) in bus.recent:
             return  # the DDS copy of a message handed over in process
-        callback(data if raw else deserialize_message(data, msg_type))
+        if raw:
+            callback(data)
+        elif stamped:
+            callback(deserialize_message(data, msg_type), cdr_stamp_ns(data))
+        else:
+            callback(deserialize_message(data, msg_type))
 
     subscription = node.create_subscription(msg_type, topic, from_dds, qos, raw=True, **kwargs)
     bus.subscription = subscription

@@ -307,3 +307,39 @@ def test_raw_subscription_handed_at_publication(g):
     assert [s for _, s in handed] == [k * 1_000_000 for k in range(1, 6)]
     g.spin(seconds=0.2)
     assert len(handed) == 5 and raw == []
+
+
+def test_stamped_subscription_gets_the_stamp_handed_and_from_dds(g):
+    # stamped=True: (msg, stamp_ns), the header's stamp, whichever way the message came
+    got = []
+    pub = intra.create_publisher(g.a, JointState, 'js', 10)
+    foreign = g.a.create_publisher(JointState, 'js', 10)  # a plain rclpy publisher: over DDS
+    intra.create_subscription(g.b, JointState, 'js', lambda m, s: got.append((m, s)), 100,
+                              stamped=True)
+    with pytest.raises(ValueError, match='stamped'):
+        intra.create_subscription(g.b, String, 's', got.append, 10, stamped=True)
+    g.executor.add_node(g.a)
+    g.executor.add_node(g.b)
+    g.spin(lambda: pub.get_subscription_count() == 1 and foreign.get_subscription_count() == 1)
+    mine = _js(3)
+    pub.publish(mine)
+    g.spin(lambda: got)
+    foreign.publish(_js(4))
+    g.spin(lambda: len(got) == 2)
+    g.spin(seconds=0.2)
+    assert len(got) == 2 and got[0] == (mine, 3_000_000) and got[0][0] is mine
+    assert got[1][1] == 4_000_000 and got[1][0].effort[0] == 4.0
+
+
+def test_stamped_subscription_without_the_delivery(g, monkeypatch):
+    monkeypatch.setenv(intra.ENV_VAR, '0')
+    got = []
+    pub = intra.create_publisher(g.a, JointState, 'js', 10)
+    intra.create_subscription(g.b, JointState, 'js', lambda m, s: got.append((m, s)), 100,
+                              stamped=True)
+    g.executor.add_node(g.a)
+    g.executor.add_node(g.b)
+    g.spin(lambda: pub.get_subscription_count() == 1)
+    pub.publish(_js(5))
+    g.spin(lambda: got)
+    assert len(got) == 1 and got[0][1] == 5_000_000 and got[0][0].effort[0] == 5.0

@@ -48,7 +48,6 @@ from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
     refuse_unnamed_parameters,
     run_node,
-    stamp_to_ns,
 )
 from haptic_common.timing import ExactTimeSync
 from haptic_device_sim.arm import BASE_FRAME, JOINT_NAMES
@@ -98,8 +97,10 @@ class ForceSensorNode(Node):
         self._pub = intra.create_publisher(self, WrenchStamped, 'force_sensor/wrench',
                                            PUBLISHER_DEPTH)
         self._sync = ExactTimeSync(SYNC_INPUTS, self._on_sample)
-        intra.create_subscription(self, AnalogReading, 'force_sensor/raw', self._on_raw, 10)
-        intra.create_subscription(self, JointState, 'joint_states', self._on_joint_states, 10)
+        intra.create_subscription(self, AnalogReading, 'force_sensor/raw', self._on_raw, 10,
+                                  stamped=True)
+        intra.create_subscription(self, JointState, 'joint_states', self._on_joint_states, 10,
+                                  stamped=True)
         self.create_service(Trigger, '~/tare', self._on_tare)
         self.create_service(Calibrate, '~/calibrate', self._on_calibrate)
         self.samples = 0
@@ -140,11 +141,11 @@ class ForceSensorNode(Node):
 
     # -- loop ----------------------------------------------------------------------------------
 
-    def _on_raw(self, msg: AnalogReading) -> None:
-        self._sync.add('raw', stamp_to_ns(msg.header.stamp), msg)
+    def _on_raw(self, msg: AnalogReading, stamp: int) -> None:
+        self._sync.add('raw', stamp, msg)
 
-    def _on_joint_states(self, msg: JointState) -> None:
-        self._sync.add('joint_states', stamp_to_ns(msg.header.stamp), msg)
+    def _on_joint_states(self, msg: JointState, stamp: int) -> None:
+        self._sync.add('joint_states', stamp, msg)
 
     def _joint_angles(self, msg: JointState) -> np.ndarray | None:
         try:

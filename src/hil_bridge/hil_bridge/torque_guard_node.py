@@ -28,7 +28,6 @@ from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
     refuse_unnamed_parameters,
     run_node,
-    stamp_to_ns,
 )
 from hil_bridge.errors import SignalLayerError
 from hil_bridge.params import TORQUE_GUARD
@@ -60,8 +59,10 @@ class TorqueGuardNode(Node):
         self._pub = intra.create_publisher(self, JointState, 'device/torque_cmd', PUBLISHER_DEPTH)
         self._status_pub = intra.create_publisher(
             self, GuardStatus, 'torque_guard/status', PUBLISHER_DEPTH)
-        intra.create_subscription(self, JointState, 'torque_cmd', self._on_command, 10)
-        intra.create_subscription(self, JointState, 'joint_states', self._on_joint_states, 10)
+        intra.create_subscription(self, JointState, 'torque_cmd', self._on_command, 10,
+                                  stamped=True)
+        intra.create_subscription(self, JointState, 'joint_states', self._on_joint_states, 10,
+                                  stamped=True)
         self.create_service(SetBool, '~/enable', self._on_enable)
 
     def _apply_pending(self) -> None:
@@ -89,16 +90,16 @@ class TorqueGuardNode(Node):
             count_valid=c.valid,
             samples_since_valid=min(self.guard.samples_since_valid, 2**32 - 1)))
 
-    def _on_joint_states(self, msg: JointState) -> None:
+    def _on_joint_states(self, msg: JointState, stamp: int) -> None:  # noqa: ARG002
         self._apply_pending()
-        out = self.guard.tick(stamp_to_ns(msg.header.stamp))
+        out = self.guard.tick(stamp)
         if out is not None:
             self._send(out)
 
-    def _on_command(self, msg: JointState) -> None:
+    def _on_command(self, msg: JointState, stamp: int) -> None:
         self._apply_pending()
         try:
-            out = self.guard.command(msg.name, msg.effort, stamp_to_ns(msg.header.stamp))
+            out = self.guard.command(msg.name, msg.effort, stamp)
         except (SignalLayerError, TypeError, ValueError) as exc:
             self.get_logger().error(f'command refused: {exc}', throttle_duration_sec=1.0)
             return

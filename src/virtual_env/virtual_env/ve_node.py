@@ -41,7 +41,6 @@ from haptic_common.ros_util import (
     PUBLISHER_DEPTH,
     refuse_unnamed_parameters,
     run_node,
-    stamp_to_ns,
 )
 from haptic_common.timing import ExactTimeSync
 from haptic_device_sim.arm import BASE_FRAME, JOINT_NAMES, ArmModel
@@ -93,9 +92,10 @@ class VirtualEnvNode(Node):
         self.pub_state = intra.create_publisher(
             self, VirtualEnvState, 'virtual_env/state', PUBLISHER_DEPTH)
         intra.create_subscription(
-            self, JointState, 'joint_states', self._on_joint_states, QOS_DEPTH)
+            self, JointState, 'joint_states', self._on_joint_states, QOS_DEPTH, stamped=True)
         intra.create_subscription(
-            self, WrenchStamped, 'force_sensor/wrench', self._on_sensor_wrench, QOS_DEPTH)
+            self, WrenchStamped, 'force_sensor/wrench', self._on_sensor_wrench, QOS_DEPTH,
+            stamped=True)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._log_model(params)
 
@@ -149,8 +149,7 @@ class VirtualEnvNode(Node):
         except JointOrderError as exc:
             raise VirtualEnvError(str(exc)) from exc
 
-    def _on_joint_states(self, msg: JointState) -> None:
-        stamp = stamp_to_ns(msg.header.stamp)
+    def _on_joint_states(self, msg: JointState, stamp: int) -> None:
         if self._last_joint_stamp is not None and stamp <= self._last_joint_stamp:
             self.refused_joint_states += 1
             self._warn('stamp', f'/joint_states stamp {stamp} ns not after the previous '
@@ -181,13 +180,13 @@ class VirtualEnvNode(Node):
                                                    torque=vector3())))
         self._sync.add(JOINT_STATES, stamp, tool)
 
-    def _on_sensor_wrench(self, msg: WrenchStamped) -> None:
+    def _on_sensor_wrench(self, msg: WrenchStamped, stamp: int) -> None:
         if msg.header.frame_id not in ('', BASE_FRAME):
             self.refused_wrenches += 1
             self._warn('frame', f'/force_sensor/wrench in frame {msg.header.frame_id!r} ignored:'
                                 f' {BASE_FRAME} expected')
             return
-        self._sync.add(SENSOR_WRENCH, stamp_to_ns(msg.header.stamp), msg)
+        self._sync.add(SENSOR_WRENCH, stamp, msg)
 
     def _on_synced(self, stamp_ns: int, msgs: dict) -> None:
         tool: ToolSample = msgs[JOINT_STATES]
