@@ -135,20 +135,12 @@ class _Queue:
         self.items.clear()
         self.scheduled = False
 
-    def _next(self) -> tuple[_BusSubscription | None, Any, int]:
-        with self.lock:
-            entry = self.items.popleft()
-            sub = entry[0]
-            if sub is not None:
-                entry[0] = None
-                sub.waiting -= 1
-            return sub, entry[1], entry[2]
-
     def deliver(self) -> None:
         # What waited when the task began, and what its callbacks publish for the samples (the
         # stamps) it delivered; a message of a later sample waits for the next task, behind
         # whatever the executor got meanwhile (DDS messages, timers, services), as over DDS.
         items = self.items
+        lock = self.lock
         first = min(len(items), DELIVERIES_PER_TASK)
         stamps: set[int] = set()
         try:
@@ -159,12 +151,17 @@ class _Queue:
                 if i >= first and stamp not in stamps:
                     break
                 stamps.add(stamp)
-                sub, msg, stamp = self._next()
+                with lock:  # the next entry (a publisher may append on another thread)
+                    entry = items.popleft()
+                    sub = entry[0]
+                    if sub is not None:
+                        entry[0] = None
+                        sub.waiting -= 1
                 if sub is not None and sub.subscription in sub.owner:  # not destroyed since
                     if sub.with_stamp:
-                        sub.callback(msg, stamp)
+                        sub.callback(entry[1], entry[2])
                     else:
-                        sub.callback(msg)
+                        sub.callback(entry[1])
         finally:
             with self.lock:
                 if items:

@@ -93,19 +93,24 @@ class ExactTimeSync:
         """Add the input ``name`` of stamp ``stamp_ns``; fires the callback when complete."""
         if name not in self.names:
             raise KeyError(f'unknown input {name!r}; known: {self.names}')
-        if self.last_stamp is not None and stamp_ns <= self.last_stamp:
+        last = self.last_stamp
+        if last is not None and stamp_ns <= last:
             self.dropped += 1
             return
-        slot = self._pending.setdefault(stamp_ns, {})
+        pending = self._pending
+        slot = pending.get(stamp_ns)
+        if slot is None:
+            slot = pending[stamp_ns] = {}
         slot[name] = msg
         if len(slot) == len(self.names):
-            del self._pending[stamp_ns]
-            for old in [s for s in self._pending if s < stamp_ns]:
-                del self._pending[old]
-                self.dropped += 1
+            del pending[stamp_ns]
+            if pending:  # older incomplete stamps are dropped (none in lockstep)
+                for old in [s for s in pending if s < stamp_ns]:
+                    del pending[old]
+                    self.dropped += 1
             self.last_stamp = stamp_ns
             self.callback(stamp_ns, slot)
             return
-        while len(self._pending) > self.queue_size:
-            self._pending.popitem(last=False)
+        while len(pending) > self.queue_size:
+            pending.popitem(last=False)
             self.dropped += 1
