@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -106,7 +107,15 @@ class Calibration:
             raise CalibrationError(
                 f'{v.shape[-1]} voltages for a calibration of {self.n_channels} channels'
             )
-        return (v - np.asarray(self.offset_v)) / np.asarray(self.gain_v_per_n)
+        offset, gain = self._arrays
+        return (v - offset) / gain
+
+    @cached_property
+    def _arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        # The offsets and gains as read-only arrays, made once (a calibration is immutable).
+        offset, gain = np.asarray(self.offset_v), np.asarray(self.gain_v_per_n)
+        offset.flags.writeable = gain.flags.writeable = False
+        return offset, gain
 
     def tared(self, unloaded_voltage_v: Sequence[Sequence[float]] | np.ndarray) -> Calibration:
         """Same gains, offsets = mean of the unloaded readings (shape ``(N, n_channels)``) [V]."""

@@ -93,6 +93,7 @@ class ForceSensorNode(Node):
         self._filter: ButterworthLowPass | None = None
         self._recent: deque[np.ndarray] = deque(maxlen=int(values['tare_samples']))
         self._channel_names: tuple[str, ...] = ()
+        self._channel_names_seen = None  # the list they were made of
 
         self._pub = intra.create_publisher(self, WrenchStamped, 'force_sensor/wrench',
                                            PUBLISHER_DEPTH)
@@ -166,7 +167,9 @@ class ForceSensorNode(Node):
                 f'{cal.n_channels}, finite={bool(np.isfinite(volts).all())}, joint angles '
                 f'{"missing" if q is None else "ok"}', throttle_duration_sec=1.0)
             return
-        self._channel_names = tuple(raw.channel_names)
+        if raw.channel_names != self._channel_names_seen:  # the ~/calibrate check's names
+            self._channel_names_seen = list(raw.channel_names)
+            self._channel_names = tuple(raw.channel_names)
         self._recent.append(volts)
         force_tool = cal.force(volts)
         if self._filter is None or self._filter.n_channels != force_tool.size:
@@ -174,11 +177,12 @@ class ForceSensorNode(Node):
                 int(self.params['filter_order']), float(self.params['cutoff_hz']),
                 float(self.params['sample_rate']), n_channels=force_tool.size)
             self._filter.reset(force_tool)
-        f = self._filter.update(force_tool)
+        f = self._filter.update(force_tool).tolist()
+        fx, fy = f[0], f[1]
         phi = float(q[0] + q[1])
         c, s = math.cos(phi), math.sin(phi)
-        force = vector3(c * f[0] - s * f[1],  # eq 5.7
-                        s * f[0] + c * f[1])  # eq 5.8 (erratum: sin with F_mx, cos with F_my)
+        force = vector3(c * fx - s * fy,  # eq 5.7
+                        s * fx + c * fy)  # eq 5.8 (erratum: sin with F_mx, cos with F_my)
         self._pub.publish(build(WrenchStamped, header=header(stamp_ns, BASE_FRAME),
                                 wrench=build(Wrench, force=force, torque=vector3())))
         self.samples += 1

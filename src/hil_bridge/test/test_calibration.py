@@ -135,3 +135,17 @@ def test_degenerate_fits_refused(tmp_path):
     bad.write_text('foo: 1\n')
     with pytest.raises(CalibrationError, match='no calibration'):
         load_calibration(bad)
+
+
+def test_force_uses_the_offsets_and_gains_as_given():
+    # F = (v - offset) / gain (Wen, thesis, section 5.2) with the offsets and gains made into
+    # arrays once: the same bits as converting them at every call, and they cannot be changed.
+    cal = Calibration((0.05, -0.04), (0.013, 2.5e-3))
+    rng = np.random.default_rng(3)
+    for v in rng.normal(size=(50, 2)):
+        expected = (v - np.asarray(cal.offset_v)) / np.asarray(cal.gain_v_per_n)
+        assert cal.force(v).tobytes() == expected.tobytes()
+    offset, gain = cal._arrays
+    with pytest.raises(ValueError, match='read-only'):
+        offset[0] = 1.0
+    assert cal == Calibration((0.05, -0.04), (0.013, 2.5e-3))
