@@ -28,6 +28,7 @@ from sensor_msgs.msg import JointState
 
 from haptic_common import intra
 from haptic_common.joints import joint_state_by_name
+from haptic_common.linalg import all_finite
 from haptic_common.messages import build, header, vector3
 from haptic_common.readiness import add_ready_service
 from haptic_common.ros_params import NodeParameters
@@ -284,7 +285,7 @@ class AdmittanceNode(Node):
                        f'(restarts: {self.core.restarts}); it restarts at rest at the tool')
         torque, passive = self.passivity.apply(msgs[JOINT_STATES], q, dq, out.torque,
                                                1.0 / self.values['sample_rate'])
-        if not np.isfinite(torque).all():  # never sent: the guard would refuse it anyway
+        if not all_finite(torque):  # never sent: the guard would refuse it anyway
             self.get_logger().error(f'sample {stamp_ns} ns: torque {torque.tolist()} not '
                                     'finite; zero torque sent')
             torque = np.zeros(2)
@@ -300,7 +301,7 @@ class AdmittanceNode(Node):
         if out.guard_active:
             self._warn('singularity', f'near a singularity (theta2 = {q[1]:.4f} rad, sigma_min '
                        f'= {out.sigma_min:.2e} m): damped least-squares inverse of J active')
-        if np.any(out.saturated):
+        if np.asarray(out.saturated).any():
             self._warn('saturation', f'torque {out.torque_computed.round(2).tolist()} Nm beyond '
                        'the limits: clipped, integral frozen on the saturated joints')
         if not self.pub_state.get_subscription_count():

@@ -73,9 +73,10 @@ class TorqueGuardNode(Node):
 
     def _send(self, out: GuardOutput, status_always: bool = False) -> None:
         # The status is built only when someone subscribes to it (or for the final zero, whose
-        # delivery is awaited).
+        # delivery is awaited). The efforts and limits are tuples of floats: each message makes
+        # its own array('d') of them.
         cmd = build(JointState, header=header(out.stamp_ns), name=self._joint_names,
-                    position=[], velocity=[], effort=list(out.effort))
+                    position=[], velocity=[], effort=out.effort)
         self._pub.publish(cmd)
         if not (status_always or self._status_pub.get_subscription_count()):
             return
@@ -83,8 +84,8 @@ class TorqueGuardNode(Node):
         self._status_pub.publish(build(
             GuardStatus, header=header(out.stamp_ns), joint_names=cmd.name,
             enabled=self.guard.enabled, intervention=out.intervention,
-            torque_requested=list(out.requested), torque_sent=list(out.effort),
-            torque_limit=list(self.guard.torque_limits), count_clip=c.clip, count_nan=c.nan,
+            torque_requested=out.requested, torque_sent=out.effort,
+            torque_limit=self.guard.torque_limits, count_clip=c.clip, count_nan=c.nan,
             count_inf=c.inf, count_names=c.names, count_length=c.length, count_stale=c.stale,
             count_disabled=c.disabled, count_startup=c.startup, count_shutdown=c.shutdown,
             count_valid=c.valid,
