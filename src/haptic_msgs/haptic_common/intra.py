@@ -64,6 +64,17 @@ def _header_stamp_ns(msg: Any) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
+def _header_slots_stamp_ns(msg: Any) -> int:
+    # The same, read from the generated classes' slots (_header, _stamp, _sec, _nanosec) where
+    # their properties return them: once per publication, without four property calls.
+    stamp = msg._header._stamp
+    return stamp._sec * 1_000_000_000 + stamp._nanosec
+
+
+def _has_slots(cls: type, *names: str) -> bool:
+    return all(name in getattr(cls, '__slots__', ()) for name in names)
+
+
 def _time_stamp_getter(field: str) -> Callable[[Any], int]:
     def stamp_ns(msg: Any) -> int:
         stamp = getattr(msg, field)
@@ -82,7 +93,15 @@ def stamp_getter(msg_type: type) -> Callable[[Any], int] | None:
     fields = getattr(msg_type, 'get_fields_and_field_types', dict)()
     first = next(iter(fields.items()), (None, None))
     if first[1] == 'std_msgs/Header':
-        return _header_stamp_ns if first[0] == 'header' else None
+        if first[0] != 'header':
+            return None
+        from builtin_interfaces.msg import Time
+        from std_msgs.msg import Header
+
+        if (_has_slots(msg_type, '_header') and _has_slots(Header, '_stamp')
+                and _has_slots(Time, '_sec', '_nanosec')):
+            return _header_slots_stamp_ns
+        return _header_stamp_ns
     if first[1] == 'builtin_interfaces/Time':
         return _time_stamp_getter(first[0])
     return None

@@ -9,6 +9,8 @@ import time
 import pytest
 import rclpy
 from geometry_msgs.msg import WrenchStamped
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from rcl_interfaces.msg import ParameterEvent
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
@@ -343,3 +345,17 @@ def test_stamped_subscription_without_the_delivery(g, monkeypatch):
     pub.publish(_js(5))
     g.spin(lambda: got)
     assert len(got) == 1 and got[0][1] == 5_000_000 and got[0][0].effort[0] == 5.0
+
+
+@settings(max_examples=50, deadline=None)
+@given(sec=st.integers(0, 2**31 - 1), nanosec=st.integers(0, 999_999_999))
+def test_the_header_stamp_read_from_the_slots_is_the_properties(sec, nanosec):
+    # A header's stamp is read from the generated classes' slots, once per publication: the
+    # same as through the properties and as what the CDR begins with.
+    for cls in (JointState, WrenchStamped):
+        msg = cls()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+        getter = intra.stamp_getter(cls)
+        assert getter is intra._header_slots_stamp_ns
+        assert getter(msg) == intra._header_stamp_ns(msg) == sec * 1_000_000_000 + nanosec
+        assert getter(msg) == cdr_stamp_ns(serialize_message(msg))
