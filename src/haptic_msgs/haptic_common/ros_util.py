@@ -117,7 +117,7 @@ class TorqueCommand:
     def __call__(self, stamp_ns: int, effort: Sequence[float]) -> JointState:
         """The message stamped ``stamp_ns`` with ``effort`` [Nm]."""
         return build(JointState, header=header(stamp_ns), name=self.names, position=[],
-                     velocity=[], effort=[float(t) for t in effort])
+                     velocity=[], effort=list(map(float, effort)))
 
 
 def joint_effort_msg(stamp_ns: int, names: Sequence[str], effort: Sequence[float]) -> JointState:
