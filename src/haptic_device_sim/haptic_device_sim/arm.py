@@ -37,6 +37,7 @@ TOOL_FRAME = 'tool'
 BASE_FRAME = 'base_link'
 URDF_FILE = 'two_link_arm.urdf'
 PACKAGE = 'haptic_device_sim'
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
 class ArmModelError(DeviceSimError):
@@ -144,8 +145,11 @@ class ArmModel:
     def forward_kinematics(self, q: np.ndarray) -> np.ndarray:
         """Tool position (x, y) in base_link [m] at joint angles ``q`` [rad] (eqs 4.2, 4.3)."""
         q = self._vec(q, 'q')
-        pin.framesForwardKinematics(self.model, self.data, q)
-        return self.data.oMf[self.tool_id].translation[:2].copy()
+        # The tool frame only (the same product oMi * placement as framesForwardKinematics'
+        # update of every frame, without reading data.oMf through its Python proxy).
+        model, data = self.model, self.data
+        pin.forwardKinematics(model, data, q)
+        return pin.updateFramePlacement(model, data, self.tool_id).translation[:2].copy()
 
     def tool_angle(self, q: np.ndarray) -> float:
         """Orientation of the tool frame in base_link [rad]: theta1 + theta2."""
@@ -155,18 +159,13 @@ class ArmModel:
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """Linear Jacobian of the tool point, base_link axes, 2x2 [m/rad] (eq 4.4)."""
         q = self._vec(q, 'q')
-        jac = pin.computeFrameJacobian(
-            self.model, self.data, q, self.tool_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        )
-        return jac[:2, :].copy()
+        return pin.computeFrameJacobian(self.model, self.data, q, self.tool_id, _LWA)[:2].copy()
 
     def jacobian_dot_times_qdot(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """``J_dot(q, dq) dq``: tool acceleration at zero joint acceleration [m/s^2]."""
         q, dq = self._vec(q, 'q'), self._vec(dq, 'dq')
         pin.forwardKinematics(self.model, self.data, q, dq, np.zeros(2))
-        acc = pin.getFrameClassicalAcceleration(
-            self.model, self.data, self.tool_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        )
+        acc = pin.getFrameClassicalAcceleration(self.model, self.data, self.tool_id, _LWA)
         return acc.linear[:2].copy()
 
     def tool_velocity(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
@@ -177,9 +176,12 @@ class ArmModel:
         """Joint-space inertia matrix ``I(theta)`` [kg m^2] (eq 4.5, symmetric form)."""
         q = self._vec(q, 'q')
         # crba fills the upper triangle; mirrored as np.triu(m) + np.triu(m, 1).T, whose sums
-        # with 0.0 are kept (a -0.0 becomes 0.0 there too), without its temporaries.
-        (a, b), (_, d) = pin.crba(self.model, self.data, q).tolist()
-        return np.array(((a + 0.0, b + 0.0), (0.0 + b, d + 0.0)))
+        # with 0.0 are kept (a -0.0 becomes 0.0 there too), without its temporaries, in the
+        # array crba returns (a new one per call).
+        m = pin.crba(self.model, self.data, q)
+        (a, b), (_, d) = m.tolist()
+        m[0, 0], m[0, 1], m[1, 0], m[1, 1] = a + 0.0, b + 0.0, 0.0 + b, d + 0.0
+        return m
 
     def nonlinear_effects(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Coriolis and centrifugal torques ``N(theta, theta_d)`` [Nm] (eq 4.6; no gravity)."""
