@@ -124,14 +124,21 @@ class MotorModel:
 
     def quantize_2(self, tau0: float, tau1: float) -> tuple[float, float]:
         """Scalar form of :meth:`quantize` for the two joints [Nm]."""
+        # min(hi, max(lo, x)) written out (a fifth of the builtins' cost): max(lo, x) is x
+        # only when x > lo, min(hi, m) is m only when m < hi (the same result, NaN included).
         l0, l1 = self._limits
-        tau0 = min(l0, max(-l0, tau0))
-        tau1 = min(l1, max(-l1, tau1))
+        tau0 = tau0 if tau0 > -l0 else -l0
+        tau0 = tau0 if tau0 < l0 else l0
+        tau1 = tau1 if tau1 > -l1 else -l1
+        tau1 = tau1 if tau1 < l1 else l1
         if not self.dac_bits:
             return tau0, tau1
         s0, s1 = self._lsb
         lo, hi = self._code_min, self._code_max
-        return min(hi, max(lo, round(tau0 / s0))) * s0, min(hi, max(lo, round(tau1 / s1))) * s1
+        c0, c1 = round(tau0 / s0), round(tau1 / s1)
+        c0 = c0 if c0 > lo else lo
+        c1 = c1 if c1 > lo else lo
+        return (c0 if c0 < hi else hi) * s0, (c1 if c1 < hi else hi) * s1
 
     def decay(self, h: float) -> np.ndarray:
         """``exp(-h / T)`` per joint for a time ``h`` [s] (0 where there is no lag)."""
@@ -255,6 +262,11 @@ class ArmPlant:
         self._decay_tc = None
         self._e = (0.0, 0.0, 0.0, 0.0, 1.0, 1.0)
         self._qb, self._vb, self._tb = np.zeros(2), np.zeros(2), np.zeros(2)
+        # The tool's Jacobian and position at the end of the last sample, with the q they were
+        # computed at (the next sample's first substep starts there).
+        self._kin_q: np.ndarray | None = None
+        self._kin_at = (0.0, 0.0)
+        self._kin: tuple[float, ...] = ()
 
     def set_substeps(self, substeps: int) -> None:
         """Set the number of integration substeps per sample (>= 1)."""
@@ -296,6 +308,8 @@ class ArmPlant:
                 ``(xd, yd)`` [m/s], without the hand's inertial term; None when nothing touches
                 the tool.
         """
+        if not dt > 0.0:
+            raise PlantError(f'dt must be > 0 s, got {dt!r}')
         model, data = self.model, self.data
         aba, integrate = pin.aba, pin.integrate
         qb, vb, tb = self._qb, self._vb, self._tb
@@ -325,10 +339,7 @@ class ArmPlant:
             d0, d1 = (tm0 - tq0) * lag0, (tm1 - tq1) * lag1
             c0, c1 = tq0, tq1
             if hand is not None:
-                (j00, j01), (j10, j11) = pin.computeFrameJacobian(
-                    model, data, q, tool, _LWA
-                )[:2].tolist()
-                x, y = pin.updateFramePlacement(model, data, tool).translation[:2].tolist()
+                j00, j01, j10, j11, x, y = self._tool_kinematics(q, q0, q1)
                 fx, fy = hand(t, x, y, j00 * v0 + j01 * v1, j10 * v0 + j11 * v1)
                 c0 += j00 * fx + j10 * fy
                 c1 += j01 * fx + j11 * fy
@@ -362,8 +373,8 @@ class ArmPlant:
             if has_coulomb:
                 # Friction impulse over the substep (W = h M^-1 at its start); a constant torque
                 # over h moves the joint by (h / 2) W tau_c; a joint held at rest does not move.
-                minv = pin.computeMinverse(model, data, q)
-                w00, w01, w11 = minv[0, 0] * h, minv[0, 1] * h, minv[1, 1] * h
+                (m00, m01), (_, m11) = pin.computeMinverse(model, data, q).tolist()
+                w00, w01, w11 = m00 * h, m01 * h, m11 * h
                 k0, k1, st0, st1 = coulomb_impulse_2(n0, n1, w00, w01, w11, fc0, fc1)
                 dv0, dv1 = w00 * k0 + w01 * k1, w01 * k0 + w11 * k1
                 n0 = 0.0 if st0 else n0 + dv0
@@ -386,6 +397,21 @@ class ArmPlant:
         self.time = t
         self.a = self._acceleration_at_end(hand, has_coulomb)
 
+    def _tool_kinematics(self, q: np.ndarray, q0: float, q1: float) -> tuple[float, ...]:
+        """``(J00, J01, J10, J11, x, y)``: the tool's linear Jacobian and position at ``q``.
+
+        The end of a sample and the first substep of the next share their ``q`` (the same array,
+        unchanged): computed once for both.
+        """
+        if q is self._kin_q and self._kin_at == (q0, q1):
+            return self._kin
+        model, data, tool = self.model, self.data, self.arm.tool_id
+        (j00, j01), (j10, j11) = pin.computeFrameJacobian(model, data, q, tool, _LWA)[:2].tolist()
+        x, y = pin.updateFramePlacement(model, data, tool).translation[:2].tolist()
+        self._kin_q, self._kin_at = q, (q0, q1)
+        self._kin = (j00, j01, j10, j11, x, y)
+        return self._kin
+
     def _acceleration_at_end(self, hand: HandForce | None, has_coulomb: bool) -> np.ndarray:
         """Joint acceleration at the sample instant ``t`` [rad/s^2] (the state after a sample).
 
@@ -397,7 +423,7 @@ class ArmPlant:
         difference of the last substep's velocities would be the acceleration half a substep
         earlier.
         """
-        model, data, tool = self.model, self.data, self.arm.tool_id
+        model, data = self.model, self.data
         q = self.q
         v0, v1 = self.v.tolist()
         b0, b1 = self.friction.viscous.tolist()
@@ -405,9 +431,7 @@ class ArmPlant:
         tau0 -= b0 * v0
         tau1 -= b1 * v1
         if hand is not None:
-            jac = pin.computeFrameJacobian(model, data, q, tool, _LWA)
-            (j00, j01), (j10, j11) = jac[:2].tolist()
-            x, y = pin.updateFramePlacement(model, data, tool).translation[:2].tolist()
+            j00, j01, j10, j11, x, y = self._tool_kinematics(q, *q.tolist())
             fx, fy = hand(self.time, x, y, j00 * v0 + j01 * v1, j10 * v0 + j11 * v1)
             tau0 += j00 * fx + j10 * fy
             tau1 += j01 * fx + j11 * fy
@@ -428,10 +452,9 @@ class ArmPlant:
         tb[0], tb[1] = tau0, tau1
         a0, a1 = pin.aba(model, data, q, self.v, tb).tolist()
         if c0 > 0.0 or c1 > 0.0:
-            minv = pin.computeMinverse(model, data, q)
-            k0, k1, _, _ = coulomb_impulse_2(
-                a0, a1, minv[0, 0], minv[0, 1], minv[1, 1], c0, c1)
-            a0 += minv[0, 0] * k0 + minv[0, 1] * k1
-            a1 += minv[0, 1] * k0 + minv[1, 1] * k1
+            (m00, m01), (_, m11) = pin.computeMinverse(model, data, q).tolist()
+            k0, k1, _, _ = coulomb_impulse_2(a0, a1, m00, m01, m11, c0, c1)
+            a0 += m00 * k0 + m01 * k1
+            a1 += m01 * k0 + m11 * k1
         return np.array((a0, a1))
 
