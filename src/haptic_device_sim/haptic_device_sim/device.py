@@ -440,11 +440,13 @@ class DeviceSimulator:
         tau, k_cmd = self._queue[0]
         hand = self.hand
         plant = self.plant
-        with np.errstate(over='ignore', invalid='ignore'):
-            plant.update(tau, dt, hand.force if hand.acts else None)
+        # The plant computes in Python floats and Pinocchio: a diverging state becomes inf or NaN
+        # without numpy's floating-point warnings, and is caught here.
+        plant.update(tau, dt, hand.force if hand.acts else None)
         vmax = self.max_joint_speed
+        v0, v1 = plant.v.tolist()
         if not (all_finite(plant.q, plant.a, plant.motor.torque)
-                and all(abs(v) <= vmax for v in plant.v.tolist())):
+                and abs(v0) <= vmax and abs(v1) <= vmax):
             self._restart(plant.time if math.isfinite(plant.time) else None, dt)
         self._k = k + 1
         self._last = self._measure(dt, k - k_cmd if k_cmd >= 0 else -1)
