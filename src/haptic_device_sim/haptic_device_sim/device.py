@@ -142,7 +142,20 @@ class DeviceConfig:
     command_delay_steps: int = 0
 
 
-@dataclass
+class _Pair:
+    """A 2-vector field of :class:`DeviceSample`: a view of the sample's buffer, made when read."""
+
+    __slots__ = ('start', 'stop')
+
+    def __init__(self, start: int) -> None:
+        self.start, self.stop = start, start + 2
+
+    def __get__(self, sample, owner=None):
+        if sample is None:
+            return self
+        return sample.buffer[self.start:self.stop]
+
+
 class DeviceSample:
     """Everything the device shows at one sample (measurements) and its ground truth.
 
@@ -164,26 +177,58 @@ class DeviceSample:
         grip: the hand holds the handle.
         applied_command_age: samples between the applied command's stamp and this sample's
             predecessor (-1: no command applied yet).
+
+    The 2-vectors are views of one float64 buffer (``buffer``, in the order of ``VECTORS``), made
+    when read: a sample costs one array, and a reader pays only for the fields it reads.
+
+    Args:
+        time: plant time [s].
+        values: the ``2 * len(VECTORS)`` floats of the 2-vectors, in the order of ``VECTORS``.
+        counts: A/D codes of the force-sensor channels [counts].
+        grip: the hand holds the handle.
+        applied_command_age: see above.
     """
 
-    time: float
-    position: np.ndarray
-    velocity: np.ndarray
-    effort: np.ndarray
-    counts: np.ndarray
-    volts: np.ndarray
-    true_position: np.ndarray
-    true_velocity: np.ndarray
-    true_acceleration: np.ndarray
-    friction_torque: np.ndarray
-    tool_position: np.ndarray
-    tool_velocity: np.ndarray
-    tool_acceleration: np.ndarray
-    interaction_force: np.ndarray
-    interaction_force_tool: np.ndarray
-    hand_target: np.ndarray
-    grip: bool
-    applied_command_age: int = -1
+    VECTORS = (
+        'position', 'velocity', 'effort', 'volts', 'true_position', 'true_velocity',
+        'true_acceleration', 'friction_torque', 'tool_position', 'tool_velocity',
+        'tool_acceleration', 'interaction_force', 'interaction_force_tool', 'hand_target',
+    )
+    SIZE = 2 * len(VECTORS)
+    __slots__ = ('time', 'buffer', 'counts', 'grip', 'applied_command_age')
+
+    position = _Pair(0)
+    velocity = _Pair(2)
+    effort = _Pair(4)
+    volts = _Pair(6)
+    true_position = _Pair(8)
+    true_velocity = _Pair(10)
+    true_acceleration = _Pair(12)
+    friction_torque = _Pair(14)
+    tool_position = _Pair(16)
+    tool_velocity = _Pair(18)
+    tool_acceleration = _Pair(20)
+    interaction_force = _Pair(22)
+    interaction_force_tool = _Pair(24)
+    hand_target = _Pair(26)
+
+    def __init__(
+        self, time: float, values: Sequence[float], counts: np.ndarray, grip: bool,
+        applied_command_age: int = -1,
+    ) -> None:
+        self.time = time
+        self.buffer = np.array(values, dtype=float)
+        if self.buffer.shape != (self.SIZE,):
+            raise DeviceSimError(f'a DeviceSample takes {self.SIZE} values, '
+                                 f'got shape {self.buffer.shape}')
+        self.counts = counts
+        self.grip = grip
+        self.applied_command_age = applied_command_age
+
+    def __repr__(self) -> str:
+        fields = ', '.join(f'{name}={getattr(self, name).tolist()}' for name in self.VECTORS)
+        return (f'DeviceSample(time={self.time!r}, {fields}, counts={self.counts.tolist()}, '
+                f'grip={self.grip!r}, applied_command_age={self.applied_command_age!r})')
 
 
 def make_profile(config: DeviceConfig):
@@ -469,28 +514,12 @@ class DeviceSimulator:
         n0, n1, u0, u1 = self.gauge.read_2(ft0, ft1)
         m0, m1, w0, w1 = self.joints.update_2(q0, q1, dt)
         h0, h1 = hand.profile.state(t - hand.t0)[:2]
-        buf = np.array((
-            m0, m1, w0, w1, *plant.motor.torque.tolist(), u0, u1, q0, q1, *v.tolist(),
-            *a.tolist(), *plant.friction_torque.tolist(), x0, x1, xd0, xd1, xdd0, xdd1, f0, f1,
-            ft0, ft1, h0, h1,
-        ))
         return DeviceSample(
-            time=t,
-            position=buf[0:2],
-            velocity=buf[2:4],
-            effort=buf[4:6],
-            counts=np.array((n0, n1), dtype=np.int64),
-            volts=buf[6:8],
-            true_position=buf[8:10],
-            true_velocity=buf[10:12],
-            true_acceleration=buf[12:14],
-            friction_torque=buf[14:16],
-            tool_position=buf[16:18],
-            tool_velocity=buf[18:20],
-            tool_acceleration=buf[20:22],
-            interaction_force=buf[22:24],
-            interaction_force_tool=buf[24:26],
-            hand_target=buf[26:28],
-            grip=hand.grip,
-            applied_command_age=age,
+            t,
+            (m0, m1, w0, w1, *plant.motor.torque.tolist(), u0, u1, q0, q1, *v.tolist(),
+             *a.tolist(), *plant.friction_torque.tolist(), x0, x1, xd0, xd1, xdd0, xdd1, f0, f1,
+             ft0, ft1, h0, h1),
+            np.array((n0, n1), dtype=np.int64),
+            hand.grip,
+            age,
         )
