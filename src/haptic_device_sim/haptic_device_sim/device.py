@@ -502,7 +502,9 @@ class DeviceSimulator:
         model, data, tool = self.arm.model, self._data, self._tool
         q, v, a = plant.q, plant.v, plant.a
         pin.forwardKinematics(model, data, q, v, a)
-        x0, x1 = pin.updateFramePlacement(model, data, tool).translation[:2].tolist()
+        x = plant.cached_tool_position()  # the same product oMi * placement (bit-identical)
+        x0, x1 = x if x is not None else pin.updateFramePlacement(
+            model, data, tool).translation[:2].tolist()
         xd0, xd1 = pin.getFrameVelocity(model, data, tool, _LWA).linear[:2].tolist()
         xdd0, xdd1 = pin.getFrameClassicalAcceleration(model, data, tool, _LWA).linear[:2].tolist()
         t = plant.time

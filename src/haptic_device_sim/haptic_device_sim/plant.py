@@ -397,6 +397,16 @@ class ArmPlant:
         self.time = t
         self.a = self._acceleration_at_end(hand, has_coulomb)
 
+    def cached_tool_position(self) -> tuple[float, float] | None:
+        """The tool's position ``(x, y)`` at ``q`` [m] if the last update computed it, else None.
+
+        It does when the hand acts on the tool (its force depends on the position).
+        """
+        q = self.q
+        if q is self._kin_q and self._kin_at == tuple(q.tolist()):
+            return self._kin[4], self._kin[5]
+        return None
+
     def _tool_kinematics(self, q: np.ndarray, q0: float, q1: float) -> tuple[float, ...]:
         """``(J00, J01, J10, J11, x, y)``: the tool's linear Jacobian and position at ``q``.
 
