@@ -331,7 +331,6 @@ class ArmPlant:
         v0, v1 = self.v.tolist()
         t = self.time
         tm0, tm1 = self.motor.torque.tolist()
-        tool = self.arm.tool_id
         fr0 = fr1 = 0.0
         for _ in range(n):
             q0, q1 = q.tolist()
