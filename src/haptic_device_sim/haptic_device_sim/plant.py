@@ -394,7 +394,7 @@ class ArmPlant:
         self.friction_torque = np.array((fr0, fr1))
         self.motor.torque = np.array((tm0, tm1))
         self.time = t
-        self.a = self._acceleration_at_end(hand, has_coulomb)
+        self.a = self._acceleration_at_end(hand, v0, v1, tm0, tm1, b0, b1, fc0, fc1)
 
     def cached_tool_position(self) -> tuple[float, float] | None:
         """The tool's position ``(x, y)`` at ``q`` [m] if the last update computed it, else None.
@@ -421,7 +421,10 @@ class ArmPlant:
         self._kin = (j00, j01, j10, j11, x, y)
         return self._kin
 
-    def _acceleration_at_end(self, hand: HandForce | None, has_coulomb: bool) -> np.ndarray:
+    def _acceleration_at_end(
+        self, hand: HandForce | None, v0: float, v1: float, tau0: float, tau1: float,
+        b0: float, b1: float, fc0: float, fc1: float,
+    ) -> np.ndarray:
         """Joint acceleration at the sample instant ``t`` [rad/s^2] (the state after a sample).
 
         ABA at the final state with the motor torque there (continuous through its lag), the
@@ -431,12 +434,20 @@ class ArmPlant:
         ``F_c`` against its acceleration. This is what the force sensor sees at ``t_k``; the
         difference of the last substep's velocities would be the acceleration half a substep
         earlier.
+
+        Args:
+            hand: as for :meth:`update`.
+            v0: joint1 velocity at the end, ``v[0]`` [rad/s].
+            v1: joint2 velocity at the end [rad/s].
+            tau0: joint1 motor torque at the end [Nm].
+            tau1: joint2 motor torque at the end [Nm].
+            b0: joint1 viscous friction [Nm s/rad].
+            b1: joint2 viscous friction [Nm s/rad].
+            fc0: joint1 Coulomb friction [Nm].
+            fc1: joint2 Coulomb friction [Nm].
         """
         model, data = self.model, self.data
         q = self.q
-        v0, v1 = self.v.tolist()
-        b0, b1 = self.friction.viscous.tolist()
-        tau0, tau1 = self.motor.torque.tolist()
         tau0 -= b0 * v0
         tau1 -= b1 * v1
         if hand is not None:
@@ -445,8 +456,7 @@ class ArmPlant:
             tau0 += j00 * fx + j10 * fy
             tau1 += j01 * fx + j11 * fy
         c0 = c1 = 0.0
-        if has_coulomb:
-            fc0, fc1 = self.friction.coulomb.tolist()
+        if fc0 > 0.0 or fc1 > 0.0:
             # A sliding joint's friction is known; only a joint at rest is left to the
             # complementarity problem (bound 0 for the sliding one).
             if v0 != 0.0:
