@@ -64,6 +64,16 @@ def _points(values: Sequence[float], name: str) -> np.ndarray:
     return a.reshape(-1, 2)
 
 
+def _same_instant(t: float, t_last: float) -> bool:
+    """True when ``t`` is the instant a profile last computed (its state is kept for it).
+
+    Per sample the plant (at the end of the sample and at the start of the next), the
+    interaction force and the sample's hand target ask for the same instant. 0.0 is
+    never taken for -0.0 (whose sine has the other sign): no instant 0 is kept.
+    """
+    return t == t_last and t != 0.0
+
+
 class _Profile(ABC):
     """Voluntary hand motion ``x_v(t), xd_v(t)``, ``t`` since the profile started [s]."""
 
@@ -142,6 +152,13 @@ class WaypointProfile(_Profile):
         self.arc = np.concatenate([[0.0], np.cumsum(self.lengths)])
         with np.errstate(invalid='ignore', divide='ignore'):
             self.units = np.where(self.lengths[:, None] > 0, seg / self.lengths[:, None], 0.0)
+        self._t = math.nan
+
+    def state(self, t: float) -> tuple[float, float, float, float]:
+        """See :meth:`_Profile.state` (computed once per instant, see _same_instant)."""
+        if not _same_instant(t, self._t):
+            self._t, self._state = t, super().state(t)
+        return self._state
 
     def target(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """See :meth:`_Profile.target`."""
@@ -177,19 +194,26 @@ class SinusoidProfile(_Profile):
         self.amplitude = float(amplitude)
         self.omega = 2.0 * math.pi * float(frequency_hz)
         self.x0 = np.zeros(2)
+        self._t = math.nan
 
     def state(self, t: float) -> tuple[float, float, float, float]:
         """See :meth:`_Profile.state`."""
+        # Asked several times per instant (see _same_instant): computed once.
+        if _same_instant(t, self._t):
+            return self._state
         w = self.omega
         s = self.amplitude * math.sin(w * t)
         c = self.amplitude * w * math.cos(w * t)
         u0, u1 = self._u
-        return self._c0 + s * u0, self._c1 + s * u1, c * u0, c * u1
+        self._t = t
+        self._state = (self._c0 + s * u0, self._c1 + s * u1, c * u0, c * u1)
+        return self._state
 
     def start(self, x0: np.ndarray) -> None:
         """See :meth:`_Profile.start`."""
         super().start(x0)
         self._c0, self._c1 = self.x0.tolist()
+        self._t = math.nan
 
     def target(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """See :meth:`_Profile.target`."""

@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 from haptic_device_sim.arm import ArmModel, urdf_torque_limits
 from haptic_device_sim.device import DeviceConfig, DeviceSample, DeviceSimulator
 from haptic_device_sim.errors import DeviceSimError
+from haptic_device_sim.operator import SinusoidProfile, WaypointProfile
 from haptic_device_sim.plant import (
     ArmPlant,
     JointFriction,
@@ -173,3 +174,29 @@ def test_device_sample_fields_are_their_views_of_the_buffer():
     assert bits(s.tool_position) == bits(sim.arm.forward_kinematics(s.true_position))
     with pytest.raises(DeviceSimError, match='takes 28 values'):
         DeviceSample(0.0, [0.0] * 27, np.zeros(2, dtype=np.int64), True)
+
+
+@settings(max_examples=60, deadline=None)
+@given(times=st.lists(st.sampled_from([0.0, -0.0, 1e-3, 0.25, 0.25, 3.0, 7.5, -2.0]),
+                      min_size=1, max_size=30))
+def test_profiles_keep_the_state_of_an_instant_with_the_same_bits(times):
+    # The plant, the interaction force and the sample ask a profile for the same instant several
+    # times per sample; the state kept for it is the one computed anew (0 and -0 included).
+    def profiles():
+        sinusoid = SinusoidProfile(0.02, 0.5, (1.0, 0.3))
+        at_zero = SinusoidProfile(0.02, 0.5, (1.0, 0.3))  # where the sign of sin(-0) shows
+        waypoints = WaypointProfile([0.25, 0.1, 0.2, 0.2], 0.05)
+        sinusoid.start(np.array((0.22, 0.16)))
+        at_zero.start(np.array((-0.0, -0.0)))
+        waypoints.start(np.array((0.22, 0.16)))
+        return sinusoid, at_zero, waypoints
+
+    kept = profiles()
+    for t in [0.0, -0.0, 0.0, *times]:
+        for p, fresh in zip(kept, profiles(), strict=True):
+            assert bits(p.state(t)) == bits(fresh.state(t)), (type(p).__name__, t)
+    for p, fresh in zip(kept, profiles(), strict=True):  # a new start forgets the kept state
+        p.state(times[-1])
+        p.start(np.array((0.1, 0.3)))
+        fresh.start(np.array((0.1, 0.3)))
+        assert bits(p.state(times[-1])) == bits(fresh.state(times[-1]))
