@@ -34,7 +34,6 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from haptic_common.linalg import all_finite
 from haptic_device_sim.arm import ArmModel
 from haptic_device_sim.errors import DeviceSimError
 from haptic_device_sim.operator import (
@@ -489,9 +488,14 @@ class DeviceSimulator:
         # without numpy's floating-point warnings, and is caught here.
         plant.update(tau, dt, hand.force if hand.acts else None)
         vmax = self.max_joint_speed
+        isfinite = math.isfinite
+        q0, q1 = plant.q.tolist()
+        a0, a1 = plant.a.tolist()
+        m0, m1 = plant.motor.torque.tolist()
         v0, v1 = plant.v.tolist()
-        if not (all_finite(plant.q, plant.a, plant.motor.torque)
-                and abs(v0) <= vmax and abs(v1) <= vmax):
+        # all_finite(q, a, torque) and |v| <= vmax, on the floats (False for a NaN)
+        if not (isfinite(q0) and isfinite(q1) and isfinite(a0) and isfinite(a1)
+                and isfinite(m0) and isfinite(m1) and abs(v0) <= vmax and abs(v1) <= vmax):
             self._restart(plant.time if math.isfinite(plant.time) else None, dt)
         self._k = k + 1
         self._last = self._measure(dt, k - k_cmd if k_cmd >= 0 else -1)
