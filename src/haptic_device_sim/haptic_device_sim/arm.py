@@ -116,10 +116,6 @@ class ArmModel:
         self._tool_joint = int(self.model.frames[self.tool_id].parentJoint)
         self._tool_body_inertia = self.model.inertias[self._tool_joint].copy()
         self.tool_payload = 0.0
-        # The Jacobian computed by the last forward_kinematics, and its q (bytes): a caller that
-        # asks for both at one q (the virtual environment, every sample) gets them from one pass.
-        self._fk_q = b''
-        self._fk_jac = np.zeros((6, 2))
 
     def set_tool_payload(self, mass: float) -> None:
         """Rigidly attach a point mass at the tool point (e.g. the gripping hand) [kg].
@@ -149,13 +145,11 @@ class ArmModel:
     def forward_kinematics(self, q: np.ndarray) -> np.ndarray:
         """Tool position (x, y) in base_link [m] at joint angles ``q`` [rad] (eqs 4.2, 4.3)."""
         q = self._vec(q, 'q')
-        # The joint placements of computeFrameJacobian are forwardKinematics' (the same
-        # products), then the tool frame only: the position of framesForwardKinematics, without
-        # reading data.oMf through its Python proxy; the Jacobian is kept for jacobian(q).
-        model, data, tool = self.model, self.data, self.tool_id
-        self._fk_jac = pin.computeFrameJacobian(model, data, q, tool, _LWA)
-        self._fk_q = q.tobytes()
-        return pin.updateFramePlacement(model, data, tool).translation[:2].copy()
+        # The tool frame only (the same product oMi * placement as framesForwardKinematics'
+        # update of every frame, without reading data.oMf through its Python proxy).
+        model, data = self.model, self.data
+        pin.forwardKinematics(model, data, q)
+        return pin.updateFramePlacement(model, data, self.tool_id).translation[:2].copy()
 
     def tool_angle(self, q: np.ndarray) -> float:
         """Orientation of the tool frame in base_link [rad]: theta1 + theta2."""
@@ -165,8 +159,6 @@ class ArmModel:
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """Linear Jacobian of the tool point, base_link axes, 2x2 [m/rad] (eq 4.4)."""
         q = self._vec(q, 'q')
-        if q.tobytes() == self._fk_q:  # the same bits as the last forward_kinematics' q
-            return self._fk_jac[:2].copy()
         return pin.computeFrameJacobian(self.model, self.data, q, self.tool_id, _LWA)[:2].copy()
 
     def jacobian_dot_times_qdot(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
