@@ -507,10 +507,11 @@ class DeviceSimulator:
         q, v, a = plant.q, plant.v, plant.a
         pin.forwardKinematics(model, data, q, v, a)
         x = plant.cached_tool_position()  # the same product oMi * placement (bit-identical)
-        x0, x1 = x if x is not None else pin.updateFramePlacement(
-            model, data, tool).translation[:2].tolist()
-        xd0, xd1 = pin.getFrameVelocity(model, data, tool, _LWA).linear[:2].tolist()
-        xdd0, xdd1 = pin.getFrameClassicalAcceleration(model, data, tool, _LWA).linear[:2].tolist()
+        if x is None:
+            x = pin.updateFramePlacement(model, data, tool).translation.tolist()
+        x0, x1 = x[0], x[1]
+        xd0, xd1, _ = pin.getFrameVelocity(model, data, tool, _LWA).linear.tolist()
+        xdd0, xdd1, _ = pin.getFrameClassicalAcceleration(model, data, tool, _LWA).linear.tolist()
         t = plant.time
         hand = self.hand
         f0, f1 = hand.interaction_force_2(t, x0, x1, xd0, xd1, xdd0, xdd1)

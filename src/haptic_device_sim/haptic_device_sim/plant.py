@@ -416,7 +416,7 @@ class ArmPlant:
             return self._kin
         model, data, tool = self.model, self.data, self.arm.tool_id
         (j00, j01), (j10, j11) = pin.computeFrameJacobian(model, data, q, tool, _LWA)[:2].tolist()
-        x, y = pin.updateFramePlacement(model, data, tool).translation[:2].tolist()
+        x, y, _ = pin.updateFramePlacement(model, data, tool).translation.tolist()
         self._kin_q, self._kin_at = q, (q0, q1)
         self._kin = (j00, j01, j10, j11, x, y)
         return self._kin
