@@ -38,6 +38,9 @@ BASE_FRAME = 'base_link'
 URDF_FILE = 'two_link_arm.urdf'
 PACKAGE = 'haptic_device_sim'
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+# Zero joint acceleration, read-only (Pinocchio takes it as a constant input).
+_ZERO_ACCELERATION = np.zeros(2)
+_ZERO_ACCELERATION.flags.writeable = False
 
 
 class ArmModelError(DeviceSimError):
@@ -164,7 +167,7 @@ class ArmModel:
     def jacobian_dot_times_qdot(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """``J_dot(q, dq) dq``: tool acceleration at zero joint acceleration [m/s^2]."""
         q, dq = self._vec(q, 'q'), self._vec(dq, 'dq')
-        pin.forwardKinematics(self.model, self.data, q, dq, np.zeros(2))
+        pin.forwardKinematics(self.model, self.data, q, dq, _ZERO_ACCELERATION)
         acc = pin.getFrameClassicalAcceleration(self.model, self.data, self.tool_id, _LWA)
         return acc.linear[:2].copy()
 
