@@ -162,7 +162,9 @@ class ArmModel:
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """Linear Jacobian of the tool point, base_link axes, 2x2 [m/rad] (eq 4.4)."""
         q = self._vec(q, 'q')
-        return pin.computeFrameJacobian(self.model, self.data, q, self.tool_id, _LWA)[:2].copy()
+        # Pinocchio returns a new 6 x 2 array per call: its first two rows, a C-contiguous view
+        # of it, are the caller's own (no copy needed).
+        return pin.computeFrameJacobian(self.model, self.data, q, self.tool_id, _LWA)[:2]
 
     def jacobian_dot_times_qdot(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """``J_dot(q, dq) dq``: tool acceleration at zero joint acceleration [m/s^2]."""
@@ -189,7 +191,7 @@ class ArmModel:
     def nonlinear_effects(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Coriolis and centrifugal torques ``N(theta, theta_d)`` [Nm] (eq 4.6; no gravity)."""
         q, dq = self._vec(q, 'q'), self._vec(dq, 'dq')
-        return pin.nonLinearEffects(self.model, self.data, q, dq).copy()
+        return pin.nonLinearEffects(self.model, self.data, q, dq)  # a new array per call
 
     def forward_dynamics(
         self,
@@ -209,7 +211,7 @@ class ArmModel:
         q, dq, tau = self._vec(q, 'q'), self._vec(dq, 'dq'), self._vec(tau, 'tau')
         if f_tool is not None:
             tau = tau + self.jacobian(q).T @ self._vec(f_tool, 'f_tool')
-        return pin.aba(self.model, self.data, q, dq, tau).copy()
+        return pin.aba(self.model, self.data, q, dq, tau)  # a new array per call
 
     def integrate(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Configuration reached from ``q`` by the displacement ``v`` [rad] (pin.integrate)."""

@@ -52,6 +52,28 @@ def test_forward_kinematics_and_jacobian_are_pinocchios_frame_results(q):
     assert jac.flags['C_CONTIGUOUS'] and bits(jac) == bits(jac_ref)
 
 
+def test_the_arm_models_results_are_the_callers_own():
+    # Results handed out without a copy (Pinocchio's new arrays) are not changed by the next
+    # call, and changing one changes nothing the model keeps.
+    arm = ArmModel()
+    q1, q2, dq = np.array((0.3, 1.2)), np.array((-0.7, 2.0)), np.array((0.5, -0.4))
+    calls = {
+        'forward_kinematics': lambda q: arm.forward_kinematics(q),
+        'jacobian': lambda q: arm.jacobian(q),
+        'mass_matrix': lambda q: arm.mass_matrix(q),
+        'nonlinear_effects': lambda q: arm.nonlinear_effects(q, dq),
+        'forward_dynamics': lambda q: arm.forward_dynamics(q, dq, dq),
+        'jacobian_dot_times_qdot': lambda q: arm.jacobian_dot_times_qdot(q, dq),
+    }
+    for name, call in calls.items():
+        first = call(q1)
+        kept = first.copy()
+        call(q2)
+        assert bits(first) == bits(kept), name
+        first[...] = 1e9
+        assert bits(call(q1)) == bits(kept), name
+
+
 @settings(max_examples=60, deadline=None)
 @given(q=st.tuples(ANGLES, ANGLES), payload=st.floats(0.0, 5.0))
 def test_mass_matrix_is_crbas_upper_triangle_mirrored_as_numpy_does(q, payload):
