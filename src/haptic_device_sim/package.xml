@@ -23,6 +23,7 @@
   <!-- pinocchio: from PyPI (requirements/), no rosdep key on every platform -->
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
