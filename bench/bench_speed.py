@@ -15,7 +15,8 @@ One run prints a table and writes ``bench/results.json`` (docs/speed.md explains
   in realtime at a few sample rates, with the highest rate at which deadline misses stay
   <= 1 % and the command age p99 <= 2 samples;
 - ``workstation``: the ``workstation`` executable in realtime (deadline misses, command age median
-  and p99, samples published / stepped) at 1 kHz and 2 kHz;
+  and p99, samples published / stepped) at 1 kHz and 2 kHz, normal scheduling and SCHED_FIFO, and
+  at 1 kHz with the CPUs' wake-up latency held at 0 (``cpu_latency_us``);
 - the ratios graph / (floor + cores).
 
 The in-process graph and the workstation cases run ``--repeats`` times each, interleaved (the
@@ -421,26 +422,20 @@ PROCESS_CASES = [
 
 
 def bench_processes(controller: str, seconds: float, env: dict | None = None,
-                    record: bool = True, cpu_latency_us: int = -1) -> dict:
+                    record: bool = True) -> dict:
     """One process per node, lockstep, recorder on (``haptic_experiment --processes``) or off.
 
     ``env``: variables set for the node processes (``HAPTIC_EXECUTOR``, ``HAPTIC_STAMP_CLOCK``).
-    ``cpu_latency_us`` >= 0: the CPUs' wake-up latency held during the run, as a lab PC's power
-    settings would (:func:`hil_bridge.realtime.hold_cpu_latency`).
     """
-    from hil_bridge import realtime
     from hil_bridge.workbench import experiment
 
     saved = {k: os.environ.get(k) for k in (env or {})}
     os.environ.update(env or {})
-    latency = realtime.hold_cpu_latency(cpu_latency_us) if cpu_latency_us >= 0 else None
     try:
         with tempfile.TemporaryDirectory() as tmp:
             info = experiment.run_processes(_point(controller, seconds),
                                             Path(tmp) / 'runs' / 'bag', record=record)
     finally:
-        if latency is not None:
-            latency.close()
         for k, v in saved.items():
             if v is None:
                 os.environ.pop(k, None)
@@ -452,7 +447,7 @@ def bench_processes(controller: str, seconds: float, env: dict | None = None,
             'us_per_sample': info['run_wall_s'] / samples * 1e6,
             'cpu_us_per_sample': sum(cpu.values()) if cpu else None,
             'cpu_us_per_sample_by_process': cpu,
-            'env': dict(env or {}), 'recorder': record, 'cpu_latency_us': cpu_latency_us,
+            'env': dict(env or {}), 'recorder': record,
             'missed_commands': info['missed_commands']}
 
 
@@ -739,19 +734,24 @@ def main() -> int:
             'none of the rates tried (misses <= 1 %, age p99 <= 2)')
     if not args.skip_realtime:
         res['workstation'] = {}
-        runs = [(case, float(rate), prio)
+        # (case, rate, SCHED_FIFO priority, CPU wake-up latency [us], -1: idle states as they
+        # are); the latency held at 0 at the first rate only
+        rates = [float(r) for r in args.rates.split(',')]
+        runs = [(case, rate, prio, latency)
+                for latency in (-1, 0)
                 for prio in sorted({0, args.realtime_priority})
                 for case in ('open_loop_two_springs', 'model_based_mbk')
-                for rate in args.rates.split(',')]
+                for rate in (rates if latency < 0 else rates[:1])]
         results: dict = {run: [] for run in runs}
         for _ in range(max(1, args.repeats)):  # interleaved
             for run in runs:
                 results[run].append(bench_workstation(run[0], run[1], args.realtime_seconds,
-                                                      run[2]))
-        for case, rate, prio in runs:
-            key = f'{case}@{rate:.0f}Hz' + (f', SCHED_FIFO {prio}' if prio else '')
-            r = res['workstation'][key] = median_run(results[(case, rate, prio)],
-                                                     'deadline_miss_percent')
+                                                      run[2], run[3]))
+        for run in runs:
+            case, rate, prio, latency = run
+            key = (f'{case}@{rate:.0f}Hz' + (f', SCHED_FIFO {prio}' if prio else '')
+                   + (f', CPU latency {latency} us' if latency >= 0 else ''))
+            r = res['workstation'][key] = median_run(results[run], 'deadline_miss_percent')
             if 'error' in r:
                 row(f'workstation realtime {key}', None, r['error'])
                 continue
@@ -763,6 +763,7 @@ def main() -> int:
                 f'{r["late_commands"]}, lateness p99 {r["lateness_us_p99"]:.0f} max '
                 f'{r["lateness_us_max"]:.0f} us, zero acked {r["zero_torque_acknowledged"]}'
                 + ('' if not prio else f'; {r["scheduling"]}')
+                + ('' if latency < 0 else f'; {r["cpu_latency"]}')
                 + (f'; {len(r["failed_runs"])} run(s) failed' if 'failed_runs' in r else ''))
     res['machine']['load_average_end'] = os.getloadavg()
     res['table'] = rows
