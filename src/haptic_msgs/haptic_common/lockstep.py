@@ -42,6 +42,7 @@ Usage::
 
 from __future__ import annotations
 
+import gc
 import time
 from collections import Counter
 from collections.abc import Iterable
@@ -114,6 +115,14 @@ class LockstepDevice(Protocol):
         """True when the command of the held sample arrived during the hold."""
 
 
+# Graphs open in this process that keep the objects of their start out of the cyclic garbage
+# collector (gc.freeze), as the node processes and the workstation do: a full collection scans
+# the whole heap, which in a process that built several graphs (a test session, a benchmark, a
+# sweep worker) took 100-150 ms, the loop stopped meanwhile. The last graph closed unfreezes
+# them (they are collected again from then on).
+_freezing_graphs = 0
+
+
 class LockstepHold:
     """The hold at a sample that every :class:`LockstepDevice` shares (a mixin, before Node)."""
 
@@ -166,6 +175,10 @@ class LockstepGraph:
         self._probes: dict[tuple[str, type], list[tuple[int, Any]]] = {}
         for node in nodes:
             self.add(node)
+        global _freezing_graphs
+        _freezing_graphs += 1
+        self._freezing = True
+        gc.freeze()
 
     # --- composition -----------------------------------------------------------------------------
     def add(self, node: Node) -> Node:
@@ -260,6 +273,7 @@ class LockstepGraph:
     # --- running ---------------------------------------------------------------------------------
     def start(self) -> None:
         """Start the device (publishes sample 1); nothing if it has started already."""
+        gc.freeze()  # the probes and what was made since the graph was built (nothing scanned)
         self.device.start()
 
     def spin_for(self, seconds: float) -> None:
@@ -285,6 +299,7 @@ class LockstepGraph:
             raise LockstepError(f'n_samples must be >= 1, got {n_samples}')
         start_k = device.k if device.started else 0
         target = start_k + n_samples
+        gc.freeze()
         device.pause_at = target
         if not device.started:
             device.start()
@@ -320,6 +335,12 @@ class LockstepGraph:
                 node.destroy_node()
             self.nodes = []
         self.executor.shutdown()
+        global _freezing_graphs
+        if self._freezing:
+            self._freezing = False
+            _freezing_graphs -= 1
+            if _freezing_graphs == 0:
+                gc.unfreeze()
 
     def __enter__(self) -> LockstepGraph:
         return self

@@ -31,3 +31,25 @@ def test_a_node_without_the_hooks_is_not_a_device():
                 graph.device  # noqa: B018
         finally:
             node.destroy_node()
+
+
+def test_a_graph_keeps_its_start_out_of_the_garbage_collector_until_closed():
+    """gc.freeze while a graph is open (no full collection of the whole heap stops its loop);
+    overlapping graphs: the last one closed unfreezes."""
+    import gc
+
+    import rclpy
+
+    with private_context() as ctx:
+        node = rclpy.create_node('frozen_start', context=ctx)
+        try:
+            first = LockstepGraph([node], context=ctx)
+            assert gc.get_freeze_count() > 0
+            second = LockstepGraph([], context=ctx)
+            first.close()
+            assert gc.get_freeze_count() > 0  # the second graph is still open
+            second.close()
+            second.close()  # closing twice changes nothing
+            assert gc.get_freeze_count() == 0
+        finally:
+            node.destroy_node()
