@@ -423,17 +423,28 @@ def run_processes(point: RunPoint, bag: Path, realtime: bool = False,
     finally:
         stop_processes(procs, ['haptic_device', 'force_sensor', 'virtual_env',
                                f'{point.controller}_controller', 'torque_guard', 'recorder'])
-        for log in logs.values():
-            log.close()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
-        lease.close()
+        close_process_graph(logs, executor, node, ctx, lease)
     info['domain_id'] = lease.domain_id
     info['returncodes'] = {n: p.returncode for n, p in procs.items()}
     info['wall_s'] = time.monotonic() - wall0
     info['params_dir'] = str(workdir)
     return info
+
+
+def close_process_graph(logs: dict, executor, node, ctx, lease) -> None:
+    """The end of a run of processes (after :func:`stop_processes`): logs, harness, domain.
+
+    The logs are closed, the harness's ``node`` and executor gone, its context shut down and its
+    ROS domain released.
+    """
+    import rclpy
+
+    for log in logs.values():
+        log.close()
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.shutdown(context=ctx)
+    lease.close()
 
 
 def process_cpu_s(pid: int) -> float | None:

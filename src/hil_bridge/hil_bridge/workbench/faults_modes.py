@@ -541,18 +541,6 @@ def _counts(device) -> dict[str, int]:
 
 # --- as processes (lockstep), real SIGKILL -------------------------------------------------------
 
-def _close_graph(logs: dict, executor, monitor, ctx, lease) -> None:
-    """The end of a run of processes: its logs closed, its monitor gone, its domain released."""
-    import rclpy
-
-    for log in logs.values():
-        log.close()
-    executor.shutdown()
-    monitor.destroy_node()
-    rclpy.shutdown(context=ctx)
-    lease.close()
-
-
 def run_process_fault(fault: str | None, n_samples: int = 300, k0: int = 150, length: int = 30,
                       scenario: str = 'static_holds', workdir: Path | None = None,
                       timeout_s: float = 120.0) -> dict[str, Any]:
@@ -578,6 +566,7 @@ def run_process_fault(fault: str | None, n_samples: int = 300, k0: int = 150, le
         _nest,
         _recorder_params,
         _wait_graph,
+        close_process_graph,
         executable,
         graph_params,
         stop_processes,
@@ -705,7 +694,7 @@ def run_process_fault(fault: str | None, n_samples: int = 300, k0: int = 150, le
     finally:
         stop_processes(procs, ['haptic_device', 'force_sensor', 'virtual_env', controller,
                                'torque_guard', 'recorder'])
-        _close_graph(logs, executor, monitor, ctx, lease)
+        close_process_graph(logs, executor, monitor, ctx, lease)
     r['wall_s'] = time.monotonic() - wall0
     r['domain_id'] = lease.domain_id
     last = rec['timing'][-1][1]
@@ -888,6 +877,7 @@ def run_process_udp_fault(fault: str | None, duration_s: float = 3.0, t_fault_s:
         ScenarioError,
         _nest,
         _wait_graph,
+        close_process_graph,
         executable,
         graph_params,
         stop_processes,
@@ -1044,7 +1034,7 @@ def run_process_udp_fault(fault: str | None, duration_s: float = 3.0, t_fault_s:
         if relay is not None:
             relay.close()
         foreign.close()
-        _close_graph(logs, executor, monitor, ctx, lease)
+        close_process_graph(logs, executor, monitor, ctx, lease)
     r['wall_s'] = time.monotonic() - wall0
     r['domain_id'] = lease.domain_id
     r['returncodes'] = {n: p.returncode for n, p in [*procs.items(), ('udp_sim_target', target)]}
