@@ -29,7 +29,7 @@ from sensor_msgs.msg import JointState
 
 from haptic_common import intra
 from haptic_common.joints import JointOrderError, joint_state_by_name
-from haptic_common.messages import build, header, vector3
+from haptic_common.messages import build, header, vector3_xy
 from haptic_common.readiness import add_ready_service
 from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
@@ -72,11 +72,6 @@ _ARRAYS = ('viscous_friction', 'coulomb_friction', 'torque_limits', 'siso_gains'
 def _vec2(v) -> np.ndarray:
     return np.array([v.x, v.y], dtype=float)
 
-
-def _vector3(v: np.ndarray):
-    """A Vector3 of the first two of ``v`` (one conversion to floats, not two indexings)."""
-    x, y = np.asarray(v, dtype=float).tolist()[:2]
-    return vector3(x, y)
 
 
 class ImpedanceNode(Node):
@@ -226,7 +221,7 @@ class ImpedanceNode(Node):
             joint_names=list(JOINT_NAMES), torque_computed=out.torque.tolist(),
             torque_sent=torque.tolist(), term_names=list(out.terms),
             terms=[t for term in out.terms.values() for t in np.asarray(term).tolist()],
-            force_command=_vector3(out.force_command),
+            force_command=vector3_xy(out.force_command),
             saturation_predicted=[bool(s) for s in out.saturation.tolist()],
             loop_latency=latency,
             input_age_samples=int(round((now_ns - stamp_ns) * 1e-9 * core.params.sample_rate)),

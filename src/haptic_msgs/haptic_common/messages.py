@@ -24,11 +24,12 @@ import os
 from array import array
 from typing import Any
 
+import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, Vector3
 from std_msgs.msg import Header
 
-__all__ = ['build', 'header', 'point', 'time', 'vector3']
+__all__ = ['build', 'header', 'point', 'point_xy', 'time', 'vector3', 'vector3_xy']
 
 _CHECK_FIELDS = os.environ.get('ROS_PYTHON_CHECK_FIELDS', '') == '1'
 # type -> {field: (attribute, typecode)}: how build() sets each field (see _plan).
@@ -134,3 +135,18 @@ def vector3(x: float = 0.0, y: float = 0.0, z: float = 0.0) -> Vector3:
 def point(x: float = 0.0, y: float = 0.0, z: float = 0.0) -> Point:
     """``geometry_msgs/Point`` (as ``Point(x=x, y=y, z=z)``)."""
     return _xyz(Point, x, y, z)
+
+
+def _xy(v: Any) -> list[float]:
+    """The first two entries of a vector (ndarray or sequence) as floats, in one conversion."""
+    return np.asarray(v, dtype=float).tolist()[:2]
+
+
+def vector3_xy(v: Any) -> Vector3:
+    """:func:`vector3` of the first two entries of ``v`` (z = 0)."""
+    return vector3(*_xy(v))
+
+
+def point_xy(v: Any) -> Point:
+    """:func:`point` of the first two entries of ``v`` (z = 0)."""
+    return point(*_xy(v))

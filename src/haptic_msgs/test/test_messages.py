@@ -156,3 +156,14 @@ def test_check_fields_uses_the_checking_constructor(monkeypatch):
     calls.clear()
     build(Vector3, x=1.0, y=2.0, z=3.0)
     assert calls == []
+
+
+def test_xy_vectors_take_the_first_two_entries_as_floats():
+    import numpy as np
+
+    from haptic_common.messages import point_xy, vector3_xy
+
+    assert vector3_xy(np.array([1.5, -2.0, 9.0])) == Vector3(x=1.5, y=-2.0, z=0.0)
+    assert vector3_xy((np.float64(3.0), 4)) == Vector3(x=3.0, y=4.0, z=0.0)
+    p = point_xy([0.25, 0.5])
+    assert p == Point(x=0.25, y=0.5, z=0.0) and type(p.x) is float

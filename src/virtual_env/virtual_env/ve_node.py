@@ -22,11 +22,10 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from geometry_msgs.msg import Vector3, Wrench, WrenchStamped
+from geometry_msgs.msg import Wrench, WrenchStamped
 from haptic_msgs.msg import VirtualEnvState
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -34,7 +33,7 @@ from std_srvs.srv import Trigger
 
 from haptic_common import intra
 from haptic_common.joints import JointOrderError, joint_state_by_name
-from haptic_common.messages import build, header, point, vector3
+from haptic_common.messages import build, header, point_xy, vector3, vector3_xy
 from haptic_common.readiness import add_ready_service
 from haptic_common.ros_params import NodeParameters
 from haptic_common.ros_util import (
@@ -60,10 +59,6 @@ PERIOD_TOLERANCE = 0.01
 # Shortest interval between two warnings of the same kind [s].
 WARN_PERIOD_S = 2.0
 
-
-def _vec3(v: Sequence[float] | np.ndarray) -> Vector3:
-    x, y = np.asarray(v, dtype=float).tolist()[:2]  # one conversion, not two indexings
-    return vector3(x, y)
 
 
 class VirtualEnvNode(Node):
@@ -207,9 +202,9 @@ class VirtualEnvNode(Node):
             return  # the state is built only when someone subscribes to it
         self.pub_state.publish(build(
             VirtualEnvState, header=header(stamp_ns, BASE_FRAME), model=s.model,
-            position=point(*np.asarray(s.position, dtype=float).tolist()[:2]),
-            velocity=_vec3(s.velocity), desired_acceleration=_vec3(s.desired_acceleration),
-            force=_vec3(s.force), kinetic_energy=float(s.kinetic_energy),
+            position=point_xy(s.position), velocity=vector3_xy(s.velocity),
+            desired_acceleration=vector3_xy(s.desired_acceleration),
+            force=vector3_xy(s.force), kinetic_energy=float(s.kinetic_energy),
             potential_energy=float(s.potential_energy), contact=bool(s.contact),
             penetration=float(s.penetration)))
 
